@@ -1,0 +1,305 @@
+//! Components for per-object things: the domain, walls, emitters, sinks and
+//! initial fluid blocks.
+
+use crate::core::boundary::{Contact, EdgeKind};
+use crate::core::error::{ParamError, check_min, check_range};
+use crate::core::sph::SphParams;
+use bevy::prelude::*;
+use parry2d::shape::SharedShape;
+use serde::{Deserialize, Serialize};
+
+/// Which solver a domain runs, with its parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum SolverKind {
+    /// Smoothed particle hydrodynamics.
+    Sph(SphParams),
+}
+
+impl Default for SolverKind {
+    fn default() -> Self {
+        Self::Sph(SphParams::default())
+    }
+}
+
+/// The box the fluid lives in and the solver it runs. One domain per world.
+#[derive(Component, Debug, Clone, Reflect)]
+#[reflect(Component)]
+pub struct FluidDomain {
+    /// Lower-left corner (m, world space).
+    pub min: Vec2,
+    /// Upper-right corner (m).
+    pub max: Vec2,
+    /// Left, right, bottom, top edge behaviour.
+    #[reflect(ignore)]
+    pub edges: [EdgeKind; 4],
+    /// Restitution of the domain's own walls.
+    pub restitution: f32,
+    /// Friction of the domain's own walls.
+    pub friction: f32,
+    /// Damped relaxation substeps applied after initial blocks are filled.
+    pub initial_relaxation: u32,
+    /// Solver and parameters.
+    #[reflect(ignore)]
+    pub solver: SolverKind,
+}
+
+impl FluidDomain {
+    /// A closed SPH box.
+    pub fn sph(min: Vec2, max: Vec2, params: SphParams) -> Self {
+        Self {
+            min,
+            max,
+            edges: [EdgeKind::Wall; 4],
+            restitution: 0.0,
+            friction: 0.0,
+            initial_relaxation: 0,
+            solver: SolverKind::Sph(params),
+        }
+    }
+
+    /// Sets the edge kinds (left, right, bottom, top).
+    pub fn with_edges(mut self, edges: [EdgeKind; 4]) -> Self {
+        self.edges = edges;
+        self
+    }
+
+    /// SPH parameters, when the domain runs SPH.
+    pub fn sph_params(&self) -> Option<&SphParams> {
+        match &self.solver {
+            SolverKind::Sph(p) => Some(p),
+        }
+    }
+
+    /// Mutable SPH parameters.
+    pub fn sph_params_mut(&mut self) -> Option<&mut SphParams> {
+        match &mut self.solver {
+            SolverKind::Sph(p) => Some(p),
+        }
+    }
+
+    /// The domain's own contact parameters.
+    pub fn contact(&self) -> Contact {
+        Contact {
+            restitution: self.restitution,
+            friction: self.friction,
+        }
+    }
+
+    /// Validates sizes and contact parameters (solver parameters are checked by the solver).
+    pub fn validate(&self) -> Result<(), ParamError> {
+        crate::core::error::check_finite_vec("min", self.min)?;
+        crate::core::error::check_finite_vec("max", self.max)?;
+        if !(self.max.x > self.min.x && self.max.y > self.min.y) {
+            return Err(ParamError::new(
+                "max",
+                self.max,
+                format!("greater than min {} on both axes (a non-empty box)", self.min),
+            ));
+        }
+        check_range("restitution", self.restitution, 0.0, 1.0)?;
+        check_range("friction", self.friction, 0.0, 1.0)?;
+        match &self.solver {
+            SolverKind::Sph(p) => p.validate().map_err(|e| e.within("sph")),
+        }
+    }
+}
+
+/// A wall's shape, in the wall's local frame (m).
+#[derive(Debug, Clone, PartialEq, Reflect, Serialize, Deserialize)]
+pub enum WallShape {
+    /// A box.
+    Cuboid {
+        /// Half width and half height.
+        half_extents: Vec2,
+    },
+    /// A disc.
+    Ball {
+        /// Radius.
+        radius: f32,
+    },
+    /// A capsule along the local x axis.
+    Capsule {
+        /// Half length of the core segment.
+        half_length: f32,
+        /// Radius.
+        radius: f32,
+    },
+    /// A convex polygon (its convex hull is used).
+    Polygon {
+        /// Vertices.
+        points: Vec<Vec2>,
+    },
+}
+
+impl WallShape {
+    /// Builds the parry2d shape, rejecting degenerate sizes.
+    pub fn to_shared(&self) -> Result<SharedShape, ParamError> {
+        match self {
+            WallShape::Cuboid { half_extents: h } => {
+                check_min("half_extents.x", h.x, 0.0, false)?;
+                check_min("half_extents.y", h.y, 0.0, false)?;
+                Ok(SharedShape::cuboid(h.x, h.y))
+            }
+            WallShape::Ball { radius } => {
+                check_min("radius", *radius, 0.0, false)?;
+                Ok(SharedShape::ball(*radius))
+            }
+            WallShape::Capsule { half_length, radius } => {
+                check_min("half_length", *half_length, 0.0, true)?;
+                check_min("radius", *radius, 0.0, false)?;
+                Ok(SharedShape::capsule_x(*half_length, *radius))
+            }
+            WallShape::Polygon { points } => SharedShape::convex_hull(points)
+                .ok_or_else(|| ParamError::new("points", points.len(), "at least 3 non-collinear points")),
+        }
+    }
+
+    /// Points of the outline in local space (for drawing).
+    pub fn outline(&self) -> Vec<Vec2> {
+        let circle = |c: Vec2, r: f32, a0: f32, a1: f32, out: &mut Vec<Vec2>| {
+            for k in 0..=16 {
+                let a = a0 + (a1 - a0) * k as f32 / 16.0;
+                out.push(c + Vec2::from_angle(a) * r);
+            }
+        };
+        match self {
+            WallShape::Cuboid { half_extents: h } => vec![
+                Vec2::new(-h.x, -h.y),
+                Vec2::new(h.x, -h.y),
+                Vec2::new(h.x, h.y),
+                Vec2::new(-h.x, h.y),
+            ],
+            WallShape::Ball { radius } => {
+                let mut v = Vec::new();
+                circle(Vec2::ZERO, *radius, 0.0, std::f32::consts::TAU, &mut v);
+                v.pop();
+                v
+            }
+            WallShape::Capsule { half_length, radius } => {
+                use std::f32::consts::{FRAC_PI_2, PI};
+                let mut v = Vec::new();
+                circle(Vec2::new(*half_length, 0.0), *radius, -FRAC_PI_2, FRAC_PI_2, &mut v);
+                circle(Vec2::new(-*half_length, 0.0), *radius, FRAC_PI_2, PI + FRAC_PI_2, &mut v);
+                v
+            }
+            WallShape::Polygon { points } => match SharedShape::convex_hull(points) {
+                Some(s) => s.as_convex_polygon().map(|p| p.points().to_vec()).unwrap_or_default(),
+                None => Vec::new(),
+            },
+        }
+    }
+}
+
+/// A solid wall: a shape placed by the entity's `Transform` (translation and
+/// rotation about z). Moving the transform moves the wall; the fluid sees its
+/// velocity and is pushed, never tunnelled through.
+#[derive(Component, Debug, Clone, Reflect)]
+#[reflect(Component)]
+#[require(Transform)]
+pub struct FluidWall {
+    /// Shape.
+    pub shape: WallShape,
+    /// Normal restitution in [0, 1].
+    pub restitution: f32,
+    /// Tangential friction in [0, 1].
+    pub friction: f32,
+    /// Whether the pointer may drag it (with the `render` feature).
+    pub draggable: bool,
+}
+
+impl FluidWall {
+    /// A box wall with half extents `half`.
+    pub fn cuboid(half: Vec2) -> Self {
+        Self::new(WallShape::Cuboid { half_extents: half })
+    }
+
+    /// A wall of any shape.
+    pub fn new(shape: WallShape) -> Self {
+        Self {
+            shape,
+            restitution: 0.0,
+            friction: 0.0,
+            draggable: true,
+        }
+    }
+
+    /// Validates the shape and the contact parameters.
+    pub fn validate(&self) -> Result<SharedShape, ParamError> {
+        check_range("restitution", self.restitution, 0.0, 1.0)?;
+        check_range("friction", self.friction, 0.0, 1.0)?;
+        self.shape.to_shared().map_err(|e| e.within("shape"))
+    }
+}
+
+/// Emits particles at the entity's position, along `direction` rotated by the
+/// entity's rotation.
+#[derive(Component, Debug, Clone, Reflect)]
+#[reflect(Component)]
+#[require(Transform, EmitterCounter)]
+pub struct FluidEmitter {
+    /// Direction in the emitter's local frame.
+    pub direction: Vec2,
+    /// Exit speed (m/s).
+    pub speed: f32,
+    /// Particles per second.
+    pub rate: f32,
+    /// Nozzle width (m); 0 = one particle spacing.
+    pub width: f32,
+    /// Pause while the domain holds at least this many particles.
+    pub max_particles: Option<u32>,
+}
+
+impl FluidEmitter {
+    /// An emitter of `rate` particles per second at `speed` along `direction`.
+    pub fn new(direction: Vec2, speed: f32, rate: f32) -> Self {
+        Self {
+            direction,
+            speed,
+            rate,
+            width: 0.0,
+            max_particles: None,
+        }
+    }
+
+    /// Validates the fields.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        crate::core::error::check_finite_vec("direction", self.direction)?;
+        if self.direction.length_squared() < 1e-12 {
+            return Err(ParamError::new("direction", self.direction, "a non-zero vector"));
+        }
+        check_min("speed", self.speed, 0.0, true)?;
+        check_min("rate", self.rate, 0.0, true)?;
+        check_min("width", self.width, 0.0, true)
+    }
+}
+
+/// How many particles an emitter has produced (kept by the solver plugin).
+#[derive(Component, Debug, Clone, Default, Reflect)]
+#[reflect(Component)]
+pub struct EmitterCounter {
+    /// Particles emitted so far.
+    pub emitted: u64,
+    #[reflect(ignore)]
+    pub(crate) state: crate::core::emitter::EmitterState,
+}
+
+/// A region that removes the particles that enter it.
+#[derive(Component, Debug, Clone, Reflect)]
+#[reflect(Component)]
+#[require(Transform)]
+pub struct FluidSink {
+    /// Region shape.
+    pub shape: WallShape,
+}
+
+/// A rectangle filled with fluid when the domain starts (consumed then).
+#[derive(Component, Debug, Clone, Reflect)]
+#[reflect(Component)]
+pub struct FluidBlock {
+    /// Lower-left corner (m).
+    pub min: Vec2,
+    /// Upper-right corner (m).
+    pub max: Vec2,
+    /// Initial velocity (m/s).
+    pub velocity: Vec2,
+}

@@ -1,0 +1,384 @@
+//! Boundaries: the domain box, parry2d colliders (static or moving) and sinks.
+//!
+//! Walls are resolved by continuous collision detection *in the wall's frame*:
+//! a particle's motion over a substep, from its start position relative to the
+//! wall's start pose to its end position relative to the wall's end pose, is a
+//! segment in the wall's local space. If that segment enters the shape, the
+//! particle stops at the first contact. A fast wall therefore sweeps particles
+//! ahead of it instead of jumping over them, and thin walls cannot be tunnelled.
+
+use crate::core::kernel::WallVolume;
+use glam::Vec2;
+use parry2d::math::Pose;
+use parry2d::query::Ray;
+use parry2d::shape::SharedShape;
+
+/// How an edge of the domain box behaves.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub enum EdgeKind {
+    /// A solid, static wall.
+    #[default]
+    Wall,
+    /// Particles that cross it leave the simulation.
+    Open,
+}
+
+/// The axis-aligned box the fluid lives in. The neighbour grid spans it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DomainBox {
+    /// Lower-left corner (m).
+    pub min: Vec2,
+    /// Upper-right corner (m).
+    pub max: Vec2,
+    /// Left, right, bottom, top.
+    pub edges: [EdgeKind; 4],
+}
+
+impl DomainBox {
+    /// A closed box.
+    pub fn closed(min: Vec2, max: Vec2) -> Self {
+        Self {
+            min,
+            max,
+            edges: [EdgeKind::Wall; 4],
+        }
+    }
+
+    /// `true` when `p` has left through an open edge.
+    #[inline]
+    pub fn escaped(&self, p: Vec2) -> bool {
+        let [l, r, b, t] = self.edges;
+        (l == EdgeKind::Open && p.x < self.min.x)
+            || (r == EdgeKind::Open && p.x > self.max.x)
+            || (b == EdgeKind::Open && p.y < self.min.y)
+            || (t == EdgeKind::Open && p.y > self.max.y)
+    }
+}
+
+/// Contact response parameters of a wall.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Contact {
+    /// Fraction of the normal approach speed reflected, in [0, 1].
+    pub restitution: f32,
+    /// Fraction of the tangential slip speed removed per contact, in [0, 1].
+    pub friction: f32,
+}
+
+impl Default for Contact {
+    fn default() -> Self {
+        Self {
+            restitution: 0.0,
+            friction: 0.0,
+        }
+    }
+}
+
+/// A solid parry2d shape. `prev` is its pose at the start of the current
+/// update and `pose` at its end; substeps interpolate between them.
+#[derive(Clone)]
+pub struct Collider {
+    /// The shape in local coordinates.
+    pub shape: SharedShape,
+    /// Pose at the start of the update.
+    pub prev: Pose,
+    /// Pose at the end of the update.
+    pub pose: Pose,
+    /// Contact response.
+    pub contact: Contact,
+    // Substep poses and their swept world AABB (min, max).
+    p0: Pose,
+    p1: Pose,
+    aabb: (Vec2, Vec2),
+}
+
+impl std::fmt::Debug for Collider {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Collider")
+            .field("shape", &self.shape.shape_type())
+            .field("pose", &self.pose)
+            .finish()
+    }
+}
+
+impl Collider {
+    /// A collider at rest at `pose`.
+    pub fn new(shape: SharedShape, pose: Pose, contact: Contact) -> Self {
+        let mut c = Self {
+            shape,
+            prev: pose,
+            pose,
+            contact,
+            p0: pose,
+            p1: pose,
+            aabb: (Vec2::ZERO, Vec2::ZERO),
+        };
+        c.set_substep(0.0, 1.0);
+        c
+    }
+
+    /// Moves the collider to `pose` for the next update (start = old end).
+    pub fn move_to(&mut self, pose: Pose) {
+        self.prev = self.pose;
+        self.pose = pose;
+    }
+
+    fn set_substep(&mut self, s0: f32, s1: f32) {
+        self.p0 = self.prev.lerp(&self.pose, s0);
+        self.p1 = self.prev.lerp(&self.pose, s1);
+        let a = self.shape.compute_aabb(&self.p0);
+        let b = self.shape.compute_aabb(&self.p1);
+        self.aabb = (a.mins.min(b.mins), a.maxs.max(b.maxs));
+    }
+
+    /// `true` when `p` lies strictly inside the shape at its end pose.
+    pub fn contains(&self, p: Vec2) -> bool {
+        self.shape.contains_point(&self.pose, p)
+    }
+}
+
+/// A region that removes the particles entering it.
+#[derive(Clone)]
+pub struct Sink {
+    /// Region shape.
+    pub shape: SharedShape,
+    /// Its pose.
+    pub pose: Pose,
+}
+
+/// Everything solid or absorbing that the fluid sees.
+#[derive(Clone)]
+pub struct Boundaries {
+    /// The domain box.
+    pub domain: DomainBox,
+    /// Walls.
+    pub colliders: Vec<Collider>,
+    /// Sinks.
+    pub sinks: Vec<Sink>,
+    /// Contact response of the domain's own walls.
+    pub domain_contact: Contact,
+    /// Gap kept between a resolved particle and a surface (m).
+    pub skin: f32,
+}
+
+impl Boundaries {
+    /// Boundaries of a domain with nothing in it.
+    pub fn new(domain: DomainBox) -> Self {
+        Self {
+            domain,
+            colliders: Vec::new(),
+            sinks: Vec::new(),
+            domain_contact: Contact::default(),
+            skin: 1e-5,
+        }
+    }
+
+    /// Sets the colliders' poses for the substep covering fractions `s0..s1`
+    /// of the current update.
+    pub fn set_substep(&mut self, s0: f32, s1: f32) {
+        for c in &mut self.colliders {
+            c.set_substep(s0, s1);
+        }
+    }
+
+    /// `true` when anything solid exists (otherwise the walls stage is skipped).
+    pub fn has_walls(&self) -> bool {
+        !self.colliders.is_empty() || self.domain.edges.contains(&EdgeKind::Wall)
+    }
+
+    /// `true` when the particle should be removed (open edge or sink).
+    #[inline]
+    pub fn is_dead(&self, p: Vec2) -> bool {
+        self.domain.escaped(p) || self.sinks.iter().any(|s| s.shape.contains_point(&s.pose, p))
+    }
+
+    /// Number of colliders containing `p` at their end pose.
+    pub fn inside_count(&self, p: Vec2) -> usize {
+        self.colliders.iter().filter(|c| c.contains(p)).count()
+    }
+
+    /// Resolves one particle's substep motion `x0 → x` (velocity `v`, substep
+    /// `dt`) against all walls. Returns the corrected position and velocity.
+    #[inline]
+    pub fn resolve(&self, x0: Vec2, mut x: Vec2, mut v: Vec2, dt: f32) -> (Vec2, Vec2) {
+        let lo = x0.min(x);
+        let hi = x0.max(x);
+        for c in &self.colliders {
+            let (amin, amax) = c.aabb;
+            if hi.x < amin.x || hi.y < amin.y || lo.x > amax.x || lo.y > amax.y {
+                continue;
+            }
+            if let Some((nx, n)) = self.sweep(c, x0, x) {
+                // Wall velocity at the contact point over this substep.
+                let local = c.p1.inverse_transform_point(nx);
+                let vw = (nx - c.p0.transform_point(local)) / dt;
+                v = respond(v, vw, n, c.contact);
+                x = nx;
+            }
+        }
+        // Second pass: a particle squeezed between two walls may sit in the first one again.
+        for c in &self.colliders {
+            let (amin, amax) = c.aabb;
+            if x.x < amin.x || x.y < amin.y || x.x > amax.x || x.y > amax.y {
+                continue;
+            }
+            if c.shape.contains_point(&c.p1, x) {
+                let pr = c.shape.project_point(&c.p1, x, true);
+                let n = (pr.point - x).normalize_or_zero();
+                x = pr.point + n * self.skin;
+                let local = c.p1.inverse_transform_point(x);
+                let vw = (x - c.p0.transform_point(local)) / dt;
+                v = respond(v, vw, n, c.contact);
+            }
+        }
+        self.clamp_domain(x, v)
+    }
+
+    /// Continuous collision of `x0 → x` with `c` in its local frame; returns the
+    /// resolved world position and outward normal when the path enters the shape.
+    #[inline]
+    fn sweep(&self, c: &Collider, x0: Vec2, x: Vec2) -> Option<(Vec2, Vec2)> {
+        let l0 = c.p0.inverse_transform_point(x0);
+        let l1 = c.p1.inverse_transform_point(x);
+        let shape = c.shape.as_ref();
+        if shape.contains_local_point(l0) {
+            // Started inside (a wall spawned on fluid, or squeezed): leave by the nearest face.
+            if !shape.contains_local_point(l1) {
+                return None;
+            }
+            let pr = shape.project_local_point(l1, true);
+            let n = (pr.point - l1).normalize_or_zero();
+            let out = pr.point + n * self.skin;
+            return Some((c.p1.transform_point(out), c.p1.rotation.transform_vector(n)));
+        }
+        let d = l1 - l0;
+        let len = d.length();
+        if len <= 1e-12 {
+            return None;
+        }
+        let ray = Ray::new(l0, d / len);
+        let hit = shape.cast_local_ray_and_get_normal(&ray, len, true)?;
+        let n = hit.normal.normalize_or_zero();
+        let out = l0 + ray.dir * hit.time_of_impact + n * self.skin;
+        Some((c.p1.transform_point(out), c.p1.rotation.transform_vector(n)))
+    }
+
+    /// Keeps `x` inside the domain's wall edges.
+    #[inline]
+    fn clamp_domain(&self, mut x: Vec2, mut v: Vec2) -> (Vec2, Vec2) {
+        let d = &self.domain;
+        let s = self.skin;
+        let e = self.domain_contact;
+        let walls = [
+            (d.edges[0], x.x < d.min.x + s, Vec2::X),
+            (d.edges[1], x.x > d.max.x - s, Vec2::NEG_X),
+            (d.edges[2], x.y < d.min.y + s, Vec2::Y),
+            (d.edges[3], x.y > d.max.y - s, Vec2::NEG_Y),
+        ];
+        for (kind, out, n) in walls {
+            if kind == EdgeKind::Wall && out {
+                v = respond(v, Vec2::ZERO, n, e);
+            }
+        }
+        if d.edges[0] == EdgeKind::Wall {
+            x.x = x.x.max(d.min.x + s);
+        }
+        if d.edges[1] == EdgeKind::Wall {
+            x.x = x.x.min(d.max.x - s);
+        }
+        if d.edges[2] == EdgeKind::Wall {
+            x.y = x.y.max(d.min.y + s);
+        }
+        if d.edges[3] == EdgeKind::Wall {
+            x.y = x.y.min(d.max.y - s);
+        }
+        (x, v)
+    }
+
+    /// Boundary volume `Σ V_b` and its gradient at `p`, from every wall within
+    /// the kernel support (flat-wall density map per wall).
+    #[inline]
+    pub fn wall_volume(&self, p: Vec2, table: &WallVolume, h: f32) -> (f32, Vec2) {
+        let mut vol = 0.0;
+        let mut grad = Vec2::ZERO;
+        let d = &self.domain;
+        let mut add = |dist: f32, n: Vec2| {
+            let (v, dv) = table.at(dist);
+            vol += v;
+            grad += n * dv;
+        };
+        if d.edges[0] == EdgeKind::Wall && p.x - d.min.x < h {
+            add(p.x - d.min.x, Vec2::X);
+        }
+        if d.edges[1] == EdgeKind::Wall && d.max.x - p.x < h {
+            add(d.max.x - p.x, Vec2::NEG_X);
+        }
+        if d.edges[2] == EdgeKind::Wall && p.y - d.min.y < h {
+            add(p.y - d.min.y, Vec2::Y);
+        }
+        if d.edges[3] == EdgeKind::Wall && d.max.y - p.y < h {
+            add(d.max.y - p.y, Vec2::NEG_Y);
+        }
+        for c in &self.colliders {
+            let (amin, amax) = c.aabb;
+            if p.x < amin.x - h || p.y < amin.y - h || p.x > amax.x + h || p.y > amax.y + h {
+                continue;
+            }
+            let pr = c.shape.project_point(&c.p1, p, true);
+            let off = p - pr.point;
+            let dist = off.length();
+            if dist < h && !pr.is_inside && dist > 0.0 {
+                add(dist, off / dist);
+            }
+        }
+        (vol, grad)
+    }
+}
+
+/// Reflects the normal part of the velocity relative to the wall and applies friction.
+#[inline]
+fn respond(v: Vec2, vw: Vec2, n: Vec2, c: Contact) -> Vec2 {
+    let rel = v - vw;
+    let vn = rel.dot(n);
+    if vn >= 0.0 {
+        return v;
+    }
+    let vt = rel - n * vn;
+    vw + vt * (1.0 - c.friction) - n * (vn * c.restitution)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn wall_at(x: f32, thickness: f32) -> Collider {
+        Collider::new(
+            SharedShape::cuboid(thickness * 0.5, 1.0),
+            Pose::from_translation(Vec2::new(x, 0.0)),
+            Contact::default(),
+        )
+    }
+
+    #[test]
+    fn fast_particle_does_not_tunnel_thin_wall() {
+        let mut b = Boundaries::new(DomainBox::closed(Vec2::splat(-10.0), Vec2::splat(10.0)));
+        b.colliders.push(wall_at(0.0, 0.001));
+        b.set_substep(0.0, 1.0);
+        let (x, v) = b.resolve(Vec2::new(-1.0, 0.0), Vec2::new(1.0, 0.0), Vec2::new(200.0, 0.0), 0.01);
+        assert!(x.x < 0.0, "tunnelled to {x}");
+        assert!(v.x <= 0.0);
+    }
+
+    #[test]
+    fn moving_wall_sweeps_resting_particle() {
+        let mut b = Boundaries::new(DomainBox::closed(Vec2::splat(-10.0), Vec2::splat(10.0)));
+        let mut c = wall_at(-1.0, 0.01);
+        c.move_to(Pose::from_translation(Vec2::new(1.0, 0.0)));
+        b.colliders.push(c);
+        b.set_substep(0.0, 1.0);
+        let p = Vec2::new(0.0, 0.0);
+        let (x, v) = b.resolve(p, p, Vec2::ZERO, 0.1);
+        assert!(x.x > 1.0, "particle left behind at {x}");
+        assert!((v.x - 20.0).abs() < 1e-3, "takes the wall's speed: {v}");
+        assert_eq!(b.inside_count(x), 0);
+    }
+}

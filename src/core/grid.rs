@@ -1,0 +1,200 @@
+//! Uniform neighbour grid built by counting sort.
+//!
+//! Cells are at least the interaction radius `h` wide, so every neighbour of a
+//! particle lies in the 3 × 3 block of cells around it and no pair is missed.
+//! After [`NeighbourGrid::build`] the caller reorders its particle arrays with
+//! [`NeighbourGrid::permute`]: particles of one cell are then contiguous, and a
+//! row of three cells is one contiguous index range (good for caches, no lists).
+
+use glam::Vec2;
+use rayon::prelude::*;
+
+/// Most cells the grid will allocate; a larger domain gets wider cells.
+const MAX_CELLS: usize = 1 << 24;
+
+/// The neighbour grid. Index ranges refer to the *sorted* particle order.
+#[derive(Debug, Clone, Default)]
+pub struct NeighbourGrid {
+    origin: Vec2,
+    inv_cell: f32,
+    cell: f32,
+    nx: usize,
+    ny: usize,
+    /// `cell_start[c]..cell_start[c + 1]` are the particles of cell `c`.
+    cell_start: Vec<u32>,
+    cell_of: Vec<u32>,
+    order: Vec<u32>,
+    alive: usize,
+}
+
+impl NeighbourGrid {
+    /// Cell index used for particles that must be removed.
+    const DEAD: u32 = u32::MAX;
+
+    /// Sorts `pos` into cells of width ≥ `h` covering `[min, max]` (particles
+    /// outside are clamped into the border cells). `dead(i)` marks particles to
+    /// drop: they sort last and are cut off by [`Self::permute`].
+    pub fn build(&mut self, min: Vec2, max: Vec2, h: f32, pos: &[Vec2], dead: impl Fn(usize) -> bool + Sync) {
+        let ext = (max - min).max(Vec2::splat(h));
+        let mut cell = h;
+        loop {
+            let nx = (ext.x / cell).ceil().max(1.0) as usize;
+            let ny = (ext.y / cell).ceil().max(1.0) as usize;
+            if nx * ny <= MAX_CELLS {
+                self.nx = nx;
+                self.ny = ny;
+                break;
+            }
+            cell *= 2.0;
+        }
+        self.origin = min;
+        self.cell = cell;
+        self.inv_cell = 1.0 / cell;
+        let n = pos.len();
+        let cells = self.nx * self.ny;
+        self.cell_of.resize(n, 0);
+        let (origin, inv, nx, ny) = (self.origin, self.inv_cell, self.nx, self.ny);
+        self.cell_of
+            .par_iter_mut()
+            .with_min_len(1024)
+            .enumerate()
+            .for_each(|(i, c)| {
+                *c = if dead(i) || !pos[i].is_finite() {
+                    Self::DEAD
+                } else {
+                    let g = (pos[i] - origin) * inv;
+                    let cx = (g.x.max(0.0) as usize).min(nx - 1);
+                    let cy = (g.y.max(0.0) as usize).min(ny - 1);
+                    (cy * nx + cx) as u32
+                };
+            });
+        // Counting sort (serial: deterministic and ~1 ns per particle).
+        self.cell_start.clear();
+        self.cell_start.resize(cells + 2, 0);
+        for &c in &self.cell_of {
+            let k = if c == Self::DEAD { cells } else { c as usize };
+            self.cell_start[k + 1] += 1;
+        }
+        for k in 0..cells + 1 {
+            self.cell_start[k + 1] += self.cell_start[k];
+        }
+        self.alive = self.cell_start[cells] as usize;
+        self.order.resize(n, 0);
+        // Stable placement keeps the relative order inside a cell.
+        let mut cursor: Vec<u32> = self.cell_start[..cells + 1].to_vec();
+        for (i, &c) in self.cell_of.iter().enumerate() {
+            let k = if c == Self::DEAD { cells } else { c as usize };
+            self.order[cursor[k] as usize] = i as u32;
+            cursor[k] += 1;
+        }
+        self.cell_start.truncate(cells + 1);
+    }
+
+    pub(crate) fn order_len(&self) -> usize {
+        self.order.len()
+    }
+
+    /// Number of particles kept by the last build.
+    pub fn alive(&self) -> usize {
+        self.alive
+    }
+
+    /// `true` when the last build dropped particles or changed their order.
+    pub fn is_identity(&self) -> bool {
+        self.alive == self.order.len() && self.order.iter().enumerate().all(|(i, &o)| o as usize == i)
+    }
+
+    /// Reorders `data` into cell order and drops the dead particles.
+    pub fn permute<T: Copy + Send + Sync + Default>(&self, data: &mut Vec<T>, scratch: &mut Vec<T>) {
+        if data.is_empty() {
+            return;
+        }
+        scratch.resize(self.alive, T::default());
+        let order = &self.order;
+        let src = &*data;
+        scratch
+            .par_iter_mut()
+            .with_min_len(1024)
+            .enumerate()
+            .for_each(|(i, s)| *s = src[order[i] as usize]);
+        std::mem::swap(data, scratch);
+    }
+
+    /// Calls `f(j)` for each particle `j` (sorted index) in the 3 × 3 cells around `p`.
+    /// The caller filters by distance.
+    #[inline]
+    pub fn for_each_near(&self, p: Vec2, mut f: impl FnMut(usize)) {
+        let g = (p - self.origin) * self.inv_cell;
+        let cx = (g.x.max(0.0) as usize).min(self.nx - 1);
+        let cy = (g.y.max(0.0) as usize).min(self.ny - 1);
+        let x0 = cx.saturating_sub(1);
+        let x1 = (cx + 1).min(self.nx - 1);
+        for y in cy.saturating_sub(1)..=(cy + 1).min(self.ny - 1) {
+            let row = y * self.nx;
+            let a = self.cell_start[row + x0] as usize;
+            let b = self.cell_start[row + x1 + 1] as usize;
+            for j in a..b {
+                f(j);
+            }
+        }
+    }
+
+    /// Bytes held by the grid's buffers.
+    pub fn memory_bytes(&self) -> usize {
+        (self.cell_start.capacity() + self.cell_of.capacity() + self.order.capacity()) * 4
+    }
+
+    /// Cell width actually used (≥ the requested `h`).
+    pub fn cell_size(&self) -> f32 {
+        self.cell
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grid_finds_every_pair_within_h() {
+        // Pseudo-random points, brute force vs grid.
+        let mut s = 12345u32;
+        let mut rnd = || {
+            s ^= s << 13;
+            s ^= s >> 17;
+            s ^= s << 5;
+            s as f32 / u32::MAX as f32
+        };
+        let mut pos: Vec<Vec2> = (0..2000).map(|_| Vec2::new(rnd() * 2.0, rnd())).collect();
+        // A few outside the box: they are clamped into border cells, still found.
+        pos.push(Vec2::new(-0.05, 0.5));
+        pos.push(Vec2::new(2.03, 1.02));
+        let h = 0.07;
+        let mut g = NeighbourGrid::default();
+        g.build(Vec2::ZERO, Vec2::new(2.0, 1.0), h, &pos, |_| false);
+        let mut sorted = pos.clone();
+        g.permute(&mut sorted, &mut Vec::new());
+        for i in 0..sorted.len() {
+            let mut found = 0;
+            g.for_each_near(sorted[i], |j| {
+                if j != i && sorted[i].distance(sorted[j]) < h {
+                    found += 1;
+                }
+            });
+            let brute = (0..sorted.len())
+                .filter(|&j| j != i && sorted[i].distance(sorted[j]) < h)
+                .count();
+            assert_eq!(found, brute, "particle {i}");
+        }
+    }
+
+    #[test]
+    fn dead_particles_are_dropped() {
+        let pos: Vec<Vec2> = (0..10).map(|i| Vec2::new(i as f32 * 0.1, 0.0)).collect();
+        let mut g = NeighbourGrid::default();
+        g.build(Vec2::ZERO, Vec2::ONE, 0.1, &pos, |i| i % 3 == 0);
+        let mut ids: Vec<u32> = (0..10).collect();
+        g.permute(&mut ids, &mut Vec::new());
+        assert_eq!(ids.len(), 6);
+        assert!(ids.iter().all(|i| i % 3 != 0));
+    }
+}

@@ -1,0 +1,31 @@
+//! The engine-free solver core.
+//!
+//! Nothing in here imports Bevy: the solvers are plain structs of arrays over
+//! [`glam`] vectors, [`parry2d`] shapes for walls and [`rayon`] for parallel
+//! loops, so they can be unit-tested, benchmarked and embedded on their own.
+//! The Bevy layer ([`crate::sph`], [`crate::colliders`], …) wraps them in
+//! resources and systems.
+//!
+//! | module | what it holds |
+//! |---|---|
+//! | [`error`] | parameter validation errors naming the field and its valid range |
+//! | [`par`] | deterministic parallel helpers (gather, fixed-chunk reductions) |
+//! | [`kernel`] | SPH smoothing kernels |
+//! | [`grid`] | the uniform neighbour grid (counting sort, cells ≥ h) |
+//! | [`particles`] | particle state (positions, velocities, stable ids) |
+//! | [`boundary`] | domain box, parry2d colliders with continuous collision, sinks |
+//! | [`emitter`] | exact-rate particle emitters |
+//! | [`timing`] | per-stage timers that the Bevy layer turns into diagnostics |
+//! | [`sph`] | the SPH solver: Clavet double-density relaxation and IISPH |
+
+pub mod boundary;
+pub mod emitter;
+pub mod error;
+pub mod grid;
+pub mod kernel;
+pub mod par;
+pub mod particles;
+pub mod sph;
+pub mod timing;
+
+pub use glam::Vec2;

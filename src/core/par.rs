@@ -1,0 +1,70 @@
+//! Deterministic parallel helpers.
+//!
+//! Every parallel loop in the core is a *gather*: element `i` of the output is
+//! computed from read-only inputs, so the result cannot depend on scheduling.
+//! Reductions split the index range into fixed chunks of [`CHUNK`], reduce each
+//! chunk serially and then combine the chunk results in order, which makes sums
+//! bit-identical whatever the rayon thread count.
+
+use rayon::prelude::*;
+
+/// Chunk length of reductions. Fixed so sums do not depend on the thread count.
+pub const CHUNK: usize = 2048;
+/// Smallest number of items handed to one rayon task in `for_each` loops.
+pub const MIN_LEN: usize = 256;
+
+/// `out[i] = f(i)` in parallel.
+#[inline]
+pub fn gather<T: Send, F: Fn(usize) -> T + Sync + Send>(out: &mut [T], f: F) {
+    out.par_iter_mut()
+        .with_min_len(MIN_LEN)
+        .enumerate()
+        .for_each(|(i, o)| *o = f(i));
+}
+
+/// `f(i, &mut a[i], &mut b[i])` in parallel.
+#[inline]
+pub fn for_each2<A: Send, B: Send, F: Fn(usize, &mut A, &mut B) + Sync + Send>(
+    a: &mut [A],
+    b: &mut [B],
+    f: F,
+) {
+    a.par_iter_mut()
+        .zip(b.par_iter_mut())
+        .with_min_len(MIN_LEN)
+        .enumerate()
+        .for_each(|(i, (a, b))| f(i, a, b));
+}
+
+/// Fixed-chunk sum of `f(i)` over `0..n`, in f64.
+pub fn sum(n: usize, f: impl Fn(usize) -> f64 + Sync + Send) -> f64 {
+    let chunks: Vec<f64> = (0..n.div_ceil(CHUNK))
+        .into_par_iter()
+        .map(|c| {
+            let mut s = 0.0;
+            for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
+                s += f(i);
+            }
+            s
+        })
+        .collect();
+    chunks.iter().sum()
+}
+
+/// Maximum of `f(i)` over `0..n` (0 for an empty range). Max is order-independent.
+pub fn max(n: usize, f: impl Fn(usize) -> f32 + Sync + Send) -> f32 {
+    (0..n)
+        .into_par_iter()
+        .with_min_len(CHUNK)
+        .map(f)
+        .reduce(|| 0.0, f32::max)
+}
+
+/// Counts `i` in `0..n` with `f(i)`.
+pub fn count(n: usize, f: impl Fn(usize) -> bool + Sync + Send) -> usize {
+    (0..n)
+        .into_par_iter()
+        .with_min_len(CHUNK)
+        .filter(|&i| f(i))
+        .count()
+}

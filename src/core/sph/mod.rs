@@ -1,0 +1,442 @@
+//! Smoothed particle hydrodynamics.
+//!
+//! One neighbour search, one boundary model and one time-stepping loop serve
+//! two pressure solvers ([`PressureSolver`]):
+//!
+//! * **Clavet** double-density relaxation (Clavet, Beaudoin & Poulin 2005), the
+//!   coursework's method done properly: SI units, a grid whose cells are ≥ h,
+//!   each pair counted once per particle (gather, symmetric), linear and
+//!   quadratic viscosity impulses, and CFL substeps.
+//! * **Incompressible** SPH as IISPH (Ihmsen et al. 2014). Chosen over DFSPH and
+//!   PBF because it yields a physical pressure field (the hydrostatic test checks
+//!   `p = ρ₀ g H`), its convergence criterion is the mean density error that the
+//!   knob `tolerance` exposes, it needs one solve per step (DFSPH needs two), and
+//!   it keeps the same neighbour passes as Clavet. Walls enter through a flat
+//!   "density map" (tabulated boundary volume) from each wall's parry2d distance.
+//!
+//! Stages, in the names used by the diagnostics (`fluid/sph/<stage>`):
+//! `emit` (done by the Bevy layer), `neighbours`, `density`, `viscosity`,
+//! `pressure`, `integrate`, `walls`.
+
+mod clavet;
+mod iisph;
+pub mod params;
+
+pub use params::{ClavetParams, IncompressibleParams, PressureSolver, SphParams};
+
+use crate::core::boundary::Boundaries;
+use crate::core::error::ParamError;
+use crate::core::grid::NeighbourGrid;
+use crate::core::kernel::{CubicSpline, WallVolume};
+use crate::core::par;
+use crate::core::particles::Particles;
+use crate::core::timing::StageTimes;
+use glam::Vec2;
+
+/// Stage names in run order (indices used with [`StageTimes`]).
+pub const STAGES: [&str; 6] = ["neighbours", "density", "viscosity", "pressure", "integrate", "walls"];
+const NEIGHBOURS: usize = 0;
+const DENSITY: usize = 1;
+const VISCOSITY: usize = 2;
+const PRESSURE: usize = 3;
+const INTEGRATE: usize = 4;
+const WALLS: usize = 5;
+
+/// What the last update measured.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SphStats {
+    /// Substeps taken by the last update.
+    pub substeps: u32,
+    /// Substeps taken since the solver was created.
+    pub total_substeps: u64,
+    /// Length of the last substep (s).
+    pub last_dt: f32,
+    /// Mean neighbours per particle (self excluded).
+    pub mean_neighbours: f32,
+    /// Mean compression `max(0, ρ/ρ₀ − 1)` over particles, at the last substep.
+    pub density_error_mean: f32,
+    /// Largest compression.
+    pub density_error_max: f32,
+    /// Largest `|v| dt / h` of the last update.
+    pub max_cfl: f32,
+    /// Largest speed (m/s).
+    pub max_speed: f32,
+    /// Pressure iterations of the last substep (1 for Clavet).
+    pub pressure_iterations: u32,
+    /// Pressure iterations summed over the last update.
+    pub pressure_iterations_total: u32,
+    /// `true` when `max_substeps` capped the last update (CFL not met).
+    pub substeps_capped: bool,
+    /// Particles removed because their state became non-finite (instability).
+    pub nonfinite_removed: u64,
+}
+
+/// The SPH solver: particles, neighbour grid, boundaries and scratch buffers.
+pub struct SphSolver {
+    params: SphParams,
+    /// Particle state.
+    pub particles: Particles,
+    /// Walls, domain and sinks.
+    pub boundaries: Boundaries,
+    grid: NeighbourGrid,
+    kernel: CubicSpline,
+    wall_volume: Option<WallVolume>,
+    clavet_rest: f32,
+    clavet_weight: f32,
+    // Per-particle scratch, kept in particle order.
+    prev: Vec<Vec2>,
+    dens: Vec<f32>,
+    press: Vec<f32>,
+    nbrs: Vec<u16>,
+    // Clavet only.
+    near: Vec<f32>,
+    near_press: Vec<f32>,
+    dv: Vec<Vec2>,
+    // Incompressible only.
+    vadv: Vec<Vec2>,
+    aii: Vec<f32>,
+    src: Vec<f32>,
+    ap: Vec<f32>,
+    accp: Vec<Vec2>,
+    bgrad: Vec<Vec2>,
+    // Permutation scratch.
+    sv: Vec<Vec2>,
+    sf: Vec<f32>,
+    su: Vec<u32>,
+    /// Per-stage wall time of the last update.
+    pub timers: StageTimes,
+    /// Measurements of the last update.
+    pub stats: SphStats,
+}
+
+impl SphSolver {
+    /// A solver with no particles. Fails on invalid parameters.
+    pub fn new(params: SphParams, boundaries: Boundaries) -> Result<Self, ParamError> {
+        params.validate()?;
+        let d = boundaries.domain;
+        if !(d.min.is_finite() && d.max.is_finite() && d.max.x > d.min.x && d.max.y > d.min.y) {
+            return Err(ParamError::new(
+                "domain",
+                (d.min, d.max),
+                "finite corners with max > min on both axes (a non-empty box)",
+            ));
+        }
+        let mut s = Self {
+            params,
+            particles: Particles::default(),
+            boundaries,
+            grid: NeighbourGrid::default(),
+            kernel: CubicSpline::new(params.smoothing_radius),
+            wall_volume: None,
+            clavet_rest: params.clavet_rest_density(),
+            clavet_weight: params.clavet_lattice_weight(),
+            prev: Vec::new(),
+            dens: Vec::new(),
+            press: Vec::new(),
+            nbrs: Vec::new(),
+            near: Vec::new(),
+            near_press: Vec::new(),
+            dv: Vec::new(),
+            vadv: Vec::new(),
+            aii: Vec::new(),
+            src: Vec::new(),
+            ap: Vec::new(),
+            accp: Vec::new(),
+            bgrad: Vec::new(),
+            sv: Vec::new(),
+            sf: Vec::new(),
+            su: Vec::new(),
+            timers: StageTimes::new(&STAGES),
+            stats: SphStats::default(),
+        };
+        s.set_params(params)?;
+        Ok(s)
+    }
+
+    /// Current parameters.
+    pub fn params(&self) -> &SphParams {
+        &self.params
+    }
+
+    /// Changes parameters at runtime (solver switch included). Buffers of the
+    /// solver no longer in use are freed.
+    pub fn set_params(&mut self, params: SphParams) -> Result<(), ParamError> {
+        params.validate()?;
+        self.params = params;
+        self.kernel = CubicSpline::new(params.smoothing_radius);
+        self.clavet_rest = params.clavet_rest_density();
+        self.clavet_weight = params.clavet_lattice_weight();
+        match params.solver {
+            PressureSolver::Clavet => {
+                self.wall_volume = None;
+                for v in [&mut self.vadv, &mut self.accp, &mut self.bgrad] {
+                    *v = Vec::new();
+                }
+                for v in [&mut self.aii, &mut self.src, &mut self.ap] {
+                    *v = Vec::new();
+                }
+            }
+            PressureSolver::Incompressible => {
+                self.wall_volume = Some(WallVolume::new(&self.kernel));
+                self.near = Vec::new();
+                self.near_press = Vec::new();
+                self.dv = Vec::new();
+            }
+        }
+        Ok(())
+    }
+
+    /// Adds a particle.
+    pub fn spawn(&mut self, pos: Vec2, vel: Vec2) {
+        self.particles.push(pos, vel);
+    }
+
+    /// Fills the rectangle `[min, max]` with particles on a square lattice at the spacing.
+    pub fn fill_rect(&mut self, min: Vec2, max: Vec2, vel: Vec2) -> usize {
+        let s = self.params.particle_spacing;
+        let nx = ((max.x - min.x) / s).floor().max(0.0) as usize;
+        let ny = ((max.y - min.y) / s).floor().max(0.0) as usize;
+        for j in 0..ny {
+            for i in 0..nx {
+                let p = min + Vec2::new((i as f32 + 0.5) * s, (j as f32 + 0.5) * s);
+                if self.boundaries.inside_count(p) == 0 {
+                    self.spawn(p, vel);
+                }
+            }
+        }
+        nx * ny
+    }
+
+    /// Relaxes the particle arrangement in place: `iterations` damped substeps
+    /// without gravity, velocities zeroed at the end. Used after filling blocks so a
+    /// scene starts at its elastic rest state rather than bursting at t = 0.
+    pub fn relax(&mut self, iterations: u32) {
+        let gravity = self.params.gravity;
+        self.params.gravity = Vec2::ZERO;
+        for _ in 0..iterations {
+            let dt = self.stable_dt().min(0.01);
+            self.substep(dt);
+            // Critically damped: keep half the velocity so the packing converges fast.
+            self.particles.vel.iter_mut().for_each(|v| *v *= 0.5);
+        }
+        self.particles.vel.fill(Vec2::ZERO);
+        self.params.gravity = gravity;
+        self.timers.reset();
+    }
+
+    /// Density of each particle at the last substep (kg/m³ for the incompressible
+    /// solver, ρ₀·ρ/ρ_rest for Clavet), in particle order.
+    pub fn densities(&self) -> Vec<f32> {
+        match self.params.solver {
+            PressureSolver::Incompressible => self.dens.clone(),
+            PressureSolver::Clavet => {
+                let k = self.params.density / self.clavet_rest;
+                self.dens.iter().map(|d| d * k).collect()
+            }
+        }
+    }
+
+    /// Pressure of each particle at the last substep (Pa for the incompressible solver).
+    pub fn pressures(&self) -> &[f32] {
+        &self.press
+    }
+
+    /// The kernel support radius.
+    pub fn smoothing_radius(&self) -> f32 {
+        self.params.smoothing_radius
+    }
+
+    /// Bytes held by all solver buffers.
+    pub fn memory_bytes(&self) -> usize {
+        let v2 = |v: &Vec<Vec2>| v.capacity() * 8;
+        let f = |v: &Vec<f32>| v.capacity() * 4;
+        self.particles.memory_bytes()
+            + self.grid.memory_bytes()
+            + v2(&self.prev)
+            + v2(&self.dv)
+            + v2(&self.vadv)
+            + v2(&self.accp)
+            + v2(&self.bgrad)
+            + v2(&self.sv)
+            + f(&self.dens)
+            + f(&self.press)
+            + f(&self.near)
+            + f(&self.near_press)
+            + f(&self.aii)
+            + f(&self.src)
+            + f(&self.ap)
+            + f(&self.sf)
+            + self.nbrs.capacity() * 2
+            + self.su.capacity() * 4
+    }
+
+    /// Largest stable substep for the current state.
+    fn stable_dt(&self) -> f32 {
+        let p = &self.params;
+        let h = p.smoothing_radius;
+        let vel = &self.particles.vel;
+        let vmax = par::max(vel.len(), |i| vel[i].length());
+        let mut dt = p.cfl * h / vmax.max(1e-6);
+        match p.solver {
+            PressureSolver::Clavet => {
+                // Stiffness bound: a neighbour shift δ changes ρ by ~2Sδ/h and moves the
+                // particle back by dt²·k·S·(2Sδ/h); keep that gain below 1.
+                let k = p.clavet.stiffness + p.clavet.near_stiffness;
+                if k > 0.0 {
+                    let s = self.clavet_weight.max(1.0);
+                    dt = dt.min(p.cfl * (h / (2.0 * k)).sqrt() / s);
+                }
+            }
+            PressureSolver::Incompressible => {
+                let nu = p.incompressible.viscosity;
+                if nu > 0.0 {
+                    dt = dt.min(0.03 * h * h / nu);
+                }
+                // Gravity alone must not carry a particle across cfl·h in one step.
+                let g = p.gravity.length();
+                if g > 0.0 {
+                    dt = dt.min((p.cfl * h / g).sqrt());
+                }
+            }
+        }
+        dt
+    }
+
+    /// Advances the simulation by `dt`, in as many substeps as the CFL bound needs.
+    /// Colliders move from their `prev` to their `pose` over the update.
+    pub fn step(&mut self, dt: f32) -> Result<(), ParamError> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(ParamError::new("dt", dt, "a finite time step > 0 s"));
+        }
+        self.timers.reset();
+        let p = self.params;
+        let mut t = 0.0f32;
+        let mut n = 0u32;
+        let mut max_cfl = 0.0f32;
+        let mut iters = 0u32;
+        self.stats.substeps_capped = false;
+        let min_dt = dt / p.max_substeps as f32;
+        let max_dt = dt / p.min_substeps as f32;
+        while t < dt * (1.0 - 1e-6) {
+            let remaining = dt - t;
+            let stable = self.stable_dt().min(max_dt);
+            let mut sub = if stable >= remaining {
+                remaining
+            } else if stable * 2.0 >= remaining {
+                remaining * 0.5
+            } else {
+                stable
+            };
+            if sub < min_dt {
+                sub = min_dt.min(remaining);
+                self.stats.substeps_capped = true;
+            }
+            self.boundaries.set_substep(t / dt, ((t + sub) / dt).min(1.0));
+            self.substep(sub);
+            let vel = &self.particles.vel;
+            let vmax = par::max(vel.len(), |i| vel[i].length());
+            max_cfl = max_cfl.max(vmax * sub / p.smoothing_radius);
+            iters += self.stats.pressure_iterations;
+            t += sub;
+            n += 1;
+            self.stats.last_dt = sub;
+            self.stats.max_speed = vmax;
+        }
+        for c in &mut self.boundaries.colliders {
+            c.prev = c.pose;
+        }
+        self.boundaries.set_substep(0.0, 1.0);
+        self.stats.substeps = n;
+        self.stats.total_substeps += n as u64;
+        self.stats.max_cfl = max_cfl;
+        self.stats.pressure_iterations_total = iters;
+        Ok(())
+    }
+
+    /// One substep of length `dt` with the selected solver.
+    pub fn substep(&mut self, dt: f32) {
+        match self.params.solver {
+            PressureSolver::Clavet => self.clavet_substep(dt),
+            PressureSolver::Incompressible => self.iisph_substep(dt),
+        }
+        self.remove_nonfinite();
+    }
+
+    /// Builds the grid, drops dead particles and reorders every live buffer.
+    fn sort(&mut self) {
+        let timers = &mut self.timers;
+        let grid = &mut self.grid;
+        let parts = &mut self.particles;
+        let b = &self.boundaries;
+        let d = b.domain;
+        let h = self.params.smoothing_radius;
+        let (sv, sf, su) = (&mut self.sv, &mut self.sf, &mut self.su);
+        let prev = &mut self.prev;
+        let press = &mut self.press;
+        timers.time(NEIGHBOURS, || {
+            let pos = &parts.pos;
+            grid.build(d.min, d.max, h, pos, |i| b.is_dead(pos[i]));
+            grid.permute(&mut parts.pos, sv);
+            grid.permute(&mut parts.vel, sv);
+            grid.permute(&mut parts.id, su);
+            if prev.len() == grid.order_len() {
+                grid.permute(prev, sv);
+            }
+            if press.len() == grid.order_len() {
+                grid.permute(press, sf);
+            } else {
+                press.clear();
+                press.resize(parts.pos.len(), 0.0);
+            }
+        });
+        let n = self.particles.len();
+        self.prev.resize(n, Vec2::ZERO);
+        self.press.resize(n, 0.0);
+    }
+
+    /// Drops particles whose state went non-finite and counts them (never silent).
+    fn remove_nonfinite(&mut self) {
+        let parts = &self.particles;
+        let bad = par::count(parts.len(), |i| !(parts.pos[i].is_finite() && parts.vel[i].is_finite()));
+        if bad == 0 {
+            return;
+        }
+        self.stats.nonfinite_removed += bad as u64;
+        let keep: Vec<usize> = (0..parts.len())
+            .filter(|&i| parts.pos[i].is_finite() && parts.vel[i].is_finite())
+            .collect();
+        let p = &mut self.particles;
+        p.pos = keep.iter().map(|&i| p.pos[i]).collect();
+        p.vel = keep.iter().map(|&i| p.vel[i]).collect();
+        p.id = keep.iter().map(|&i| p.id[i]).collect();
+        self.prev.clear();
+        self.press.clear();
+    }
+
+}
+
+/// Mean neighbour count and density error from the density pass's buffers.
+fn density_stats(stats: &mut SphStats, nb: &[u16], dens: &[f32], rest: f32) {
+    let n = dens.len();
+    if n == 0 {
+        stats.mean_neighbours = 0.0;
+        stats.density_error_mean = 0.0;
+        stats.density_error_max = 0.0;
+        return;
+    }
+    stats.mean_neighbours = (par::sum(n, |i| nb[i] as f64) / n as f64) as f32;
+    let err = |i: usize| (dens[i] / rest - 1.0).max(0.0);
+    stats.density_error_mean = (par::sum(n, |i| err(i) as f64) / n as f64) as f32;
+    stats.density_error_max = par::max(n, err);
+}
+
+/// A deterministic unit direction for two coincident particles, opposite for
+/// the two members of the pair so they separate.
+#[inline]
+fn coincident_dir(id_i: u32, id_j: u32) -> Vec2 {
+    let (a, b) = if id_i < id_j { (id_i, id_j) } else { (id_j, id_i) };
+    let hsh = a.wrapping_mul(0x9E37_79B9) ^ b.wrapping_mul(0x85EB_CA6B);
+    let ang = (hsh >> 8) as f32 * (std::f32::consts::TAU / (1u32 << 24) as f32);
+    let d = Vec2::from_angle(ang);
+    if id_i < id_j { d } else { -d }
+}

@@ -1,0 +1,220 @@
+//! SPH parameters, their defaults and their validation.
+
+use crate::core::error::{ParamError, check_min, check_range};
+use glam::Vec2;
+use serde::{Deserialize, Serialize};
+
+/// Which pressure solver a scene uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum PressureSolver {
+    /// Clavet et al. 2005 double-density relaxation: fast, visually lively,
+    /// compressible (its stiffness sets the density error).
+    #[default]
+    Clavet,
+    /// Implicit incompressible SPH (Ihmsen et al. 2014): iterates a pressure
+    /// Poisson equation until the mean density error falls below `tolerance`.
+    Incompressible,
+}
+
+/// Clavet double-density relaxation parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ClavetParams {
+    /// `k` in `P = k (ρ − ρ₀)`, m/s² (ρ is Clavet's dimensionless number density).
+    pub stiffness: f32,
+    /// `k_near` in `P_near = k_near ρ_near`, m/s².
+    pub near_stiffness: f32,
+    /// Rest number density `ρ₀ = Σ q²`; `None` = the value of a square lattice at the particle spacing.
+    pub rest_density: Option<f32>,
+    /// Linear viscosity σ (1/s).
+    pub linear_viscosity: f32,
+    /// Quadratic viscosity β (s/m).
+    pub quadratic_viscosity: f32,
+}
+
+impl Default for ClavetParams {
+    fn default() -> Self {
+        Self {
+            stiffness: 200.0,
+            near_stiffness: 20.0,
+            rest_density: None,
+            linear_viscosity: 2.0,
+            quadratic_viscosity: 0.5,
+        }
+    }
+}
+
+/// Implicit incompressible SPH parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct IncompressibleParams {
+    /// Kinematic viscosity ν (m²/s); 0 skips the viscosity stage.
+    pub viscosity: f32,
+    /// Target mean compression `mean(max(0, ρ/ρ₀ − 1))`, e.g. 0.001 = 0.1 %.
+    pub tolerance: f32,
+    /// Iteration cap of the pressure solve.
+    pub max_iterations: u32,
+    /// Iterations always done (IISPH needs ≥ 2 for a meaningful error).
+    pub min_iterations: u32,
+    /// Relaxed-Jacobi factor ω in (0, 1].
+    pub relaxation: f32,
+}
+
+impl Default for IncompressibleParams {
+    fn default() -> Self {
+        Self {
+            viscosity: 1e-3,
+            tolerance: 1e-3,
+            max_iterations: 100,
+            min_iterations: 2,
+            relaxation: 0.5,
+        }
+    }
+}
+
+/// Everything the SPH solver needs. All quantities in SI units.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SphParams {
+    /// Pressure solver.
+    pub solver: PressureSolver,
+    /// Initial particle spacing `s` (m); a particle carries mass `ρ₀ s²` per metre of depth.
+    pub particle_spacing: f32,
+    /// Kernel support radius `h` (m), typically 2–2.5 `s`.
+    pub smoothing_radius: f32,
+    /// Physical rest density ρ₀ (kg/m³).
+    pub density: f32,
+    /// Gravity (m/s²).
+    pub gravity: Vec2,
+    /// Clavet parameters.
+    pub clavet: ClavetParams,
+    /// Incompressible solver parameters.
+    pub incompressible: IncompressibleParams,
+    /// CFL number: a particle moves at most `cfl · h` per substep.
+    pub cfl: f32,
+    /// Fewest substeps per update.
+    pub min_substeps: u32,
+    /// Most substeps per update; reaching it is reported as a stability warning.
+    pub max_substeps: u32,
+    /// Optional speed limiter (m/s), off by default (the coursework clamped at 0.25 units/frame).
+    pub max_speed: Option<f32>,
+}
+
+impl Default for SphParams {
+    fn default() -> Self {
+        Self {
+            solver: PressureSolver::Clavet,
+            particle_spacing: 0.02,
+            smoothing_radius: 0.05,
+            density: 1000.0,
+            gravity: Vec2::new(0.0, -9.81),
+            clavet: ClavetParams::default(),
+            incompressible: IncompressibleParams::default(),
+            cfl: 0.4,
+            min_substeps: 1,
+            max_substeps: 64,
+            max_speed: None,
+        }
+    }
+}
+
+impl SphParams {
+    /// Rejects NaN, negative sizes and out-of-range factors, naming the field.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        check_min("particle_spacing", self.particle_spacing, 0.0, false)?;
+        check_min("smoothing_radius", self.smoothing_radius, 0.0, false)?;
+        if self.smoothing_radius < self.particle_spacing {
+            return Err(ParamError::new(
+                "smoothing_radius",
+                self.smoothing_radius,
+                format!("≥ particle_spacing ({}), ideally 2–2.5 ×", self.particle_spacing),
+            ));
+        }
+        check_min("density", self.density, 0.0, false)?;
+        crate::core::error::check_finite_vec("gravity", self.gravity)?;
+        let c = &self.clavet;
+        check_min("clavet.stiffness", c.stiffness, 0.0, true)?;
+        check_min("clavet.near_stiffness", c.near_stiffness, 0.0, true)?;
+        if let Some(r) = c.rest_density {
+            check_min("clavet.rest_density", r, 0.0, false)?;
+        }
+        check_min("clavet.linear_viscosity", c.linear_viscosity, 0.0, true)?;
+        check_min("clavet.quadratic_viscosity", c.quadratic_viscosity, 0.0, true)?;
+        let i = &self.incompressible;
+        check_min("incompressible.viscosity", i.viscosity, 0.0, true)?;
+        check_range("incompressible.tolerance", i.tolerance, 1e-7, 0.5)?;
+        if i.max_iterations == 0 || i.max_iterations < i.min_iterations {
+            return Err(ParamError::new(
+                "incompressible.max_iterations",
+                i.max_iterations,
+                format!("≥ 1 and ≥ min_iterations ({})", i.min_iterations),
+            ));
+        }
+        if !(i.relaxation > 0.0 && i.relaxation <= 1.0) {
+            return Err(ParamError::new("incompressible.relaxation", i.relaxation, "a number in (0, 1]"));
+        }
+        check_range("cfl", self.cfl, 1e-3, 1.0)?;
+        if self.min_substeps == 0 || self.max_substeps < self.min_substeps || self.max_substeps > 10_000 {
+            return Err(ParamError::new(
+                "max_substeps",
+                (self.min_substeps, self.max_substeps),
+                "1 ≤ min_substeps ≤ max_substeps ≤ 10000",
+            ));
+        }
+        if let Some(v) = self.max_speed {
+            check_min("max_speed", v, 0.0, false)?;
+        }
+        Ok(())
+    }
+
+    /// Clavet rest number density: the given one, or the value at which a square
+    /// lattice at the particle spacing is at zero total pressure,
+    /// `ρ₀ = ρ_lat + (k_near/k) ρ_near,lat` (so a block at rest does not burst).
+    pub fn clavet_rest_density(&self) -> f32 {
+        self.clavet.rest_density.unwrap_or_else(|| {
+            let s = self.particle_spacing;
+            let h = self.smoothing_radius;
+            let n = (h / s).ceil() as i32 + 1;
+            let (mut rho, mut near) = (0.0, 0.0);
+            for a in -n..=n {
+                for b in -n..=n {
+                    let r = ((a * a + b * b) as f32).sqrt() * s;
+                    if (a, b) != (0, 0) && r < h {
+                        let q = 1.0 - r / h;
+                        rho += q * q;
+                        near += q * q * q;
+                    }
+                }
+            }
+            let c = &self.clavet;
+            if c.stiffness > 0.0 {
+                rho + c.near_stiffness / c.stiffness * near
+            } else {
+                rho
+            }
+        })
+    }
+
+    /// `Σ_{j≠i} (1 − r/h)` of a square lattice at the spacing: how many
+    /// neighbours' worth of kernel weight a particle feels (sets the stiffness bound).
+    pub fn clavet_lattice_weight(&self) -> f32 {
+        let s = self.particle_spacing;
+        let h = self.smoothing_radius;
+        let n = (h / s).ceil() as i32 + 1;
+        let mut w = 0.0;
+        for a in -n..=n {
+            for b in -n..=n {
+                let r = ((a * a + b * b) as f32).sqrt() * s;
+                if (a, b) != (0, 0) && r < h {
+                    w += 1.0 - r / h;
+                }
+            }
+        }
+        w
+    }
+
+    /// Mass of one particle per metre of depth (kg/m).
+    pub fn particle_mass(&self) -> f32 {
+        self.density * self.particle_spacing * self.particle_spacing
+    }
+}

@@ -1,0 +1,113 @@
+//! Diagnostics: every solver stage's time, counters, memory and accuracy
+//! indicators go into Bevy's `DiagnosticsStore` under `fluid/<solver>/<name>`.
+//!
+//! The solver plugins write values; this plugin registers the paths and keeps
+//! [`FluidProfile`], the per-stage view (with "skipped" flags) the overlay and
+//! the headless runner read.
+
+use bevy::diagnostic::{Diagnostic, DiagnosticPath, DiagnosticsStore, RegisterDiagnostic};
+use bevy::prelude::*;
+
+/// Paths of the SPH diagnostics.
+pub mod sph {
+    use super::DiagnosticPath;
+    /// Stage timers (ms per update, summed over substeps), in run order.
+    pub const STAGES: [&str; 7] = ["emit", "neighbours", "density", "viscosity", "pressure", "integrate", "walls"];
+    /// Whole update (ms).
+    pub const STEP: DiagnosticPath = DiagnosticPath::const_new("fluid/sph/step");
+    /// Particle count.
+    pub const PARTICLES: DiagnosticPath = DiagnosticPath::const_new("fluid/sph/particles");
+    /// Mean neighbours per particle.
+    pub const MEAN_NEIGHBOURS: DiagnosticPath = DiagnosticPath::const_new("fluid/sph/mean_neighbours");
+    /// Substeps in the last update.
+    pub const SUBSTEPS: DiagnosticPath = DiagnosticPath::const_new("fluid/sph/substeps");
+    /// Pressure iterations in the last update.
+    pub const PRESSURE_ITERATIONS: DiagnosticPath = DiagnosticPath::const_new("fluid/sph/pressure_iterations");
+    /// Bytes held by solver buffers.
+    pub const MEMORY: DiagnosticPath = DiagnosticPath::const_new("fluid/sph/memory_bytes");
+    /// Mean compression (%).
+    pub const DENSITY_ERROR_MEAN: DiagnosticPath = DiagnosticPath::const_new("fluid/sph/density_error_mean");
+    /// Max compression (%).
+    pub const DENSITY_ERROR_MAX: DiagnosticPath = DiagnosticPath::const_new("fluid/sph/density_error_max");
+    /// Max CFL number.
+    pub const MAX_CFL: DiagnosticPath = DiagnosticPath::const_new("fluid/sph/max_cfl");
+    /// Max speed (m/s).
+    pub const MAX_SPEED: DiagnosticPath = DiagnosticPath::const_new("fluid/sph/max_speed");
+
+    /// Path of a stage timer.
+    pub fn stage(name: &str) -> DiagnosticPath {
+        DiagnosticPath::new(format!("fluid/sph/{name}"))
+    }
+
+    /// Every counter path with its suffix.
+    pub fn counters() -> [(DiagnosticPath, &'static str); 9] {
+        [
+            (PARTICLES, ""),
+            (MEAN_NEIGHBOURS, ""),
+            (SUBSTEPS, ""),
+            (PRESSURE_ITERATIONS, ""),
+            (MEMORY, " B"),
+            (DENSITY_ERROR_MEAN, "%"),
+            (DENSITY_ERROR_MAX, "%"),
+            (MAX_CFL, ""),
+            (MAX_SPEED, " m/s"),
+        ]
+    }
+}
+
+/// One stage as the profiler shows it.
+#[derive(Debug, Clone, Reflect)]
+pub struct StageReport {
+    /// Diagnostic path.
+    pub path: String,
+    /// Short name.
+    pub name: &'static str,
+    /// Time in the last update (ms).
+    pub ms: f64,
+    /// `false` when the scene's parameters made it a no-op.
+    pub ran: bool,
+}
+
+/// The stages of the active solver at the last update.
+#[derive(Resource, Debug, Clone, Default, Reflect)]
+#[reflect(Resource)]
+pub struct FluidProfile {
+    /// Solver name (`"sph"`).
+    pub solver: &'static str,
+    /// Stages in run order.
+    pub stages: Vec<StageReport>,
+    /// Whole update (ms).
+    pub update_ms: f64,
+    /// Substeps in the last update.
+    pub substeps: u32,
+}
+
+/// Registers all fluid diagnostics in `DiagnosticsStore`.
+pub struct FluidDiagnosticsPlugin;
+
+/// History kept per diagnostic (the overlay's plot length).
+pub const HISTORY: usize = 240;
+
+impl Plugin for FluidDiagnosticsPlugin {
+    fn build(&self, app: &mut App) {
+        app.init_resource::<DiagnosticsStore>()
+            .init_resource::<FluidProfile>()
+            .register_type::<FluidProfile>();
+        for name in sph::STAGES {
+            app.register_diagnostic(
+                Diagnostic::new(sph::stage(name))
+                    .with_suffix("ms")
+                    .with_max_history_length(HISTORY),
+            );
+        }
+        app.register_diagnostic(Diagnostic::new(sph::STEP).with_suffix("ms").with_max_history_length(HISTORY));
+        for (path, suffix) in sph::counters() {
+            app.register_diagnostic(
+                Diagnostic::new(path)
+                    .with_suffix(suffix)
+                    .with_smoothing_factor(0.0)
+                    .with_max_history_length(HISTORY),
+            );
+        }
+    }
+}

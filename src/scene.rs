@@ -1,0 +1,388 @@
+//! Scene files: a fluid domain, its solver and parameters, walls, emitters,
+//! sinks and initial blocks, as RON data in `assets/scenes/*.ron`.
+//!
+//! ```ron
+//! (
+//!     name: "Bath",
+//!     time_step: 0.016666667,
+//!     domain: (min: (0.0, 0.0), max: (4.0, 2.0), edges: (Wall, Wall, Wall, Open)),
+//!     solver: Sph((solver: Clavet, particle_spacing: 0.04, smoothing_radius: 0.1)),
+//!     walls: [(shape: Cuboid(half_extents: (0.1, 1.0)), position: (1.0, 1.0), rotation: 15.0)],
+//!     emitters: [(position: (0.5, 1.5), direction: (1.0, 0.0), speed: 0.5, rate: 100.0)],
+//!     sinks: [],
+//!     blocks: [(min: (0.0, 0.0), max: (1.0, 0.5))],
+//! )
+//! ```
+//!
+//! Every field but `domain` and `solver` may be left out. Loading checks the
+//! syntax (errors give line and column) and every value (errors name the field
+//! path, e.g. `walls[1].friction`, and the valid range); nothing panics.
+
+use crate::components::{FluidBlock, FluidDomain, FluidEmitter, FluidSink, FluidWall, SolverKind, WallShape};
+use crate::core::boundary::EdgeKind;
+use crate::core::error::ParamError;
+use bevy::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// A whole scene.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FluidScene {
+    /// Display name.
+    #[serde(default)]
+    pub name: String,
+    /// Fixed time step of one update (s).
+    #[serde(default = "default_dt")]
+    pub time_step: f32,
+    /// The domain.
+    pub domain: DomainDesc,
+    /// Solver and parameters.
+    pub solver: SolverKind,
+    /// Walls.
+    #[serde(default)]
+    pub walls: Vec<WallDesc>,
+    /// Emitters.
+    #[serde(default)]
+    pub emitters: Vec<EmitterDesc>,
+    /// Sinks.
+    #[serde(default)]
+    pub sinks: Vec<SinkDesc>,
+    /// Initial fluid blocks.
+    #[serde(default)]
+    pub blocks: Vec<BlockDesc>,
+}
+
+fn default_dt() -> f32 {
+    1.0 / 60.0
+}
+
+/// The domain box.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DomainDesc {
+    /// Lower-left corner (m).
+    pub min: Vec2,
+    /// Upper-right corner (m).
+    pub max: Vec2,
+    /// Left, right, bottom, top.
+    #[serde(default = "closed")]
+    pub edges: (EdgeKind, EdgeKind, EdgeKind, EdgeKind),
+    /// Restitution of the box walls.
+    #[serde(default)]
+    pub restitution: f32,
+    /// Friction of the box walls.
+    #[serde(default)]
+    pub friction: f32,
+    /// Damped relaxation substeps after filling blocks.
+    #[serde(default)]
+    pub initial_relaxation: u32,
+}
+
+fn closed() -> (EdgeKind, EdgeKind, EdgeKind, EdgeKind) {
+    (EdgeKind::Wall, EdgeKind::Wall, EdgeKind::Wall, EdgeKind::Wall)
+}
+
+/// A wall.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WallDesc {
+    /// Shape in local coordinates.
+    pub shape: WallShape,
+    /// Centre (m).
+    pub position: Vec2,
+    /// Rotation (degrees, counter-clockwise).
+    #[serde(default)]
+    pub rotation: f32,
+    /// Restitution in [0, 1].
+    #[serde(default)]
+    pub restitution: f32,
+    /// Friction in [0, 1].
+    #[serde(default)]
+    pub friction: f32,
+    /// Draggable with the pointer.
+    #[serde(default = "yes")]
+    pub draggable: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// An emitter.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EmitterDesc {
+    /// Nozzle centre (m).
+    pub position: Vec2,
+    /// Direction.
+    pub direction: Vec2,
+    /// Exit speed (m/s).
+    pub speed: f32,
+    /// Particles per second.
+    pub rate: f32,
+    /// Nozzle width (m).
+    #[serde(default)]
+    pub width: f32,
+    /// Particle cap of the domain while this emitter runs.
+    #[serde(default)]
+    pub max_particles: Option<u32>,
+}
+
+/// A sink.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SinkDesc {
+    /// Shape.
+    pub shape: WallShape,
+    /// Centre (m).
+    pub position: Vec2,
+}
+
+/// An initial block of fluid.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BlockDesc {
+    /// Lower-left corner (m).
+    pub min: Vec2,
+    /// Upper-right corner (m).
+    pub max: Vec2,
+    /// Initial velocity (m/s).
+    #[serde(default)]
+    pub velocity: Vec2,
+}
+
+/// Why a scene could not be loaded.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SceneError {
+    /// The file could not be read.
+    #[error("{file}: cannot read: {message}")]
+    Io {
+        /// File.
+        file: String,
+        /// OS error.
+        message: String,
+    },
+    /// RON syntax or type error.
+    #[error("{file}:{line}:{column}: {message}")]
+    Parse {
+        /// File.
+        file: String,
+        /// Line (1-based).
+        line: usize,
+        /// Column (1-based).
+        column: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// A value out of range.
+    #[error("{file}: {error}")]
+    Invalid {
+        /// File.
+        file: String,
+        /// Field path, value and valid range.
+        error: ParamError,
+    },
+}
+
+impl FluidScene {
+    /// Parses and validates RON text; `file` names the source in errors.
+    pub fn from_ron(text: &str, file: &str) -> Result<Self, SceneError> {
+        let scene: FluidScene = ron::from_str(text).map_err(|e| SceneError::Parse {
+            file: file.to_string(),
+            line: e.position.line,
+            column: e.position.col,
+            message: e.code.to_string(),
+        })?;
+        scene.validate().map_err(|error| SceneError::Invalid {
+            file: file.to_string(),
+            error,
+        })?;
+        Ok(scene)
+    }
+
+    /// Reads, parses and validates a file.
+    pub fn load(path: impl AsRef<Path>) -> Result<Self, SceneError> {
+        let path = path.as_ref();
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| SceneError::Io {
+            file: file.clone(),
+            message: e.to_string(),
+        })?;
+        Self::from_ron(&text, &file)
+    }
+
+    /// Checks every value, naming the field.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        crate::core::error::check_range("time_step", self.time_step, 1e-6, 1.0)?;
+        self.domain_component().validate().map_err(|e| e.within("domain"))?;
+        for (i, w) in self.walls.iter().enumerate() {
+            let at = format!("walls[{i}]");
+            crate::core::error::check_finite_vec("position", w.position).map_err(|e| e.within(&at))?;
+            self.wall_component(w).validate().map_err(|e| e.within(&at))?;
+        }
+        for (i, e) in self.emitters.iter().enumerate() {
+            let at = format!("emitters[{i}]");
+            crate::core::error::check_finite_vec("position", e.position).map_err(|er| er.within(&at))?;
+            emitter_component(e).validate().map_err(|er| er.within(&at))?;
+        }
+        for (i, s) in self.sinks.iter().enumerate() {
+            s.shape.to_shared().map_err(|e| e.within(&format!("sinks[{i}].shape")))?;
+        }
+        for (i, b) in self.blocks.iter().enumerate() {
+            if !(b.min.is_finite() && b.max.is_finite() && b.max.x > b.min.x && b.max.y > b.min.y) {
+                return Err(ParamError::new(
+                    format!("blocks[{i}].max"),
+                    b.max,
+                    format!("finite and greater than min {} on both axes", b.min),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The domain as a component.
+    pub fn domain_component(&self) -> FluidDomain {
+        let d = &self.domain;
+        FluidDomain {
+            min: d.min,
+            max: d.max,
+            edges: [d.edges.0, d.edges.1, d.edges.2, d.edges.3],
+            restitution: d.restitution,
+            friction: d.friction,
+            initial_relaxation: d.initial_relaxation,
+            solver: self.solver.clone(),
+        }
+    }
+
+    fn wall_component(&self, w: &WallDesc) -> FluidWall {
+        FluidWall {
+            shape: w.shape.clone(),
+            restitution: w.restitution,
+            friction: w.friction,
+            draggable: w.draggable,
+        }
+    }
+
+    /// Spawns the scene's entities, each tagged with [`SceneMember`].
+    pub fn spawn(&self, commands: &mut Commands) {
+        commands.spawn((SceneMember, self.domain_component(), Name::new(format!("domain {}", self.name))));
+        for w in &self.walls {
+            commands.spawn((
+                SceneMember,
+                self.wall_component(w),
+                Transform::from_translation(w.position.extend(0.0))
+                    .with_rotation(Quat::from_rotation_z(w.rotation.to_radians())),
+            ));
+        }
+        for e in &self.emitters {
+            commands.spawn((
+                SceneMember,
+                emitter_component(e),
+                Transform::from_translation(e.position.extend(0.0)),
+            ));
+        }
+        for s in &self.sinks {
+            commands.spawn((
+                SceneMember,
+                FluidSink { shape: s.shape.clone() },
+                Transform::from_translation(s.position.extend(0.0)),
+            ));
+        }
+        for b in &self.blocks {
+            commands.spawn((
+                SceneMember,
+                FluidBlock {
+                    min: b.min,
+                    max: b.max,
+                    velocity: b.velocity,
+                },
+            ));
+        }
+    }
+}
+
+fn emitter_component(e: &EmitterDesc) -> FluidEmitter {
+    FluidEmitter {
+        direction: e.direction,
+        speed: e.speed,
+        rate: e.rate,
+        width: e.width,
+        max_particles: e.max_particles,
+    }
+}
+
+/// Marks entities spawned from a scene (despawned on reset or scene change).
+#[derive(Component, Debug, Clone, Copy, Default, Reflect)]
+#[reflect(Component)]
+pub struct SceneMember;
+
+/// The scenes an app can switch between, and the active one.
+#[derive(Resource, Debug, Clone, Default)]
+pub struct SceneLibrary {
+    /// Scenes.
+    pub scenes: Vec<FluidScene>,
+    /// Index of the active scene.
+    pub current: usize,
+    /// Set to reload `current` on the next frame.
+    pub reload: bool,
+}
+
+impl SceneLibrary {
+    /// A library that spawns `scenes[0]` first.
+    pub fn new(scenes: Vec<FluidScene>) -> Self {
+        Self {
+            scenes,
+            current: 0,
+            reload: true,
+        }
+    }
+
+    /// Switches to scene `i` (and respawns it).
+    pub fn select(&mut self, i: usize) {
+        if i < self.scenes.len() {
+            self.current = i;
+            self.reload = true;
+        }
+    }
+
+    /// The active scene.
+    pub fn active(&self) -> Option<&FluidScene> {
+        self.scenes.get(self.current)
+    }
+}
+
+/// The project's `assets/scenes` folder (works from any working directory).
+pub fn scenes_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/scenes")
+}
+
+/// Spawns the [`SceneLibrary`]'s active scene when asked, replacing the last one.
+pub struct FluidScenePlugin;
+
+impl Plugin for FluidScenePlugin {
+    fn build(&self, app: &mut App) {
+        app.register_type::<SceneMember>()
+            .add_systems(PreUpdate, load_active_scene.run_if(resource_exists::<SceneLibrary>));
+    }
+}
+
+fn load_active_scene(
+    mut commands: Commands,
+    mut lib: ResMut<SceneLibrary>,
+    members: Query<Entity, With<SceneMember>>,
+    mut fixed: ResMut<Time<Fixed>>,
+) {
+    if !lib.reload {
+        return;
+    }
+    lib.reload = false;
+    for e in &members {
+        commands.entity(e).despawn();
+    }
+    if let Some(scene) = lib.active() {
+        fixed.set_timestep_seconds(scene.time_step as f64);
+        scene.spawn(&mut commands);
+        info!("scene {:?}", scene.name);
+    }
+}

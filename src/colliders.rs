@@ -18,6 +18,10 @@ pub struct ColliderShape(pub SharedShape);
 #[derive(Component, Debug, Clone, Copy)]
 pub struct LastPose(pub Pose);
 
+/// The `PreUpdate` set that builds collider shapes (scenes spawn before it).
+#[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct ColliderSystems;
+
 /// Builds [`ColliderShape`]s; invalid walls are logged and ignored.
 pub struct FluidCollidersPlugin;
 
@@ -25,7 +29,7 @@ impl Plugin for FluidCollidersPlugin {
     fn build(&self, app: &mut App) {
         app.register_type::<FluidWall>()
             .register_type::<FluidSink>()
-            .add_systems(PreUpdate, (build_wall_shapes, build_sink_shapes));
+            .add_systems(PreUpdate, (build_wall_shapes, build_sink_shapes).in_set(ColliderSystems));
     }
 }
 

@@ -76,6 +76,7 @@ pub use sph::SphPlugin;
 #[derive(Debug, Clone)]
 pub struct FluidPlugins {
     schedule: InternedScheduleLabel,
+    headless: bool,
 }
 
 /// The single name the docs and the README use: `app.add_plugins(FluidPlugin::default())`.
@@ -92,7 +93,14 @@ impl FluidPlugins {
     pub fn new(schedule: impl ScheduleLabel) -> Self {
         Self {
             schedule: schedule.intern(),
+            headless: false,
         }
+    }
+
+    /// Leaves out rendering and the overlay (servers, tests, benchmarks).
+    pub fn headless(mut self) -> Self {
+        self.headless = true;
+        self
     }
 }
 
@@ -104,6 +112,9 @@ impl PluginGroup for FluidPlugins {
             .add(FluidDiagnosticsPlugin)
             .add(SphPlugin::new(self.schedule))
             .add(FluidScenePlugin);
+        if self.headless {
+            return b;
+        }
         #[cfg(feature = "render")]
         let b = b.add(render::FluidRenderPlugin);
         #[cfg(feature = "egui")]

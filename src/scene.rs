@@ -363,7 +363,12 @@ pub struct FluidScenePlugin;
 impl Plugin for FluidScenePlugin {
     fn build(&self, app: &mut App) {
         app.register_type::<SceneMember>()
-            .add_systems(PreUpdate, load_active_scene.run_if(resource_exists::<SceneLibrary>));
+            .add_systems(
+                PreUpdate,
+                load_active_scene
+                    .run_if(resource_exists::<SceneLibrary>)
+                    .before(crate::colliders::ColliderSystems),
+            );
     }
 }
 

@@ -180,6 +180,20 @@ impl Boundaries {
         }
     }
 
+    /// Fastest point speed of any collider over an update of length `dt`
+    /// (translation plus rotation times the shape's bounding radius).
+    pub fn max_wall_speed(&self, dt: f32) -> f32 {
+        self.colliders
+            .iter()
+            .map(|c| {
+                let lin = (c.pose.translation - c.prev.translation).length();
+                let ang = c.prev.rotation.angle_between(&c.pose.rotation).abs();
+                let r = c.shape.compute_local_bounding_sphere().radius;
+                (lin + ang * r) / dt
+            })
+            .fold(0.0, f32::max)
+    }
+
     /// `true` when anything solid exists (otherwise the walls stage is skipped).
     pub fn has_walls(&self) -> bool {
         !self.colliders.is_empty() || self.domain.edges.contains(&EdgeKind::Wall)
@@ -215,22 +229,43 @@ impl Boundaries {
                 x = nx;
             }
         }
-        // Second pass: a particle squeezed between two walls may sit in the first one again.
-        for c in &self.colliders {
-            let (amin, amax) = c.aabb;
-            if x.x < amin.x || x.y < amin.y || x.x > amax.x || x.y > amax.y {
-                continue;
+        // A particle squeezed between walls (or a wall and the box) may be pushed
+        // back into one: alternate projections, which converge into the wedge.
+        for _ in 0..4 {
+            let (cx, cv) = self.clamp_domain(x, v);
+            x = cx;
+            v = cv;
+            let mut moved = false;
+            for c in &self.colliders {
+                let (amin, amax) = c.aabb;
+                if x.x < amin.x || x.y < amin.y || x.x > amax.x || x.y > amax.y {
+                    continue;
+                }
+                if c.shape.contains_point(&c.p1, x) {
+                    let pr = c.shape.project_point(&c.p1, x, true);
+                    let n = (pr.point - x).normalize_or_zero();
+                    x = pr.point + n * self.skin;
+                    let local = c.p1.inverse_transform_point(x);
+                    let vw = (x - c.p0.transform_point(local)) / dt;
+                    v = respond(v, vw, n, c.contact);
+                    moved = true;
+                }
             }
-            if c.shape.contains_point(&c.p1, x) {
-                let pr = c.shape.project_point(&c.p1, x, true);
-                let n = (pr.point - x).normalize_or_zero();
-                x = pr.point + n * self.skin;
-                let local = c.p1.inverse_transform_point(x);
-                let vw = (x - c.p0.transform_point(local)) / dt;
-                v = respond(v, vw, n, c.contact);
+            if !moved {
+                return (x, v);
             }
         }
-        self.clamp_domain(x, v)
+        // Still wedged (a wall overlapping the box edge): fall back to where the
+        // particle started, carried along by the wall it is in.
+        if let Some(c) = self.colliders.iter().find(|c| c.shape.contains_point(&c.p1, x)) {
+            let local = c.p0.inverse_transform_point(x0);
+            let back = c.p1.transform_point(local);
+            if !c.shape.contains_point(&c.p1, back) {
+                return (back, (back - x0) / dt);
+            }
+            return (x0, Vec2::ZERO);
+        }
+        (x, v)
     }
 
     /// Continuous collision of `x0 → x` with `c` in its local frame; returns the

@@ -54,6 +54,11 @@ impl StageTimes {
         r
     }
 
+    /// Marks stage `index` as run (its work was fused into another stage's timer).
+    pub fn mark_ran(&mut self, index: usize) {
+        self.stages[index].ran = true;
+    }
+
     /// The stages in run order.
     pub fn stages(&self) -> &[StageTime] {
         &self.stages

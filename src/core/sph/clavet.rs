@@ -45,70 +45,59 @@ impl SphSolver {
         let pos = &self.particles.pos;
         let vel = &self.particles.vel;
         let ids = &self.particles.id;
-        // Viscosity impulses, gathered.
+        // One fused neighbour pass: viscosity impulses (σ, β) and both densities.
         let (sigma, beta) = (p.clavet.linear_viscosity, p.clavet.quadratic_viscosity);
-        if sigma > 0.0 || beta > 0.0 {
-            let dv = &mut self.dv;
-            self.timers.time(VISCOSITY, || {
-                par::gather(dv, |i| {
-                    let xi = pos[i];
-                    let vi = vel[i];
-                    let mut acc = Vec2::ZERO;
-                    grid.for_each_near(xi, |j| {
-                        let d = pos[j] - xi;
-                        let r2 = d.length_squared();
-                        if j == i || r2 >= h2 {
-                            return;
-                        }
-                        let r = r2.sqrt();
-                        let rhat = if r > 1e-6 * h { d / r } else { coincident_dir(ids[i], ids[j]) };
-                        let u = (vi - vel[j]).dot(rhat);
-                        if u > 0.0 {
-                            let q = 1.0 - r * inv_h;
-                            // Never more than stops the approach (Jacobi overshoot guard).
-                            let imp = (dt * q * (sigma * u + beta * u * u)).min(u);
-                            acc -= rhat * (0.5 * imp);
-                        }
-                    });
-                    acc
-                });
-            });
-        } else {
-            self.dv.fill(Vec2::ZERO);
-        }
-        // Densities and pressures.
+        let viscous = sigma > 0.0 || beta > 0.0;
         let rest = self.clavet_rest;
         let (k, kn) = (p.clavet.stiffness, p.clavet.near_stiffness);
         {
-            let dens = &mut self.dens;
-            let near = &mut self.near;
-            let nbrs = &mut self.nbrs;
-            self.timers.time(DENSITY, || {
-                use rayon::prelude::*;
-                dens.par_iter_mut()
+            use rayon::prelude::*;
+            let stage = if viscous { VISCOSITY } else { DENSITY };
+            let (dv, dens, near, nbrs) = (&mut self.dv, &mut self.dens, &mut self.near, &mut self.nbrs);
+            self.timers.time(stage, || {
+                dv.par_iter_mut()
+                    .zip(dens.par_iter_mut())
                     .zip(near.par_iter_mut())
                     .zip(nbrs.par_iter_mut())
                     .with_min_len(par::MIN_LEN)
                     .enumerate()
-                    .for_each(|(i, ((d, nr), nb))| {
+                    .for_each(|(i, (((dvi, d), nr), nb))| {
                         let xi = pos[i];
+                        let vi = vel[i];
+                        let mut acc = Vec2::ZERO;
                         let (mut rho, mut rho_n, mut c) = (0.0f32, 0.0f32, 0u16);
                         grid.for_each_near(xi, |j| {
-                            let r2 = (pos[j] - xi).length_squared();
+                            let dx = pos[j] - xi;
+                            let r2 = dx.length_squared();
                             if j == i || r2 >= h2 {
                                 return;
                             }
-                            let q = 1.0 - r2.sqrt() * inv_h;
+                            let r = r2.sqrt();
+                            let q = 1.0 - r * inv_h;
                             let q2 = q * q;
                             rho += q2;
                             rho_n += q2 * q;
                             c = c.saturating_add(1);
+                            if viscous {
+                                let rhat = if r > 1e-6 * h { dx / r } else { coincident_dir(ids[i], ids[j]) };
+                                let u = (vi - vel[j]).dot(rhat);
+                                if u > 0.0 {
+                                    // Never more than stops the approach (Jacobi overshoot guard).
+                                    let imp = (dt * q * (sigma * u + beta * u * u)).min(u);
+                                    acc -= rhat * (0.5 * imp);
+                                }
+                            }
                         });
+                        *dvi = acc;
                         *d = rho;
                         *nr = rho_n;
                         *nb = c;
                     });
             });
+            if viscous {
+                // The fused pass also computed the densities.
+                self.timers.mark_ran(DENSITY);
+            }
         }
         {
             let dens = &self.dens;

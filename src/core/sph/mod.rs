@@ -83,6 +83,7 @@ pub struct SphSolver {
     wall_volume: Option<WallVolume>,
     clavet_rest: f32,
     clavet_weight: f32,
+    wall_speed: f32,
     // Per-particle scratch, kept in particle order.
     prev: Vec<Vec2>,
     dens: Vec<f32>,
@@ -130,6 +131,7 @@ impl SphSolver {
             wall_volume: None,
             clavet_rest: params.clavet_rest_density(),
             clavet_weight: params.clavet_lattice_weight(),
+            wall_speed: 0.0,
             prev: Vec::new(),
             dens: Vec::new(),
             press: Vec::new(),
@@ -275,7 +277,8 @@ impl SphSolver {
         let p = &self.params;
         let h = p.smoothing_radius;
         let vel = &self.particles.vel;
-        let vmax = par::max(vel.len(), |i| vel[i].length());
+        // Moving walls count: they must not cross more than cfl·h per substep either.
+        let vmax = par::max(vel.len(), |i| vel[i].length()).max(self.wall_speed);
         let mut dt = p.cfl * h / vmax.max(1e-6);
         match p.solver {
             PressureSolver::Clavet => {
@@ -309,6 +312,7 @@ impl SphSolver {
             return Err(ParamError::new("dt", dt, "a finite time step > 0 s"));
         }
         self.timers.reset();
+        self.wall_speed = self.boundaries.max_wall_speed(dt);
         let p = self.params;
         let mut t = 0.0f32;
         let mut n = 0u32;
@@ -345,6 +349,7 @@ impl SphSolver {
         for c in &mut self.boundaries.colliders {
             c.prev = c.pose;
         }
+        self.wall_speed = 0.0;
         self.boundaries.set_substep(0.0, 1.0);
         self.stats.substeps = n;
         self.stats.total_substeps += n as u64;

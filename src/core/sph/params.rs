@@ -213,8 +213,19 @@ impl SphParams {
         w
     }
 
-    /// Mass of one particle per metre of depth (kg/m).
+    /// Mass of one particle per metre of depth (kg/m): `ρ₀ / Σ_j W(r_j)` over a
+    /// square lattice at the spacing, so a freshly filled block is exactly at
+    /// rest density (≈ `ρ₀ s²`; the kernel sum differs from 1/s² by a few %).
     pub fn particle_mass(&self) -> f32 {
-        self.density * self.particle_spacing * self.particle_spacing
+        let k = crate::core::kernel::CubicSpline::new(self.smoothing_radius);
+        let s = self.particle_spacing;
+        let n = (self.smoothing_radius / s).ceil() as i32 + 1;
+        let mut sum = 0.0f64;
+        for a in -n..=n {
+            for b in -n..=n {
+                sum += k.w(((a * a + b * b) as f32).sqrt() * s) as f64;
+            }
+        }
+        (self.density as f64 / sum) as f32
     }
 }

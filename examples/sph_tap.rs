@@ -1,0 +1,128 @@
+//! The coursework's four SPH scenes (Bath, Jet, Slides, Fountain) at SI scale.
+//!
+//! Keys: `1`–`4` scene, `Space` pause, `Enter` single step, `R` reset,
+//! `C` colouring (speed / density / water), `F1` profiler overlay.
+//! Drag walls with the left mouse button; rotate the held wall with the wheel or `Q`/`E`.
+//!
+//! `-- --screenshot out.png --frames 180` saves a screenshot after N frames and exits (CI).
+
+use bevy::camera::ScalingMode;
+use bevy::prelude::*;
+use bevy::render::view::screenshot::{Screenshot, save_to_disk};
+use bevy_fluid::prelude::*;
+use bevy_fluid::render::ParticleColoring;
+use bevy_fluid::scene::{SceneLibrary, scenes_dir};
+
+#[derive(Resource, Default)]
+struct Shot {
+    path: Option<String>,
+    frames: u32,
+    frame: u32,
+}
+
+fn main() {
+    let mut shot = Shot {
+        frames: 180,
+        ..default()
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(a) = it.next() {
+        match a.as_str() {
+            "--screenshot" => shot.path = it.next(),
+            "--frames" => shot.frames = it.next().and_then(|v| v.parse().ok()).unwrap_or(180),
+            _ => {}
+        }
+    }
+    let scenes: Vec<FluidScene> = ["sph_bath", "sph_jet", "sph_slides", "sph_fountain"]
+        .iter()
+        .map(|n| FluidScene::load(scenes_dir().join(format!("{n}.ron"))).unwrap_or_else(|e| panic!("{e}")))
+        .collect();
+    App::new()
+        .add_plugins(DefaultPlugins.set(WindowPlugin {
+            primary_window: Some(Window {
+                title: "bevy_fluid: SPH tap".into(),
+                resolution: (1280, 720).into(),
+                ..default()
+            }),
+            ..default()
+        }))
+        .add_plugins(FluidPlugins::default())
+        .insert_resource(ClearColor(Color::srgb(0.06, 0.07, 0.09)))
+        .insert_resource(SceneLibrary::new(scenes))
+        .insert_resource(shot)
+        .add_systems(Startup, camera)
+        .add_systems(Update, (keys, fit_camera, screenshot))
+        .run();
+}
+
+fn camera(mut commands: Commands) {
+    commands.spawn((
+        Camera2d,
+        Projection::Orthographic(OrthographicProjection {
+            scaling_mode: ScalingMode::AutoMin {
+                min_width: 8.4,
+                min_height: 4.0,
+            },
+            ..OrthographicProjection::default_2d()
+        }),
+        Transform::from_xyz(4.1, -0.3, 10.0),
+    ));
+}
+
+fn fit_camera(domains: Query<&FluidDomain, Changed<FluidDomain>>, mut cams: Query<(&mut Transform, &mut Projection), With<Camera2d>>) {
+    for d in &domains {
+        for (mut t, mut p) in &mut cams {
+            let c = (d.min + d.max) * 0.5;
+            t.translation = c.extend(10.0);
+            if let Projection::Orthographic(o) = &mut *p {
+                let size = d.max - d.min;
+                o.scaling_mode = ScalingMode::AutoMin {
+                    min_width: size.x * 1.02,
+                    min_height: size.y * 1.02,
+                };
+            }
+        }
+    }
+}
+
+fn keys(
+    input: Res<ButtonInput<KeyCode>>,
+    mut lib: ResMut<SceneLibrary>,
+    mut clock: ResMut<FluidClock>,
+    mut coloring: ResMut<ParticleColoring>,
+) {
+    for (k, i) in [(KeyCode::Digit1, 0), (KeyCode::Digit2, 1), (KeyCode::Digit3, 2), (KeyCode::Digit4, 3)] {
+        if input.just_pressed(k) {
+            lib.select(i);
+        }
+    }
+    if input.just_pressed(KeyCode::KeyR) {
+        lib.reload = true;
+    }
+    if input.just_pressed(KeyCode::Space) {
+        clock.paused = !clock.paused;
+    }
+    if input.just_pressed(KeyCode::Enter) {
+        clock.step_once();
+    }
+    if input.just_pressed(KeyCode::KeyC) {
+        *coloring = match *coloring {
+            ParticleColoring::Speed => ParticleColoring::Density,
+            ParticleColoring::Density => ParticleColoring::Water,
+            ParticleColoring::Water => ParticleColoring::Speed,
+        };
+    }
+}
+
+fn screenshot(mut commands: Commands, mut shot: ResMut<Shot>, mut exit: MessageWriter<AppExit>) {
+    let Some(path) = shot.path.clone() else {
+        return;
+    };
+    shot.frame += 1;
+    if shot.frame == shot.frames {
+        commands.spawn(Screenshot::primary_window()).observe(save_to_disk(path));
+    }
+    if shot.frame == shot.frames + 30 {
+        exit.write(AppExit::Success);
+    }
+}

@@ -1,0 +1,221 @@
+//! Physics tests of the SPH core: analytic references and conservation laws.
+
+use bevy_fluid::core::boundary::{Boundaries, Collider, Contact, DomainBox};
+use bevy_fluid::core::sph::{PressureSolver, SphParams, SphSolver};
+use glam::Vec2;
+use parry2d::math::Pose;
+use parry2d::shape::SharedShape;
+
+const G: f32 = 9.81;
+
+fn params(solver: PressureSolver, s: f32) -> SphParams {
+    let mut p = SphParams {
+        solver,
+        particle_spacing: s,
+        smoothing_radius: 2.5 * s,
+        ..Default::default()
+    };
+    if solver == PressureSolver::Incompressible {
+        p.smoothing_radius = 2.0 * s;
+    }
+    p
+}
+
+/// Kinetic + gravitational potential energy (J per metre of depth), floor at y = 0.
+fn energy(s: &SphSolver) -> f64 {
+    let m = s.params().particle_mass() as f64;
+    s.particles
+        .pos
+        .iter()
+        .zip(&s.particles.vel)
+        .map(|(x, v)| m * (0.5 * v.length_squared() as f64 + G as f64 * x.y as f64))
+        .sum()
+}
+
+fn kinetic(s: &SphSolver) -> f64 {
+    let m = s.params().particle_mass() as f64;
+    s.particles.vel.iter().map(|v| 0.5 * m * v.length_squared() as f64).sum()
+}
+
+#[test]
+fn hydrostatic_column_incompressible() {
+    // 0.5 m of water in a 0.4 m wide tank, s = 1 cm.
+    let (w, depth, s) = (0.4f32, 0.5f32, 0.01f32);
+    let mut p = params(PressureSolver::Incompressible, s);
+    p.incompressible.viscosity = 0.01; // settles the start-up transient faster
+    let mut sph = SphSolver::new(p, Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::new(w, 1.0)))).unwrap();
+    sph.fill_rect(Vec2::ZERO, Vec2::new(w, depth), Vec2::ZERO);
+    let n0 = sph.particles.len();
+    for _ in 0..(3.0 * 60.0) as usize {
+        sph.step(1.0 / 60.0).unwrap();
+    }
+    // Settled: measure over the final second.
+    let mut worst_speed = 0.0f32;
+    for _ in 0..60 {
+        sph.step(1.0 / 60.0).unwrap();
+        worst_speed = worst_speed.max(sph.stats.max_speed);
+    }
+    assert_eq!(sph.particles.len(), n0);
+    let st = sph.stats.clone();
+    println!("hydrostatic: {st:?}");
+    assert!(st.density_error_mean <= 1e-3, "mean density error {}", st.density_error_mean);
+    assert!(st.density_error_max <= 1e-2, "max density error {}", st.density_error_max);
+    let cref = (G * depth).sqrt();
+    let fast = sph.particles.vel.iter().enumerate().max_by(|a, b| a.1.length().total_cmp(&b.1.length())).unwrap().0;
+    println!("fastest at {} v {}", sph.particles.pos[fast], sph.particles.vel[fast]);
+    assert!(worst_speed < 0.01 * cref, "max speed {worst_speed} vs 1 % of √(gH) = {}", 0.01 * cref);
+    // Pressure: least-squares line p(y) through the interior (away from the
+    // floor and the free surface), extrapolated to the floor, against ρ₀ g H.
+    let pr = sph.pressures();
+    let h = p.smoothing_radius;
+    let (mut sx, mut sy, mut sxx, mut sxy, mut c) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for (i, x) in sph.particles.pos.iter().enumerate() {
+        if x.y > h && x.y < depth - 2.0 * h && x.x > h && x.x < w - h {
+            let (a, b) = (x.y as f64, pr[i] as f64);
+            sx += a;
+            sy += b;
+            sxx += a * a;
+            sxy += a * b;
+            c += 1.0;
+        }
+    }
+    let slope = (c * sxy - sx * sy) / (c * sxx - sx * sx);
+    let p_floor = (sy - slope * sx) / c;
+    let expect = (p.density * G * depth) as f64;
+    println!("p_floor {p_floor} expect {expect} slope {slope} (−ρg = {})", -(p.density * G));
+    assert!((p_floor / expect - 1.0).abs() <= 0.02, "bottom pressure {p_floor} vs ρ₀gH {expect}");
+    assert!((slope / -(p.density * G) as f64 - 1.0).abs() <= 0.02, "pressure gradient {slope}");
+}
+
+fn dam_break(solver: PressureSolver) {
+    let s = 0.02;
+    let (w, hgt) = (1.6f32, 0.8f32);
+    let mut p = params(solver, s);
+    p.incompressible.viscosity = 1e-3;
+    let mut b = Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::new(w, hgt)));
+    // An obstacle in the flow's path.
+    b.colliders.push(Collider::new(
+        SharedShape::cuboid(0.05, 0.1),
+        Pose::new(Vec2::new(1.1, 0.15), 0.3),
+        Contact::default(),
+    ));
+    let mut sph = SphSolver::new(p, b).unwrap();
+    sph.fill_rect(Vec2::ZERO, Vec2::new(0.4, 0.4), Vec2::ZERO);
+    if solver == PressureSolver::Clavet {
+        sph.relax(1000);
+    }
+    let n0 = sph.particles.len();
+    let e0 = energy(&sph);
+    let mut e_max = e0;
+    for _ in 0..600 {
+        sph.step(1.0 / 60.0).unwrap();
+        assert_eq!(sph.particles.len(), n0, "particle count");
+        for x in &sph.particles.pos {
+            assert!(x.x >= 0.0 && x.x <= w && x.y >= 0.0 && x.y <= hgt, "outside the box: {x}");
+            assert_eq!(sph.boundaries.inside_count(*x), 0, "inside the obstacle: {x}");
+        }
+        e_max = e_max.max(energy(&sph));
+    }
+    println!("{solver:?}: E0 {e0:.4} max {e_max:.4} final {:.4}", energy(&sph));
+    // Stated tolerance: 0.1 % of E0 (round-off and the residual packing energy).
+    assert!(e_max <= e0 * (1.0 + 1e-3), "energy grew: {e_max} > {e0}");
+    assert_eq!(sph.stats.nonfinite_removed, 0);
+}
+
+#[test]
+fn dam_break_conserves_clavet() {
+    dam_break(PressureSolver::Clavet);
+}
+
+#[test]
+fn dam_break_conserves_incompressible() {
+    dam_break(PressureSolver::Incompressible);
+}
+
+#[test]
+fn clavet_block_settles_without_clustering() {
+    let s = 0.02;
+    let p = params(PressureSolver::Clavet, s);
+    let mut sph = SphSolver::new(p, Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::new(0.6, 0.8)))).unwrap();
+    sph.fill_rect(Vec2::ZERO, Vec2::new(0.6, 0.4), Vec2::ZERO);
+    let mut ke = Vec::new();
+    for k in 0..(6 * 60) {
+        sph.step(1.0 / 60.0).unwrap();
+        if k % 60 == 59 {
+            ke.push(kinetic(&sph));
+        }
+    }
+    println!("kinetic energy per second: {ke:?}");
+    let peak = ke.iter().cloned().fold(0.0, f64::max);
+    assert!(*ke.last().unwrap() < 0.05 * peak.max(1e-9), "kinetic energy does not decay: {ke:?}");
+    // No clusters: no pair closer than 40 % of the spacing, and no particle twice as dense as rest.
+    let x = &sph.particles.pos;
+    for i in 0..x.len() {
+        for j in i + 1..x.len() {
+            assert!(x[i].distance(x[j]) > 0.4 * s, "cluster at {}", x[i]);
+        }
+    }
+    let rest = p.density;
+    let dmax = sph.densities().iter().cloned().fold(0.0, f32::max);
+    assert!(dmax < 1.5 * rest, "max density {dmax} vs rest {rest}");
+}
+
+#[test]
+fn wall_dragged_at_50_m_per_s_leaves_no_particle_inside() {
+    for solver in [PressureSolver::Clavet, PressureSolver::Incompressible] {
+        let s = 0.02;
+        let p = params(solver, s);
+        let mut b = Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::new(2.0, 1.0)));
+        // A thin blade: 0.1 h thick.
+        let thick = 0.1 * p.smoothing_radius;
+        let start = Pose::new(Vec2::new(0.05, 0.2), 0.0);
+        b.colliders.push(Collider::new(SharedShape::cuboid(thick * 0.5, 0.15), start, Contact::default()));
+        let mut sph = SphSolver::new(p, b).unwrap();
+        sph.fill_rect(Vec2::new(0.1, 0.0), Vec2::new(1.9, 0.3), Vec2::ZERO);
+        let n0 = sph.particles.len();
+        let dt = 1.0 / 60.0;
+        let mut x = 0.05f32;
+        for k in 0..60 {
+            // 50 m/s to the right, bouncing at the box ends, slightly rotating.
+            x += 50.0 * dt * if (k / 2) % 2 == 0 { 1.0 } else { -1.0 };
+            x = x.clamp(0.02, 1.98);
+            let pose = Pose::new(Vec2::new(x, 0.2), 0.05 * k as f32);
+            sph.boundaries.colliders[0].move_to(pose);
+            sph.step(dt).unwrap();
+            let inside = sph.particles.pos.iter().filter(|q| sph.boundaries.inside_count(**q) > 0).count();
+            assert_eq!(inside, 0, "{solver:?} step {k}: {inside} particles inside the wall");
+            assert_eq!(sph.particles.len(), n0, "{solver:?} step {k}: {:?}", sph.stats);
+        }
+    }
+}
+
+fn run_hash(threads: usize, solver: PressureSolver) -> Vec<u32> {
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    pool.install(|| {
+        let p = params(solver, 0.02);
+        let mut b = Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::new(1.2, 0.8)));
+        b.colliders.push(Collider::new(SharedShape::ball(0.08), Pose::new(Vec2::new(0.8, 0.1), 0.0), Contact::default()));
+        let mut sph = SphSolver::new(p, b).unwrap();
+        sph.fill_rect(Vec2::ZERO, Vec2::new(0.5, 0.5), Vec2::ZERO);
+        for k in 0..500 {
+            let pose = Pose::new(Vec2::new(0.8 - 0.001 * k as f32, 0.1), 0.0);
+            sph.boundaries.colliders[0].move_to(pose);
+            sph.step(1.0 / 120.0).unwrap();
+        }
+        let mut out = Vec::new();
+        for i in 0..sph.particles.len() {
+            out.extend([sph.particles.pos[i].x.to_bits(), sph.particles.pos[i].y.to_bits(), sph.particles.id[i]]);
+        }
+        out
+    })
+}
+
+#[test]
+fn bit_identical_with_one_and_two_threads() {
+    for solver in [PressureSolver::Clavet, PressureSolver::Incompressible] {
+        let a = run_hash(1, solver);
+        let b = run_hash(2, solver);
+        assert!(!a.is_empty());
+        assert!(a == b, "{solver:?}: positions differ between 1 and 2 threads");
+    }
+}

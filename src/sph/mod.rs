@@ -116,8 +116,9 @@ fn create_sph(
         }
         match SphSolver::new(params, boundaries_of(&domain)) {
             Ok(solver) => {
-                clock.elapsed = 0.0;
-                clock.updates = 0;
+                // The fluid's time starts with this update (tick_clock already ran).
+                clock.elapsed = clock.dt as f64;
+                clock.updates = clock.running() as u64;
                 commands.insert_resource(SphFluid {
                     solver,
                     domain: entity,

@@ -1,0 +1,166 @@
+//! Bevy-level tests: the plugins in a headless `App`, diagnostics, emitters
+//! at several frame rates, and the documented errors for bad input.
+
+use bevy::diagnostic::DiagnosticsStore;
+use bevy::prelude::*;
+use bevy::time::TimeUpdateStrategy;
+use bevy_fluid::core::boundary::{Boundaries, DomainBox};
+use bevy_fluid::core::sph::{SphParams, SphSolver};
+use bevy_fluid::diagnostics::{FluidProfile, sph as paths};
+use bevy_fluid::prelude::*;
+use bevy_fluid::scene::scenes_dir;
+use std::time::Duration;
+
+fn app() -> App {
+    let mut app = App::new();
+    app.add_plugins((MinimalPlugins, FluidPlugins::default().headless()));
+    app.finish();
+    app.cleanup();
+    app
+}
+
+#[test]
+fn plugins_step_and_publish_stage_timings() {
+    let mut app = app();
+    app.insert_resource(TimeUpdateStrategy::FixedTimesteps(1));
+    let world = app.world_mut();
+    world.spawn(FluidDomain::sph(Vec2::ZERO, Vec2::new(1.0, 1.0), SphParams::default()));
+    world.spawn(FluidBlock {
+        min: Vec2::new(0.1, 0.0),
+        max: Vec2::new(0.5, 0.3),
+        velocity: Vec2::ZERO,
+    });
+    world.spawn((FluidWall::cuboid(Vec2::new(0.1, 0.02)), Transform::from_xyz(0.7, 0.3, 0.0)));
+    for _ in 0..20 {
+        app.update();
+    }
+    let fluid = app.world().resource::<SphFluid>();
+    assert!(fluid.len() > 200, "block filled: {}", fluid.len());
+    let store = app.world().resource::<DiagnosticsStore>();
+    for name in ["neighbours", "density", "pressure", "integrate", "walls"] {
+        let d = store.get(&paths::stage(name)).unwrap_or_else(|| panic!("{name} registered"));
+        let v = d.value().unwrap_or_else(|| panic!("{name} measured"));
+        assert!(v > 0.0 && v.is_finite(), "{name} = {v} ms");
+    }
+    let particles = store.get(&paths::PARTICLES).and_then(|d| d.value()).unwrap();
+    assert_eq!(particles as usize, fluid.len());
+    assert!(store.get(&paths::MEMORY).and_then(|d| d.value()).unwrap() > 0.0);
+    // No emitter in this scene: the emit stage is reported as skipped.
+    let profile = app.world().resource::<FluidProfile>();
+    let emit = profile.stages.iter().find(|s| s.name == "emit").unwrap();
+    assert!(!emit.ran);
+    assert!(store.get(&paths::stage("emit")).unwrap().value().is_none());
+}
+
+#[test]
+fn no_solver_is_allocated_without_a_domain() {
+    let mut app = app();
+    app.insert_resource(TimeUpdateStrategy::FixedTimesteps(1));
+    for _ in 0..5 {
+        app.update();
+    }
+    assert!(app.world().get_resource::<SphFluid>().is_none());
+}
+
+/// Emitted count over simulated time, at a given frame rate.
+fn emitted_at(hz: f64, seconds: f64, cap: Option<u32>) -> (u64, f64, usize) {
+    let mut app = app();
+    app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(1.0 / hz)));
+    let world = app.world_mut();
+    let mut p = SphParams::default();
+    p.gravity = Vec2::ZERO;
+    world.spawn(FluidDomain::sph(Vec2::ZERO, Vec2::new(4.0, 4.0), p));
+    let mut em = FluidEmitter::new(Vec2::X, 2.0, 97.0);
+    em.width = 0.2;
+    em.max_particles = cap;
+    let e = world.spawn((em, Transform::from_xyz(0.2, 2.0, 0.0))).id();
+    for _ in 0..(hz * seconds) as usize {
+        app.update();
+    }
+    let emitted = app.world().get::<bevy_fluid::components::EmitterCounter>(e).unwrap().emitted;
+    let t = app.world().resource::<FluidClock>().elapsed;
+    let alive = app.world().resource::<SphFluid>().len();
+    (emitted, t, alive)
+}
+
+#[test]
+fn emitter_count_is_exact_at_any_frame_rate() {
+    for hz in [30.0, 60.0, 144.0] {
+        let (n, t, _) = emitted_at(hz, 3.0, None);
+        let expect = 97.0 * t;
+        assert!((n as f64 - expect).abs() <= 1.0, "{hz} Hz: {n} emitted, rate × time = {expect}");
+        assert!(t > 2.5, "fluid time advanced: {t}");
+    }
+}
+
+#[test]
+fn emitter_cap_is_respected() {
+    let (_, _, alive) = emitted_at(60.0, 3.0, Some(120));
+    assert_eq!(alive, 120);
+}
+
+#[test]
+fn invalid_parameters_name_the_field_and_range() {
+    let domain = || Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::ONE));
+    let cases: [(fn(&mut SphParams), &str); 5] = [
+        (|p| p.smoothing_radius = f32::NAN, "smoothing_radius"),
+        (|p| p.particle_spacing = -1.0, "particle_spacing"),
+        (|p| p.incompressible.tolerance = 0.0, "incompressible.tolerance"),
+        (|p| p.cfl = 3.0, "cfl"),
+        (|p| p.clavet.stiffness = -5.0, "clavet.stiffness"),
+    ];
+    for (edit, field) in cases {
+        let mut p = SphParams::default();
+        edit(&mut p);
+        let err = SphSolver::new(p, domain()).err().expect("rejected");
+        assert_eq!(err.field, field);
+        assert!(err.to_string().contains("expected"), "{err}");
+    }
+    let empty = Boundaries::new(DomainBox::closed(Vec2::ONE, Vec2::ONE));
+    assert_eq!(SphSolver::new(SphParams::default(), empty).err().unwrap().field, "domain");
+    let mut s = SphSolver::new(SphParams::default(), domain()).unwrap();
+    assert_eq!(s.step(-0.1).unwrap_err().field, "dt");
+    assert_eq!(s.step(f32::INFINITY).unwrap_err().field, "dt");
+}
+
+#[test]
+fn malformed_scene_files_give_place_and_problem() {
+    let good = std::fs::read_to_string(scenes_dir().join("sph_bath.ron")).unwrap();
+    assert!(FluidScene::from_ron(&good, "bath.ron").is_ok());
+    // Syntax error: line and column.
+    let broken = good.replacen("walls: [", "walls: [[", 1);
+    match FluidScene::from_ron(&broken, "broken.ron") {
+        Err(SceneError::Parse { file, line, .. }) => {
+            assert_eq!(file, "broken.ron");
+            assert!(line > 1);
+        }
+        other => panic!("expected a parse error, got {other:?}"),
+    }
+    // Unknown field.
+    let unknown = good.replacen("time_step", "time_stpe", 1);
+    let e = FluidScene::from_ron(&unknown, "u.ron").unwrap_err().to_string();
+    assert!(e.contains("time_stpe"), "{e}");
+    // Out of range: field path and range.
+    let bad = good.replacen("friction: 0.05", "friction: 7.0", 1);
+    match FluidScene::from_ron(&bad, "bad.ron") {
+        Err(SceneError::Invalid { error, .. }) => {
+            assert_eq!(error.field, "walls[0].friction");
+            assert!(error.expected.contains("[0, 1]"));
+        }
+        other => panic!("expected an invalid-value error, got {other:?}"),
+    }
+    let tau = good.replacen("smoothing_radius: 0.075", "smoothing_radius: -0.075", 1);
+    let e = FluidScene::from_ron(&tau, "h.ron").unwrap_err();
+    assert!(e.to_string().contains("domain.sph.smoothing_radius"), "{e}");
+    assert!(matches!(FluidScene::load("no/such/file.ron"), Err(SceneError::Io { .. })));
+}
+
+#[test]
+fn shipped_scenes_load() {
+    for entry in std::fs::read_dir(scenes_dir()).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "ron") {
+            FluidScene::load(&path).unwrap_or_else(|e| panic!("{e}"));
+        }
+    }
+}

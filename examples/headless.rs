@@ -49,12 +49,17 @@ fn main() {
     let args = match parse() {
         Ok(a) => a,
         Err(e) => {
-            eprintln!("error: {e}\nusage: headless --scene FILE --steps N [--threads T] [--json OUT] [--dump CSV]");
+            eprintln!(
+                "error: {e}\nusage: headless --scene FILE --steps N [--threads T] [--json OUT] [--dump CSV]"
+            );
             std::process::exit(2);
         }
     };
     if let Some(t) = args.threads {
-        rayon::ThreadPoolBuilder::new().num_threads(t).build_global().expect("rayon pool");
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build_global()
+            .expect("rayon pool");
     }
     let scene = match FluidScene::load(&args.scene) {
         Ok(s) => s,
@@ -110,7 +115,11 @@ fn main() {
     for name in bevy_fluid::diagnostics::sph::STAGES {
         if let Some((ms, ran)) = stage_sum.get(name) {
             if *ran {
-                println!("{name:<12} {:>10.3} {:>6.1}%", ms / updates as f64, 100.0 * ms / total);
+                println!(
+                    "{name:<12} {:>10.3} {:>6.1}%",
+                    ms / updates as f64,
+                    100.0 * ms / total
+                );
             } else {
                 println!("{name:<12} {:>10} {:>7}", "skipped", "");
             }
@@ -136,7 +145,12 @@ fn main() {
     if let Some(path) = &args.json {
         let stages: BTreeMap<_, _> = stage_sum
             .iter()
-            .map(|(k, v)| (k.clone(), serde_json::json!(if v.1 { v.0 / updates as f64 } else { 0.0 })))
+            .map(|(k, v)| {
+                (
+                    k.clone(),
+                    serde_json::json!(if v.1 { v.0 / updates as f64 } else { 0.0 }),
+                )
+            })
             .collect();
         let j = serde_json::json!({
             "scene": scene.name,
@@ -161,7 +175,12 @@ fn main() {
         writeln!(f, "id,x,y,vx,vy").unwrap();
         let p = &s.particles;
         for i in 0..p.len() {
-            writeln!(f, "{},{},{},{},{}", p.id[i], p.pos[i].x, p.pos[i].y, p.vel[i].x, p.vel[i].y).unwrap();
+            writeln!(
+                f,
+                "{},{},{},{},{}",
+                p.id[i], p.pos[i].x, p.pos[i].y, p.vel[i].x, p.vel[i].y
+            )
+            .unwrap();
         }
     }
     if nonfinite > 0 {

@@ -35,7 +35,10 @@ fn main() {
     }
     let scenes: Vec<FluidScene> = ["sph_bath", "sph_jet", "sph_slides", "sph_fountain"]
         .iter()
-        .map(|n| FluidScene::load(scenes_dir().join(format!("{n}.ron"))).unwrap_or_else(|e| panic!("{e}")))
+        .map(|n| {
+            FluidScene::load(scenes_dir().join(format!("{n}.ron")))
+                .unwrap_or_else(|e| panic!("{e}"))
+        })
         .collect();
     App::new()
         .add_plugins(DefaultPlugins.set(WindowPlugin {
@@ -69,7 +72,10 @@ fn camera(mut commands: Commands) {
     ));
 }
 
-fn fit_camera(domains: Query<&FluidDomain, Changed<FluidDomain>>, mut cams: Query<(&mut Transform, &mut Projection), With<Camera2d>>) {
+fn fit_camera(
+    domains: Query<&FluidDomain, Changed<FluidDomain>>,
+    mut cams: Query<(&mut Transform, &mut Projection), With<Camera2d>>,
+) {
     for d in &domains {
         for (mut t, mut p) in &mut cams {
             let c = (d.min + d.max) * 0.5;
@@ -91,7 +97,12 @@ fn keys(
     mut clock: ResMut<FluidClock>,
     mut coloring: ResMut<ParticleColoring>,
 ) {
-    for (k, i) in [(KeyCode::Digit1, 0), (KeyCode::Digit2, 1), (KeyCode::Digit3, 2), (KeyCode::Digit4, 3)] {
+    for (k, i) in [
+        (KeyCode::Digit1, 0),
+        (KeyCode::Digit2, 1),
+        (KeyCode::Digit3, 2),
+        (KeyCode::Digit4, 3),
+    ] {
         if input.just_pressed(k) {
             lib.select(i);
         }
@@ -120,7 +131,9 @@ fn screenshot(mut commands: Commands, mut shot: ResMut<Shot>, mut exit: MessageW
     };
     shot.frame += 1;
     if shot.frame == shot.frames {
-        commands.spawn(Screenshot::primary_window()).observe(save_to_disk(path));
+        commands
+            .spawn(Screenshot::primary_window())
+            .observe(save_to_disk(path));
     }
     if shot.frame == shot.frames + 30 {
         exit.write(AppExit::Success);

@@ -29,7 +29,10 @@ impl Plugin for FluidCollidersPlugin {
     fn build(&self, app: &mut App) {
         app.register_type::<FluidWall>()
             .register_type::<FluidSink>()
-            .add_systems(PreUpdate, (build_wall_shapes, build_sink_shapes).in_set(ColliderSystems));
+            .add_systems(
+                PreUpdate,
+                (build_wall_shapes, build_sink_shapes).in_set(ColliderSystems),
+            );
     }
 }
 
@@ -40,7 +43,10 @@ pub fn pose_of(t: &Transform) -> Pose {
     Pose::new(t.translation.truncate(), angle)
 }
 
-fn build_wall_shapes(mut commands: Commands, walls: Query<(Entity, &FluidWall), Changed<FluidWall>>) {
+fn build_wall_shapes(
+    mut commands: Commands,
+    walls: Query<(Entity, &FluidWall), Changed<FluidWall>>,
+) {
     for (e, w) in &walls {
         match w.validate() {
             Ok(s) => {
@@ -54,7 +60,10 @@ fn build_wall_shapes(mut commands: Commands, walls: Query<(Entity, &FluidWall), 
     }
 }
 
-fn build_sink_shapes(mut commands: Commands, sinks: Query<(Entity, &FluidSink), Changed<FluidSink>>) {
+fn build_sink_shapes(
+    mut commands: Commands,
+    sinks: Query<(Entity, &FluidSink), Changed<FluidSink>>,
+) {
     for (e, s) in &sinks {
         match s.shape.to_shared() {
             Ok(sh) => {
@@ -68,7 +77,13 @@ fn build_sink_shapes(mut commands: Commands, sinks: Query<(Entity, &FluidSink), 
 /// Collects the walls in entity order (deterministic) as solver colliders,
 /// each moving from its last pose to its current one.
 pub fn gather_colliders(
-    walls: &mut Query<(Entity, &FluidWall, &ColliderShape, &Transform, Option<&mut LastPose>)>,
+    walls: &mut Query<(
+        Entity,
+        &FluidWall,
+        &ColliderShape,
+        &Transform,
+        Option<&mut LastPose>,
+    )>,
     commands: &mut Commands,
     out: &mut Vec<Collider>,
 ) {
@@ -99,7 +114,9 @@ pub fn gather_colliders(
 }
 
 /// Collects sinks.
-pub fn gather_sinks(sinks: &Query<(Entity, &ColliderShape, &Transform), With<FluidSink>>) -> Vec<Sink> {
+pub fn gather_sinks(
+    sinks: &Query<(Entity, &ColliderShape, &Transform), With<FluidSink>>,
+) -> Vec<Sink> {
     let mut list: Vec<_> = sinks.iter().collect();
     list.sort_by_key(|(e, ..)| *e);
     list.into_iter()

@@ -93,7 +93,10 @@ impl FluidDomain {
             return Err(ParamError::new(
                 "max",
                 self.max,
-                format!("greater than min {} on both axes (a non-empty box)", self.min),
+                format!(
+                    "greater than min {} on both axes (a non-empty box)",
+                    self.min
+                ),
             ));
         }
         check_range("restitution", self.restitution, 0.0, 1.0)?;
@@ -144,13 +147,17 @@ impl WallShape {
                 check_min("radius", *radius, 0.0, false)?;
                 Ok(SharedShape::ball(*radius))
             }
-            WallShape::Capsule { half_length, radius } => {
+            WallShape::Capsule {
+                half_length,
+                radius,
+            } => {
                 check_min("half_length", *half_length, 0.0, true)?;
                 check_min("radius", *radius, 0.0, false)?;
                 Ok(SharedShape::capsule_x(*half_length, *radius))
             }
-            WallShape::Polygon { points } => SharedShape::convex_hull(points)
-                .ok_or_else(|| ParamError::new("points", points.len(), "at least 3 non-collinear points")),
+            WallShape::Polygon { points } => SharedShape::convex_hull(points).ok_or_else(|| {
+                ParamError::new("points", points.len(), "at least 3 non-collinear points")
+            }),
         }
     }
 
@@ -175,15 +182,33 @@ impl WallShape {
                 v.pop();
                 v
             }
-            WallShape::Capsule { half_length, radius } => {
+            WallShape::Capsule {
+                half_length,
+                radius,
+            } => {
                 use std::f32::consts::{FRAC_PI_2, PI};
                 let mut v = Vec::new();
-                circle(Vec2::new(*half_length, 0.0), *radius, -FRAC_PI_2, FRAC_PI_2, &mut v);
-                circle(Vec2::new(-*half_length, 0.0), *radius, FRAC_PI_2, PI + FRAC_PI_2, &mut v);
+                circle(
+                    Vec2::new(*half_length, 0.0),
+                    *radius,
+                    -FRAC_PI_2,
+                    FRAC_PI_2,
+                    &mut v,
+                );
+                circle(
+                    Vec2::new(-*half_length, 0.0),
+                    *radius,
+                    FRAC_PI_2,
+                    PI + FRAC_PI_2,
+                    &mut v,
+                );
                 v
             }
             WallShape::Polygon { points } => match SharedShape::convex_hull(points) {
-                Some(s) => s.as_convex_polygon().map(|p| p.points().to_vec()).unwrap_or_default(),
+                Some(s) => s
+                    .as_convex_polygon()
+                    .map(|p| p.points().to_vec())
+                    .unwrap_or_default(),
                 None => Vec::new(),
             },
         }
@@ -265,7 +290,11 @@ impl FluidEmitter {
     pub fn validate(&self) -> Result<(), ParamError> {
         crate::core::error::check_finite_vec("direction", self.direction)?;
         if self.direction.length_squared() < 1e-12 {
-            return Err(ParamError::new("direction", self.direction, "a non-zero vector"));
+            return Err(ParamError::new(
+                "direction",
+                self.direction,
+                "a non-zero vector",
+            ));
         }
         check_min("speed", self.speed, 0.0, true)?;
         check_min("rate", self.rate, 0.0, true)?;

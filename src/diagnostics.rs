@@ -12,23 +12,35 @@ use bevy::prelude::*;
 pub mod sph {
     use super::DiagnosticPath;
     /// Stage timers (ms per update, summed over substeps), in run order.
-    pub const STAGES: [&str; 7] = ["emit", "neighbours", "density", "viscosity", "pressure", "integrate", "walls"];
+    pub const STAGES: [&str; 7] = [
+        "emit",
+        "neighbours",
+        "density",
+        "viscosity",
+        "pressure",
+        "integrate",
+        "walls",
+    ];
     /// Whole update (ms).
     pub const STEP: DiagnosticPath = DiagnosticPath::const_new("fluid/sph/step");
     /// Particle count.
     pub const PARTICLES: DiagnosticPath = DiagnosticPath::const_new("fluid/sph/particles");
     /// Mean neighbours per particle.
-    pub const MEAN_NEIGHBOURS: DiagnosticPath = DiagnosticPath::const_new("fluid/sph/mean_neighbours");
+    pub const MEAN_NEIGHBOURS: DiagnosticPath =
+        DiagnosticPath::const_new("fluid/sph/mean_neighbours");
     /// Substeps in the last update.
     pub const SUBSTEPS: DiagnosticPath = DiagnosticPath::const_new("fluid/sph/substeps");
     /// Pressure iterations in the last update.
-    pub const PRESSURE_ITERATIONS: DiagnosticPath = DiagnosticPath::const_new("fluid/sph/pressure_iterations");
+    pub const PRESSURE_ITERATIONS: DiagnosticPath =
+        DiagnosticPath::const_new("fluid/sph/pressure_iterations");
     /// Bytes held by solver buffers.
     pub const MEMORY: DiagnosticPath = DiagnosticPath::const_new("fluid/sph/memory_bytes");
     /// Mean compression (%).
-    pub const DENSITY_ERROR_MEAN: DiagnosticPath = DiagnosticPath::const_new("fluid/sph/density_error_mean");
+    pub const DENSITY_ERROR_MEAN: DiagnosticPath =
+        DiagnosticPath::const_new("fluid/sph/density_error_mean");
     /// Max compression (%).
-    pub const DENSITY_ERROR_MAX: DiagnosticPath = DiagnosticPath::const_new("fluid/sph/density_error_max");
+    pub const DENSITY_ERROR_MAX: DiagnosticPath =
+        DiagnosticPath::const_new("fluid/sph/density_error_max");
     /// Max CFL number.
     pub const MAX_CFL: DiagnosticPath = DiagnosticPath::const_new("fluid/sph/max_cfl");
     /// Max speed (m/s).
@@ -100,7 +112,11 @@ impl Plugin for FluidDiagnosticsPlugin {
                     .with_max_history_length(HISTORY),
             );
         }
-        app.register_diagnostic(Diagnostic::new(sph::STEP).with_suffix("ms").with_max_history_length(HISTORY));
+        app.register_diagnostic(
+            Diagnostic::new(sph::STEP)
+                .with_suffix("ms")
+                .with_max_history_length(HISTORY),
+        );
         for (path, suffix) in sph::counters() {
             app.register_diagnostic(
                 Diagnostic::new(path)

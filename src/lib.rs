@@ -66,7 +66,9 @@ use bevy::ecs::schedule::{InternedScheduleLabel, ScheduleLabel};
 use bevy::prelude::FixedUpdate;
 
 pub use colliders::FluidCollidersPlugin;
-pub use components::{FluidBlock, FluidDomain, FluidEmitter, FluidSink, FluidWall, SolverKind, WallShape};
+pub use components::{
+    FluidBlock, FluidDomain, FluidEmitter, FluidSink, FluidWall, SolverKind, WallShape,
+};
 pub use diagnostics::FluidDiagnosticsPlugin;
 pub use scene::FluidScenePlugin;
 pub use schedule::{FluidClock, FluidSchedulePlugin, FluidSystems};
@@ -130,7 +132,7 @@ pub mod prelude {
     pub use crate::scene::{FluidScene, SceneError};
     pub use crate::sph::SphFluid;
     pub use crate::{
-        FluidBlock, FluidClock, FluidDomain, FluidEmitter, FluidPlugin, FluidPlugins, FluidSink, FluidSystems,
-        FluidWall, SolverKind, WallShape,
+        FluidBlock, FluidClock, FluidDomain, FluidEmitter, FluidPlugin, FluidPlugins, FluidSink,
+        FluidSystems, FluidWall, SolverKind, WallShape,
     };
 }

@@ -18,7 +18,9 @@
 //! syntax (errors give line and column) and every value (errors name the field
 //! path, e.g. `walls[1].friction`, and the valid range); nothing panics.
 
-use crate::components::{FluidBlock, FluidDomain, FluidEmitter, FluidSink, FluidWall, SolverKind, WallShape};
+use crate::components::{
+    FluidBlock, FluidDomain, FluidEmitter, FluidSink, FluidWall, SolverKind, WallShape,
+};
 use crate::core::boundary::EdgeKind;
 use crate::core::error::ParamError;
 use bevy::prelude::*;
@@ -80,7 +82,12 @@ pub struct DomainDesc {
 }
 
 fn closed() -> (EdgeKind, EdgeKind, EdgeKind, EdgeKind) {
-    (EdgeKind::Wall, EdgeKind::Wall, EdgeKind::Wall, EdgeKind::Wall)
+    (
+        EdgeKind::Wall,
+        EdgeKind::Wall,
+        EdgeKind::Wall,
+        EdgeKind::Wall,
+    )
 }
 
 /// A wall.
@@ -215,19 +222,29 @@ impl FluidScene {
     /// Checks every value, naming the field.
     pub fn validate(&self) -> Result<(), ParamError> {
         crate::core::error::check_range("time_step", self.time_step, 1e-6, 1.0)?;
-        self.domain_component().validate().map_err(|e| e.within("domain"))?;
+        self.domain_component()
+            .validate()
+            .map_err(|e| e.within("domain"))?;
         for (i, w) in self.walls.iter().enumerate() {
             let at = format!("walls[{i}]");
-            crate::core::error::check_finite_vec("position", w.position).map_err(|e| e.within(&at))?;
-            self.wall_component(w).validate().map_err(|e| e.within(&at))?;
+            crate::core::error::check_finite_vec("position", w.position)
+                .map_err(|e| e.within(&at))?;
+            self.wall_component(w)
+                .validate()
+                .map_err(|e| e.within(&at))?;
         }
         for (i, e) in self.emitters.iter().enumerate() {
             let at = format!("emitters[{i}]");
-            crate::core::error::check_finite_vec("position", e.position).map_err(|er| er.within(&at))?;
-            emitter_component(e).validate().map_err(|er| er.within(&at))?;
+            crate::core::error::check_finite_vec("position", e.position)
+                .map_err(|er| er.within(&at))?;
+            emitter_component(e)
+                .validate()
+                .map_err(|er| er.within(&at))?;
         }
         for (i, s) in self.sinks.iter().enumerate() {
-            s.shape.to_shared().map_err(|e| e.within(&format!("sinks[{i}].shape")))?;
+            s.shape
+                .to_shared()
+                .map_err(|e| e.within(&format!("sinks[{i}].shape")))?;
         }
         for (i, b) in self.blocks.iter().enumerate() {
             if !(b.min.is_finite() && b.max.is_finite() && b.max.x > b.min.x && b.max.y > b.min.y) {
@@ -266,7 +283,11 @@ impl FluidScene {
 
     /// Spawns the scene's entities, each tagged with [`SceneMember`].
     pub fn spawn(&self, commands: &mut Commands) {
-        commands.spawn((SceneMember, self.domain_component(), Name::new(format!("domain {}", self.name))));
+        commands.spawn((
+            SceneMember,
+            self.domain_component(),
+            Name::new(format!("domain {}", self.name)),
+        ));
         for w in &self.walls {
             commands.spawn((
                 SceneMember,
@@ -285,7 +306,9 @@ impl FluidScene {
         for s in &self.sinks {
             commands.spawn((
                 SceneMember,
-                FluidSink { shape: s.shape.clone() },
+                FluidSink {
+                    shape: s.shape.clone(),
+                },
                 Transform::from_translation(s.position.extend(0.0)),
             ));
         }
@@ -362,13 +385,12 @@ pub struct FluidScenePlugin;
 
 impl Plugin for FluidScenePlugin {
     fn build(&self, app: &mut App) {
-        app.register_type::<SceneMember>()
-            .add_systems(
-                PreUpdate,
-                load_active_scene
-                    .run_if(resource_exists::<SceneLibrary>)
-                    .before(crate::colliders::ColliderSystems),
-            );
+        app.register_type::<SceneMember>().add_systems(
+            PreUpdate,
+            load_active_scene
+                .run_if(resource_exists::<SceneLibrary>)
+                .before(crate::colliders::ColliderSystems),
+        );
     }
 }
 

@@ -85,7 +85,12 @@ impl Plugin for FluidSchedulePlugin {
             .register_type::<FluidClock>()
             .configure_sets(
                 self.schedule,
-                (FluidSystems::Prepare, FluidSystems::Step, FluidSystems::Writeback).chain(),
+                (
+                    FluidSystems::Prepare,
+                    FluidSystems::Step,
+                    FluidSystems::Writeback,
+                )
+                    .chain(),
             )
             .configure_sets(self.schedule, FluidSystems::Step.run_if(fluid_running))
             .add_systems(self.schedule, tick_clock.before(FluidSystems::Prepare));
@@ -106,7 +111,11 @@ fn tick_clock(time: Res<Time>, mut clock: ResMut<FluidClock>) {
         true
     };
     // A paused single step advances by one host step at speed 1.
-    let speed = if clock.paused { 1.0 } else { clock.speed.max(0.0) };
+    let speed = if clock.paused {
+        1.0
+    } else {
+        clock.speed.max(0.0)
+    };
     clock.dt = if run && base > 0.0 { base * speed } else { 0.0 };
     if clock.dt > 0.0 {
         clock.elapsed += clock.dt as f64;

@@ -24,13 +24,20 @@ fn plugins_step_and_publish_stage_timings() {
     let mut app = app();
     app.insert_resource(TimeUpdateStrategy::FixedTimesteps(1));
     let world = app.world_mut();
-    world.spawn(FluidDomain::sph(Vec2::ZERO, Vec2::new(1.0, 1.0), SphParams::default()));
+    world.spawn(FluidDomain::sph(
+        Vec2::ZERO,
+        Vec2::new(1.0, 1.0),
+        SphParams::default(),
+    ));
     world.spawn(FluidBlock {
         min: Vec2::new(0.1, 0.0),
         max: Vec2::new(0.5, 0.3),
         velocity: Vec2::ZERO,
     });
-    world.spawn((FluidWall::cuboid(Vec2::new(0.1, 0.02)), Transform::from_xyz(0.7, 0.3, 0.0)));
+    world.spawn((
+        FluidWall::cuboid(Vec2::new(0.1, 0.02)),
+        Transform::from_xyz(0.7, 0.3, 0.0),
+    ));
     for _ in 0..20 {
         app.update();
     }
@@ -38,11 +45,16 @@ fn plugins_step_and_publish_stage_timings() {
     assert!(fluid.len() > 200, "block filled: {}", fluid.len());
     let store = app.world().resource::<DiagnosticsStore>();
     for name in ["neighbours", "density", "pressure", "integrate", "walls"] {
-        let d = store.get(&paths::stage(name)).unwrap_or_else(|| panic!("{name} registered"));
+        let d = store
+            .get(&paths::stage(name))
+            .unwrap_or_else(|| panic!("{name} registered"));
         let v = d.value().unwrap_or_else(|| panic!("{name} measured"));
         assert!(v > 0.0 && v.is_finite(), "{name} = {v} ms");
     }
-    let particles = store.get(&paths::PARTICLES).and_then(|d| d.value()).unwrap();
+    let particles = store
+        .get(&paths::PARTICLES)
+        .and_then(|d| d.value())
+        .unwrap();
     assert_eq!(particles as usize, fluid.len());
     assert!(store.get(&paths::MEMORY).and_then(|d| d.value()).unwrap() > 0.0);
     // No emitter in this scene: the emit stage is reported as skipped.
@@ -65,7 +77,9 @@ fn no_solver_is_allocated_without_a_domain() {
 /// Emitted count over simulated time, at a given frame rate.
 fn emitted_at(hz: f64, seconds: f64, cap: Option<u32>) -> (u64, f64, usize) {
     let mut app = app();
-    app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(1.0 / hz)));
+    app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(
+        1.0 / hz,
+    )));
     let world = app.world_mut();
     let mut p = SphParams::default();
     p.gravity = Vec2::ZERO;
@@ -77,7 +91,11 @@ fn emitted_at(hz: f64, seconds: f64, cap: Option<u32>) -> (u64, f64, usize) {
     for _ in 0..(hz * seconds) as usize {
         app.update();
     }
-    let emitted = app.world().get::<bevy_fluid::components::EmitterCounter>(e).unwrap().emitted;
+    let emitted = app
+        .world()
+        .get::<bevy_fluid::components::EmitterCounter>(e)
+        .unwrap()
+        .emitted;
     let t = app.world().resource::<FluidClock>().elapsed;
     let alive = app.world().resource::<SphFluid>().len();
     (emitted, t, alive)
@@ -88,7 +106,10 @@ fn emitter_count_is_exact_at_any_frame_rate() {
     for hz in [30.0, 60.0, 144.0] {
         let (n, t, _) = emitted_at(hz, 3.0, None);
         let expect = 97.0 * t;
-        assert!((n as f64 - expect).abs() <= 1.0, "{hz} Hz: {n} emitted, rate × time = {expect}");
+        assert!(
+            (n as f64 - expect).abs() <= 1.0,
+            "{hz} Hz: {n} emitted, rate × time = {expect}"
+        );
         assert!(t > 2.5, "fluid time advanced: {t}");
     }
 }
@@ -105,7 +126,10 @@ fn invalid_parameters_name_the_field_and_range() {
     let cases: [(fn(&mut SphParams), &str); 5] = [
         (|p| p.smoothing_radius = f32::NAN, "smoothing_radius"),
         (|p| p.particle_spacing = -1.0, "particle_spacing"),
-        (|p| p.incompressible.tolerance = 0.0, "incompressible.tolerance"),
+        (
+            |p| p.incompressible.tolerance = 0.0,
+            "incompressible.tolerance",
+        ),
         (|p| p.cfl = 3.0, "cfl"),
         (|p| p.clavet.stiffness = -5.0, "clavet.stiffness"),
     ];
@@ -117,7 +141,13 @@ fn invalid_parameters_name_the_field_and_range() {
         assert!(err.to_string().contains("expected"), "{err}");
     }
     let empty = Boundaries::new(DomainBox::closed(Vec2::ONE, Vec2::ONE));
-    assert_eq!(SphSolver::new(SphParams::default(), empty).err().unwrap().field, "domain");
+    assert_eq!(
+        SphSolver::new(SphParams::default(), empty)
+            .err()
+            .unwrap()
+            .field,
+        "domain"
+    );
     let mut s = SphSolver::new(SphParams::default(), domain()).unwrap();
     assert_eq!(s.step(-0.1).unwrap_err().field, "dt");
     assert_eq!(s.step(f32::INFINITY).unwrap_err().field, "dt");
@@ -138,7 +168,9 @@ fn malformed_scene_files_give_place_and_problem() {
     }
     // Unknown field.
     let unknown = good.replacen("time_step", "time_stpe", 1);
-    let e = FluidScene::from_ron(&unknown, "u.ron").unwrap_err().to_string();
+    let e = FluidScene::from_ron(&unknown, "u.ron")
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("time_stpe"), "{e}");
     // Out of range: field path and range.
     let bad = good.replacen("friction: 0.05", "friction: 7.0", 1);
@@ -152,7 +184,10 @@ fn malformed_scene_files_give_place_and_problem() {
     let tau = good.replacen("smoothing_radius: 0.075", "smoothing_radius: -0.075", 1);
     let e = FluidScene::from_ron(&tau, "h.ron").unwrap_err();
     assert!(e.to_string().contains("domain.sph.smoothing_radius"), "{e}");
-    assert!(matches!(FluidScene::load("no/such/file.ron"), Err(SceneError::Io { .. })));
+    assert!(matches!(
+        FluidScene::load("no/such/file.ron"),
+        Err(SceneError::Io { .. })
+    ));
 }
 
 #[test]

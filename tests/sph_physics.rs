@@ -34,7 +34,11 @@ fn energy(s: &SphSolver) -> f64 {
 
 fn kinetic(s: &SphSolver) -> f64 {
     let m = s.params().particle_mass() as f64;
-    s.particles.vel.iter().map(|v| 0.5 * m * v.length_squared() as f64).sum()
+    s.particles
+        .vel
+        .iter()
+        .map(|v| 0.5 * m * v.length_squared() as f64)
+        .sum()
 }
 
 #[test]
@@ -44,7 +48,11 @@ fn hydrostatic_column_incompressible() {
     let (w, depth, s) = (0.4f32, 0.5f32, 0.01f32);
     let mut p = params(PressureSolver::Incompressible, s);
     p.incompressible.viscosity = 0.01; // settles the start-up transient faster
-    let mut sph = SphSolver::new(p, Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::new(w, 1.0)))).unwrap();
+    let mut sph = SphSolver::new(
+        p,
+        Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::new(w, 1.0))),
+    )
+    .unwrap();
     sph.fill_rect(Vec2::ZERO, Vec2::new(w, depth), Vec2::ZERO);
     let n0 = sph.particles.len();
     for _ in 0..(3.0 * 60.0) as usize {
@@ -59,12 +67,34 @@ fn hydrostatic_column_incompressible() {
     assert_eq!(sph.particles.len(), n0);
     let st = sph.stats.clone();
     println!("hydrostatic: {st:?}");
-    assert!(st.density_error_mean <= 1e-3, "mean density error {}", st.density_error_mean);
-    assert!(st.density_error_max <= 1e-2, "max density error {}", st.density_error_max);
+    assert!(
+        st.density_error_mean <= 1e-3,
+        "mean density error {}",
+        st.density_error_mean
+    );
+    assert!(
+        st.density_error_max <= 1e-2,
+        "max density error {}",
+        st.density_error_max
+    );
     let cref = (G * depth).sqrt();
-    let fast = sph.particles.vel.iter().enumerate().max_by(|a, b| a.1.length().total_cmp(&b.1.length())).unwrap().0;
-    println!("fastest at {} v {}", sph.particles.pos[fast], sph.particles.vel[fast]);
-    assert!(worst_speed < 0.01 * cref, "max speed {worst_speed} vs 1 % of √(gH) = {}", 0.01 * cref);
+    let fast = sph
+        .particles
+        .vel
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.length().total_cmp(&b.1.length()))
+        .unwrap()
+        .0;
+    println!(
+        "fastest at {} v {}",
+        sph.particles.pos[fast], sph.particles.vel[fast]
+    );
+    assert!(
+        worst_speed < 0.01 * cref,
+        "max speed {worst_speed} vs 1 % of √(gH) = {}",
+        0.01 * cref
+    );
     // Pressure: least-squares line p(y) through the interior (away from the
     // floor and the free surface), extrapolated to the floor, against ρ₀ g H.
     let pr = sph.pressures();
@@ -83,9 +113,18 @@ fn hydrostatic_column_incompressible() {
     let slope = (c * sxy - sx * sy) / (c * sxx - sx * sx);
     let p_floor = (sy - slope * sx) / c;
     let expect = (p.density * G * depth) as f64;
-    println!("p_floor {p_floor} expect {expect} slope {slope} (−ρg = {})", -(p.density * G));
-    assert!((p_floor / expect - 1.0).abs() <= 0.02, "bottom pressure {p_floor} vs ρ₀gH {expect}");
-    assert!((slope / -(p.density * G) as f64 - 1.0).abs() <= 0.02, "pressure gradient {slope}");
+    println!(
+        "p_floor {p_floor} expect {expect} slope {slope} (−ρg = {})",
+        -(p.density * G)
+    );
+    assert!(
+        (p_floor / expect - 1.0).abs() <= 0.02,
+        "bottom pressure {p_floor} vs ρ₀gH {expect}"
+    );
+    assert!(
+        (slope / -(p.density * G) as f64 - 1.0).abs() <= 0.02,
+        "pressure gradient {slope}"
+    );
 }
 
 fn dam_break(solver: PressureSolver) {
@@ -112,12 +151,22 @@ fn dam_break(solver: PressureSolver) {
         sph.step(1.0 / 60.0).unwrap();
         assert_eq!(sph.particles.len(), n0, "particle count");
         for x in &sph.particles.pos {
-            assert!(x.x >= 0.0 && x.x <= w && x.y >= 0.0 && x.y <= hgt, "outside the box: {x}");
-            assert_eq!(sph.boundaries.inside_count(*x), 0, "inside the obstacle: {x}");
+            assert!(
+                x.x >= 0.0 && x.x <= w && x.y >= 0.0 && x.y <= hgt,
+                "outside the box: {x}"
+            );
+            assert_eq!(
+                sph.boundaries.inside_count(*x),
+                0,
+                "inside the obstacle: {x}"
+            );
         }
         e_max = e_max.max(energy(&sph));
     }
-    println!("{solver:?}: E0 {e0:.4} max {e_max:.4} final {:.4}", energy(&sph));
+    println!(
+        "{solver:?}: E0 {e0:.4} max {e_max:.4} final {:.4}",
+        energy(&sph)
+    );
     // Stated tolerance: 0.1 % of E0 (round-off and the residual packing energy).
     assert!(e_max <= e0 * (1.0 + 1e-3), "energy grew: {e_max} > {e0}");
     assert_eq!(sph.stats.nonfinite_removed, 0);
@@ -139,7 +188,11 @@ fn dam_break_conserves_incompressible() {
 fn clavet_block_settles_without_clustering() {
     let s = 0.02;
     let p = params(PressureSolver::Clavet, s);
-    let mut sph = SphSolver::new(p, Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::new(0.6, 0.8)))).unwrap();
+    let mut sph = SphSolver::new(
+        p,
+        Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::new(0.6, 0.8))),
+    )
+    .unwrap();
     sph.fill_rect(Vec2::ZERO, Vec2::new(0.6, 0.4), Vec2::ZERO);
     let mut ke = Vec::new();
     for k in 0..(6 * 60) {
@@ -150,7 +203,10 @@ fn clavet_block_settles_without_clustering() {
     }
     println!("kinetic energy per second: {ke:?}");
     let peak = ke.iter().cloned().fold(0.0, f64::max);
-    assert!(*ke.last().unwrap() < 0.05 * peak.max(1e-9), "kinetic energy does not decay: {ke:?}");
+    assert!(
+        *ke.last().unwrap() < 0.05 * peak.max(1e-9),
+        "kinetic energy does not decay: {ke:?}"
+    );
     // No clusters: no pair closer than 40 % of the spacing, and no particle twice as dense as rest.
     let x = &sph.particles.pos;
     for i in 0..x.len() {
@@ -182,7 +238,11 @@ fn wall_drag(solver: PressureSolver) {
         // A thin blade: 0.1 h thick.
         let thick = 0.1 * p.smoothing_radius;
         let start = Pose::new(Vec2::new(0.05, 0.2), 0.0);
-        b.colliders.push(Collider::new(SharedShape::cuboid(thick * 0.5, 0.15), start, Contact::default()));
+        b.colliders.push(Collider::new(
+            SharedShape::cuboid(thick * 0.5, 0.15),
+            start,
+            Contact::default(),
+        ));
         let mut sph = SphSolver::new(p, b).unwrap();
         sph.fill_rect(Vec2::new(0.1, 0.0), Vec2::new(1.9, 0.3), Vec2::ZERO);
         let n0 = sph.particles.len();
@@ -195,19 +255,39 @@ fn wall_drag(solver: PressureSolver) {
             let pose = Pose::new(Vec2::new(x, 0.2), 0.05 * k as f32);
             sph.boundaries.colliders[0].move_to(pose);
             sph.step(dt).unwrap();
-            let inside = sph.particles.pos.iter().filter(|q| sph.boundaries.inside_count(**q) > 0).count();
-            assert_eq!(inside, 0, "{solver:?} step {k}: {inside} particles inside the wall");
-            assert_eq!(sph.particles.len(), n0, "{solver:?} step {k}: {:?}", sph.stats);
+            let inside = sph
+                .particles
+                .pos
+                .iter()
+                .filter(|q| sph.boundaries.inside_count(**q) > 0)
+                .count();
+            assert_eq!(
+                inside, 0,
+                "{solver:?} step {k}: {inside} particles inside the wall"
+            );
+            assert_eq!(
+                sph.particles.len(),
+                n0,
+                "{solver:?} step {k}: {:?}",
+                sph.stats
+            );
         }
     }
 }
 
 fn run_hash(threads: usize, solver: PressureSolver) -> Vec<u32> {
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
     pool.install(|| {
         let p = params(solver, 0.02);
         let mut b = Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::new(1.2, 0.8)));
-        b.colliders.push(Collider::new(SharedShape::ball(0.08), Pose::new(Vec2::new(0.8, 0.1), 0.0), Contact::default()));
+        b.colliders.push(Collider::new(
+            SharedShape::ball(0.08),
+            Pose::new(Vec2::new(0.8, 0.1), 0.0),
+            Contact::default(),
+        ));
         let mut sph = SphSolver::new(p, b).unwrap();
         sph.fill_rect(Vec2::ZERO, Vec2::new(0.5, 0.5), Vec2::ZERO);
         for k in 0..500 {
@@ -217,7 +297,11 @@ fn run_hash(threads: usize, solver: PressureSolver) -> Vec<u32> {
         }
         let mut out = Vec::new();
         for i in 0..sph.particles.len() {
-            out.extend([sph.particles.pos[i].x.to_bits(), sph.particles.pos[i].y.to_bits(), sph.particles.id[i]]);
+            out.extend([
+                sph.particles.pos[i].x.to_bits(),
+                sph.particles.pos[i].y.to_bits(),
+                sph.particles.id[i],
+            ]);
         }
         out
     })
@@ -229,6 +313,9 @@ fn bit_identical_with_one_and_two_threads() {
         let a = run_hash(1, solver);
         let b = run_hash(2, solver);
         assert!(!a.is_empty());
-        assert!(a == b, "{solver:?}: positions differ between 1 and 2 threads");
+        assert!(
+            a == b,
+            "{solver:?}: positions differ between 1 and 2 threads"
+        );
     }
 }

@@ -202,7 +202,11 @@ impl Boundaries {
     /// `true` when the particle should be removed (open edge or sink).
     #[inline]
     pub fn is_dead(&self, p: Vec2) -> bool {
-        self.domain.escaped(p) || self.sinks.iter().any(|s| s.shape.contains_point(&s.pose, p))
+        self.domain.escaped(p)
+            || self
+                .sinks
+                .iter()
+                .any(|s| s.shape.contains_point(&s.pose, p))
     }
 
     /// Number of colliders containing `p` at their end pose.
@@ -257,7 +261,11 @@ impl Boundaries {
         }
         // Still wedged (a wall overlapping the box edge): fall back to where the
         // particle started, carried along by the wall it is in.
-        if let Some(c) = self.colliders.iter().find(|c| c.shape.contains_point(&c.p1, x)) {
+        if let Some(c) = self
+            .colliders
+            .iter()
+            .find(|c| c.shape.contains_point(&c.p1, x))
+        {
             let local = c.p0.inverse_transform_point(x0);
             let back = c.p1.transform_point(local);
             if !c.shape.contains_point(&c.p1, back) {
@@ -398,7 +406,12 @@ mod tests {
         let mut b = Boundaries::new(DomainBox::closed(Vec2::splat(-10.0), Vec2::splat(10.0)));
         b.colliders.push(wall_at(0.0, 0.001));
         b.set_substep(0.0, 1.0);
-        let (x, v) = b.resolve(Vec2::new(-1.0, 0.0), Vec2::new(1.0, 0.0), Vec2::new(200.0, 0.0), 0.01);
+        let (x, v) = b.resolve(
+            Vec2::new(-1.0, 0.0),
+            Vec2::new(1.0, 0.0),
+            Vec2::new(200.0, 0.0),
+            0.01,
+        );
         assert!(x.x < 0.0, "tunnelled to {x}");
         assert!(v.x <= 0.0);
     }

@@ -104,7 +104,11 @@ mod tests {
                 st.advance(&spec, 1.0 / hz, 0.01, 0, |_, _| {});
                 t += (1.0 / hz) as f64;
                 let expect = 123.0 * t;
-                assert!((st.emitted as f64 - expect).abs() <= 1.0, "{hz} Hz: {} vs {expect}", st.emitted);
+                assert!(
+                    (st.emitted as f64 - expect).abs() <= 1.0,
+                    "{hz} Hz: {} vs {expect}",
+                    st.emitted
+                );
             }
         }
     }

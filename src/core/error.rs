@@ -27,7 +27,11 @@ impl std::error::Error for ParamError {}
 
 impl ParamError {
     /// Builds an error for `field`.
-    pub fn new(field: impl Into<String>, value: impl fmt::Debug, expected: impl Into<String>) -> Self {
+    pub fn new(
+        field: impl Into<String>,
+        value: impl fmt::Debug,
+        expected: impl Into<String>,
+    ) -> Self {
         Self {
             field: field.into(),
             value: format!("{value:?}"),
@@ -49,7 +53,11 @@ pub fn check_min(field: &str, value: f32, lo: f32, inclusive: bool) -> Result<()
         Ok(())
     } else {
         let op = if inclusive { "≥" } else { ">" };
-        Err(ParamError::new(field, value, format!("a finite number {op} {lo}")))
+        Err(ParamError::new(
+            field,
+            value,
+            format!("a finite number {op} {lo}"),
+        ))
     }
 }
 
@@ -58,7 +66,11 @@ pub fn check_range(field: &str, value: f32, lo: f32, hi: f32) -> Result<(), Para
     if value.is_finite() && value >= lo && value <= hi {
         Ok(())
     } else {
-        Err(ParamError::new(field, value, format!("a number in [{lo}, {hi}]")))
+        Err(ParamError::new(
+            field,
+            value,
+            format!("a number in [{lo}, {hi}]"),
+        ))
     }
 }
 

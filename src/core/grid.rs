@@ -34,7 +34,14 @@ impl NeighbourGrid {
     /// Sorts `pos` into cells of width ≥ `h` covering `[min, max]` (particles
     /// outside are clamped into the border cells). `dead(i)` marks particles to
     /// drop: they sort last and are cut off by [`Self::permute`].
-    pub fn build(&mut self, min: Vec2, max: Vec2, h: f32, pos: &[Vec2], dead: impl Fn(usize) -> bool + Sync) {
+    pub fn build(
+        &mut self,
+        min: Vec2,
+        max: Vec2,
+        h: f32,
+        pos: &[Vec2],
+        dead: impl Fn(usize) -> bool + Sync,
+    ) {
         let ext = (max - min).max(Vec2::splat(h));
         let mut cell = h;
         loop {
@@ -101,11 +108,16 @@ impl NeighbourGrid {
 
     /// `true` when the last build dropped particles or changed their order.
     pub fn is_identity(&self) -> bool {
-        self.alive == self.order.len() && self.order.iter().enumerate().all(|(i, &o)| o as usize == i)
+        self.alive == self.order.len()
+            && self.order.iter().enumerate().all(|(i, &o)| o as usize == i)
     }
 
     /// Reorders `data` into cell order and drops the dead particles.
-    pub fn permute<T: Copy + Send + Sync + Default>(&self, data: &mut Vec<T>, scratch: &mut Vec<T>) {
+    pub fn permute<T: Copy + Send + Sync + Default>(
+        &self,
+        data: &mut Vec<T>,
+        scratch: &mut Vec<T>,
+    ) {
         if data.is_empty() {
             return;
         }

@@ -128,7 +128,10 @@ impl WallVolume {
         let x = d.max(0.0) / self.h * Self::SAMPLES as f32;
         let i = (x as usize).min(Self::SAMPLES - 1);
         let f = x - i as f32;
-        (self.table[i] + (self.table[i + 1] - self.table[i]) * f, self.slope[i])
+        (
+            self.table[i] + (self.table[i + 1] - self.table[i]) * f,
+            self.slope[i],
+        )
     }
 }
 
@@ -158,7 +161,11 @@ mod tests {
         for &r in &[0.1f32, 0.3, 0.5, 0.7, 0.95] {
             let e = 1e-3;
             let fd = (k.w(r + e) - k.w(r - e)) / (2.0 * e);
-            assert!((fd - k.dw(r)).abs() < 1e-3 * k.w(0.0), "r={r}: {fd} vs {}", k.dw(r));
+            assert!(
+                (fd - k.dw(r)).abs() < 1e-3 * k.w(0.0),
+                "r={r}: {fd} vs {}",
+                k.dw(r)
+            );
         }
     }
 

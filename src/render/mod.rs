@@ -74,7 +74,10 @@ impl Plugin for FluidRenderPlugin {
             .init_resource::<WallDrag>()
             .register_type::<ParticleColoring>()
             .add_systems(Startup, setup_assets)
-            .add_systems(Update, (drag_walls, wall_visuals, emitter_visuals, draw_domain))
+            .add_systems(
+                Update,
+                (drag_walls, wall_visuals, emitter_visuals, draw_domain),
+            )
             .add_systems(PostUpdate, update_particle_mesh);
     }
 }
@@ -106,13 +109,21 @@ fn blob_image() -> Image {
     )
 }
 
-fn setup_assets(mut commands: Commands, mut meshes: ResMut<Assets<Mesh>>, mut images: ResMut<Assets<Image>>, mut materials: ResMut<Assets<ColorMaterial>>) {
+fn setup_assets(
+    mut commands: Commands,
+    mut meshes: ResMut<Assets<Mesh>>,
+    mut images: ResMut<Assets<Image>>,
+    mut materials: ResMut<Assets<ColorMaterial>>,
+) {
     let mesh = meshes.add(
-        Mesh::new(PrimitiveTopology::TriangleList, RenderAssetUsages::MAIN_WORLD | RenderAssetUsages::RENDER_WORLD)
-            .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, Vec::<[f32; 3]>::new())
-            .with_inserted_attribute(Mesh::ATTRIBUTE_UV_0, Vec::<[f32; 2]>::new())
-            .with_inserted_attribute(Mesh::ATTRIBUTE_COLOR, Vec::<[f32; 4]>::new())
-            .with_inserted_indices(Indices::U32(Vec::new())),
+        Mesh::new(
+            PrimitiveTopology::TriangleList,
+            RenderAssetUsages::MAIN_WORLD | RenderAssetUsages::RENDER_WORLD,
+        )
+        .with_inserted_attribute(Mesh::ATTRIBUTE_POSITION, Vec::<[f32; 3]>::new())
+        .with_inserted_attribute(Mesh::ATTRIBUTE_UV_0, Vec::<[f32; 2]>::new())
+        .with_inserted_attribute(Mesh::ATTRIBUTE_COLOR, Vec::<[f32; 4]>::new())
+        .with_inserted_indices(Indices::U32(Vec::new())),
     );
     let blob = images.add(blob_image());
     let material = materials.add(ColorMaterial {
@@ -121,8 +132,17 @@ fn setup_assets(mut commands: Commands, mut meshes: ResMut<Assets<Mesh>>, mut im
         texture: Some(blob.clone()),
         ..default()
     });
-    commands.spawn((ParticleMesh, Mesh2d(mesh.clone()), MeshMaterial2d(material.clone()), Transform::from_xyz(0.0, 0.0, 1.0)));
-    commands.insert_resource(ParticleAssets { mesh, blob, material });
+    commands.spawn((
+        ParticleMesh,
+        Mesh2d(mesh.clone()),
+        MeshMaterial2d(material.clone()),
+        Transform::from_xyz(0.0, 0.0, 1.0),
+    ));
+    commands.insert_resource(ParticleAssets {
+        mesh,
+        blob,
+        material,
+    });
 }
 
 fn ramp(t: f32, stops: &[[f32; 3]]) -> [f32; 3] {
@@ -130,7 +150,11 @@ fn ramp(t: f32, stops: &[[f32; 3]]) -> [f32; 3] {
     let i = (t as usize).min(stops.len() - 2);
     let f = t - i as f32;
     let (a, b) = (stops[i], stops[i + 1]);
-    [a[0] + (b[0] - a[0]) * f, a[1] + (b[1] - a[1]) * f, a[2] + (b[2] - a[2]) * f]
+    [
+        a[0] + (b[0] - a[0]) * f,
+        a[1] + (b[1] - a[1]) * f,
+        a[2] + (b[2] - a[2]) * f,
+    ]
 }
 
 fn update_particle_mesh(
@@ -141,7 +165,10 @@ fn update_particle_mesh(
     scale: Res<ColorScale>,
     mut vis: Query<&mut Visibility, With<ParticleMesh>>,
 ) {
-    let (Some(assets), Some(mut mesh)) = (assets.as_ref(), assets.as_ref().and_then(|a| meshes.get_mut(&a.mesh))) else {
+    let (Some(assets), Some(mut mesh)) = (
+        assets.as_ref(),
+        assets.as_ref().and_then(|a| meshes.get_mut(&a.mesh)),
+    ) else {
         return;
     };
     let _ = &assets.blob;
@@ -161,7 +188,11 @@ fn update_particle_mesh(
         ParticleColoring::Water => (1.6 * spacing, 0.55),
         _ => (0.75 * spacing, 1.0),
     };
-    let dens = if *coloring == ParticleColoring::Density { s.densities() } else { Vec::new() };
+    let dens = if *coloring == ParticleColoring::Density {
+        s.densities()
+    } else {
+        Vec::new()
+    };
     let rho0 = s.params().density;
     let mut pos = Vec::with_capacity(n * 4);
     let mut uv = Vec::with_capacity(n * 4);
@@ -173,15 +204,25 @@ fn update_particle_mesh(
     for i in 0..n {
         let p = s.particles.pos[i];
         let c = match *coloring {
-            ParticleColoring::Speed => ramp(s.particles.vel[i].length() / scale.0, &[slow, mid, fast]),
+            ParticleColoring::Speed => {
+                ramp(s.particles.vel[i].length() / scale.0, &[slow, mid, fast])
+            }
             ParticleColoring::Density => {
-                let e = dens.get(i).map(|d| (d / rho0 - 1.0) * 10.0 + 0.5).unwrap_or(0.5);
+                let e = dens
+                    .get(i)
+                    .map(|d| (d / rho0 - 1.0) * 10.0 + 0.5)
+                    .unwrap_or(0.5);
                 ramp(e, &[[0.1, 0.3, 0.9], [0.9, 0.9, 0.9], [0.9, 0.15, 0.1]])
             }
             ParticleColoring::Water => [0.0, 0.55, 0.95],
         };
         let base = (i * 4) as u32;
-        for (dx, dy, u, v) in [(-1.0, -1.0, 0.0, 1.0), (1.0, -1.0, 1.0, 1.0), (1.0, 1.0, 1.0, 0.0), (-1.0, 1.0, 0.0, 0.0)] {
+        for (dx, dy, u, v) in [
+            (-1.0, -1.0, 0.0, 1.0),
+            (1.0, -1.0, 1.0, 1.0),
+            (1.0, 1.0, 1.0, 0.0),
+            (-1.0, 1.0, 0.0, 0.0),
+        ] {
             pos.push([p.x + dx * radius, p.y + dy * radius, 0.0]);
             uv.push([u, v]);
             col.push([c[0], c[1], c[2], alpha]);
@@ -207,7 +248,10 @@ fn wall_visuals(
         if outline.len() < 3 {
             continue;
         }
-        let mut m = Mesh::new(PrimitiveTopology::TriangleList, RenderAssetUsages::default());
+        let mut m = Mesh::new(
+            PrimitiveTopology::TriangleList,
+            RenderAssetUsages::default(),
+        );
         let centre = outline.iter().copied().sum::<Vec2>() / outline.len() as f32;
         let mut pos = vec![[centre.x, centre.y, 0.0]];
         pos.extend(outline.iter().map(|p| [p.x, p.y, 0.0]));
@@ -239,7 +283,11 @@ fn emitter_visuals(
 fn draw_domain(mut gizmos: Gizmos, domains: Query<&FluidDomain>) {
     for d in &domains {
         let c = (d.min + d.max) * 0.5;
-        gizmos.rect_2d(Isometry2d::from_translation(c), d.max - d.min, Color::srgba(1.0, 1.0, 1.0, 0.25));
+        gizmos.rect_2d(
+            Isometry2d::from_translation(c),
+            d.max - d.min,
+            Color::srgba(1.0, 1.0, 1.0, 0.25),
+        );
     }
 }
 
@@ -260,7 +308,10 @@ fn drag_walls(
     let Some(cursor) = windows.iter().find_map(|w| w.cursor_position()) else {
         return;
     };
-    let Some(world) = cameras.iter().find_map(|(c, t)| c.viewport_to_world_2d(t, cursor).ok()) else {
+    let Some(world) = cameras
+        .iter()
+        .find_map(|(c, t)| c.viewport_to_world_2d(t, cursor).ok())
+    else {
         return;
     };
     if buttons.just_pressed(MouseButton::Left) && !captured.0 {

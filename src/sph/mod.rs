@@ -11,7 +11,9 @@
 //! | `write_sph_diagnostics` | `Writeback` | timers, counters, accuracy into `DiagnosticsStore` |
 
 use crate::colliders::{ColliderShape, LastPose, gather_colliders, gather_sinks};
-use crate::components::{EmitterCounter, FluidBlock, FluidDomain, FluidEmitter, FluidSink, FluidWall, SolverKind};
+use crate::components::{
+    EmitterCounter, FluidBlock, FluidDomain, FluidEmitter, FluidSink, FluidWall, SolverKind,
+};
 use crate::core::boundary::{Boundaries, DomainBox};
 use crate::core::emitter::EmitterSpec;
 use crate::core::sph::SphSolver;
@@ -74,7 +76,9 @@ impl Plugin for SphPlugin {
                     (create_sph, fill_blocks.run_if(resource_exists::<SphFluid>))
                         .chain()
                         .in_set(FluidSystems::Prepare),
-                    step_sph.run_if(resource_exists::<SphFluid>).in_set(FluidSystems::Step),
+                    step_sph
+                        .run_if(resource_exists::<SphFluid>)
+                        .in_set(FluidSystems::Step),
                     write_sph_diagnostics
                         .run_if(resource_exists::<SphFluid>)
                         .in_set(FluidSystems::Writeback),
@@ -100,7 +104,10 @@ fn create_sph(
     fluid: Option<ResMut<SphFluid>>,
     mut clock: ResMut<FluidClock>,
 ) {
-    let Some((entity, domain)) = domains.iter().find(|(_, d)| matches!(d.solver, SolverKind::Sph(_))) else {
+    let Some((entity, domain)) = domains
+        .iter()
+        .find(|(_, d)| matches!(d.solver, SolverKind::Sph(_)))
+    else {
         if fluid.is_some() {
             commands.remove_resource::<SphFluid>();
         }
@@ -136,7 +143,11 @@ fn create_sph(
         let result = domain
             .validate()
             .map_err(|e| e.within("domain"))
-            .and_then(|_| f.solver.set_params(params).map_err(|e| e.within("domain.sph")));
+            .and_then(|_| {
+                f.solver
+                    .set_params(params)
+                    .map_err(|e| e.within("domain.sph"))
+            });
         match result {
             Ok(()) => {
                 let b = boundaries_of(&domain);
@@ -158,20 +169,33 @@ fn fill_blocks(
     mut fluid: ResMut<SphFluid>,
     blocks: Query<(Entity, &FluidBlock)>,
     domains: Query<&FluidDomain>,
-    mut walls: Query<(Entity, &FluidWall, &ColliderShape, &Transform, Option<&mut LastPose>)>,
+    mut walls: Query<(
+        Entity,
+        &FluidWall,
+        &ColliderShape,
+        &Transform,
+        Option<&mut LastPose>,
+    )>,
 ) {
     if blocks.is_empty() {
         return;
     }
     let f = &mut *fluid;
-    gather_colliders(&mut walls, &mut commands, &mut f.solver.boundaries.colliders);
+    gather_colliders(
+        &mut walls,
+        &mut commands,
+        &mut f.solver.boundaries.colliders,
+    );
     let mut list: Vec<_> = blocks.iter().collect();
     list.sort_by_key(|(e, _)| *e);
     for (e, b) in list {
         f.solver.fill_rect(b.min, b.max, b.velocity);
         commands.entity(e).despawn();
     }
-    let relax = domains.get(f.domain).map(|d| d.initial_relaxation).unwrap_or(0);
+    let relax = domains
+        .get(f.domain)
+        .map(|d| d.initial_relaxation)
+        .unwrap_or(0);
     f.solver.relax(relax);
 }
 
@@ -181,14 +205,24 @@ fn step_sph(
     mut commands: Commands,
     mut fluid: ResMut<SphFluid>,
     clock: Res<FluidClock>,
-    mut walls: Query<(Entity, &FluidWall, &ColliderShape, &Transform, Option<&mut LastPose>)>,
+    mut walls: Query<(
+        Entity,
+        &FluidWall,
+        &ColliderShape,
+        &Transform,
+        Option<&mut LastPose>,
+    )>,
     sinks: Query<(Entity, &ColliderShape, &Transform), With<FluidSink>>,
     mut emitters: Query<(Entity, &FluidEmitter, &Transform, &mut EmitterCounter)>,
 ) {
     let start = Instant::now();
     let f = &mut *fluid;
     let dt = clock.dt;
-    gather_colliders(&mut walls, &mut commands, &mut f.solver.boundaries.colliders);
+    gather_colliders(
+        &mut walls,
+        &mut commands,
+        &mut f.solver.boundaries.colliders,
+    );
     f.solver.boundaries.sinks = gather_sinks(&sinks);
     // Emit (entity order: deterministic).
     let t_emit = Instant::now();
@@ -212,7 +246,9 @@ fn step_sph(
         let alive = f.solver.particles.len();
         let solver = &mut f.solver;
         let mut new = Vec::new();
-        counter.state.advance(&spec, dt, spacing, alive, |p, v| new.push((p, v)));
+        counter
+            .state
+            .advance(&spec, dt, spacing, alive, |p, v| new.push((p, v)));
         for (p, v) in new {
             solver.spawn(p, v);
         }
@@ -275,10 +311,16 @@ fn write_sph_diagnostics(
     diagnostics.add_measurement(&paths::PARTICLES, || s.particles.len() as f64);
     diagnostics.add_measurement(&paths::MEAN_NEIGHBOURS, || stats.mean_neighbours as f64);
     diagnostics.add_measurement(&paths::SUBSTEPS, || stats.substeps as f64);
-    diagnostics.add_measurement(&paths::PRESSURE_ITERATIONS, || stats.pressure_iterations_total as f64);
+    diagnostics.add_measurement(&paths::PRESSURE_ITERATIONS, || {
+        stats.pressure_iterations_total as f64
+    });
     diagnostics.add_measurement(&paths::MEMORY, || s.memory_bytes() as f64);
-    diagnostics.add_measurement(&paths::DENSITY_ERROR_MEAN, || stats.density_error_mean as f64 * 100.0);
-    diagnostics.add_measurement(&paths::DENSITY_ERROR_MAX, || stats.density_error_max as f64 * 100.0);
+    diagnostics.add_measurement(&paths::DENSITY_ERROR_MEAN, || {
+        stats.density_error_mean as f64 * 100.0
+    });
+    diagnostics.add_measurement(&paths::DENSITY_ERROR_MAX, || {
+        stats.density_error_max as f64 * 100.0
+    });
     diagnostics.add_measurement(&paths::MAX_CFL, || stats.max_cfl as f64);
     diagnostics.add_measurement(&paths::MAX_SPEED, || stats.max_speed as f64);
     *profile = FluidProfile {

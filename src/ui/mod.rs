@@ -1,5 +1,301 @@
-//! Overlay.
+//! The egui profiling overlay (feature `egui`), toggled with `F1`.
+//!
+//! It shows the per-stage table (last / mean / max ms, share of the update,
+//! "skipped" for stages the scene makes no-ops), a stacked history plot of
+//! stage times, FPS and frame time, element counts, memory and accuracy
+//! indicators, and controls for the clock, the scene, the solver and its key
+//! parameters, and the emitters. Stage figures come from `DiagnosticsStore`;
+//! while the pointer is over the window, wall drags are blocked.
+
+use crate::FluidDomain;
+use crate::components::FluidEmitter;
+use crate::core::sph::PressureSolver;
+use crate::diagnostics::{FluidProfile, HISTORY, sph as paths};
+use crate::render::{ParticleColoring, PointerCaptured};
+use crate::scene::SceneLibrary;
+use crate::schedule::FluidClock;
+use crate::sph::SphFluid;
+use bevy::diagnostic::{DiagnosticsStore, FrameTimeDiagnosticsPlugin};
 use bevy::prelude::*;
-/// Overlay.
+use bevy_egui::{EguiContexts, EguiPlugin, EguiPrimaryContextPass, egui};
+use egui_plot::{Legend, Line, Plot, PlotPoints};
+use std::collections::VecDeque;
+
+/// Overlay state.
+#[derive(Resource, Debug, Clone)]
+pub struct OverlayState {
+    /// Shown or hidden (`F1`).
+    pub visible: bool,
+    history: VecDeque<Vec<f64>>,
+    last_update: u64,
+}
+
+impl Default for OverlayState {
+    fn default() -> Self {
+        Self {
+            visible: true,
+            history: VecDeque::new(),
+            last_update: 0,
+        }
+    }
+}
+
+/// The egui profiler and control panel.
 pub struct FluidOverlayPlugin;
-impl Plugin for FluidOverlayPlugin { fn build(&self, _app: &mut App) {} }
+
+impl Plugin for FluidOverlayPlugin {
+    fn build(&self, app: &mut App) {
+        if !app.is_plugin_added::<EguiPlugin>() {
+            app.add_plugins(EguiPlugin::default());
+        }
+        if !app.is_plugin_added::<FrameTimeDiagnosticsPlugin>() {
+            app.add_plugins(FrameTimeDiagnosticsPlugin::default());
+        }
+        app.init_resource::<OverlayState>()
+            .add_systems(Update, (toggle, record_history))
+            .add_systems(EguiPrimaryContextPass, overlay);
+    }
+}
+
+fn toggle(keys: Res<ButtonInput<KeyCode>>, mut state: ResMut<OverlayState>) {
+    if keys.just_pressed(KeyCode::F1) {
+        state.visible = !state.visible;
+    }
+}
+
+fn record_history(
+    profile: Res<FluidProfile>,
+    clock: Res<FluidClock>,
+    mut state: ResMut<OverlayState>,
+) {
+    if clock.updates != state.last_update && !profile.stages.is_empty() {
+        state.last_update = clock.updates;
+        state
+            .history
+            .push_back(profile.stages.iter().map(|s| s.ms).collect());
+        while state.history.len() > HISTORY {
+            state.history.pop_front();
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+fn overlay(
+    mut contexts: EguiContexts,
+    state: Res<OverlayState>,
+    store: Res<DiagnosticsStore>,
+    profile: Res<FluidProfile>,
+    fluid: Option<Res<SphFluid>>,
+    mut clock: ResMut<FluidClock>,
+    mut library: Option<ResMut<SceneLibrary>>,
+    mut domains: Query<&mut FluidDomain>,
+    mut emitters: Query<&mut FluidEmitter>,
+    mut coloring: ResMut<ParticleColoring>,
+    mut captured: ResMut<PointerCaptured>,
+) -> Result {
+    let ctx = contexts.ctx_mut()?;
+    if !state.visible {
+        captured.0 = false;
+        return Ok(());
+    }
+    let value =
+        |p: &bevy::diagnostic::DiagnosticPath| store.get(p).and_then(|d| d.value()).unwrap_or(0.0);
+    egui::Window::new("Fluid profiler")
+        .default_width(360.0)
+        .show(ctx, |ui| {
+            let fps = store
+                .get(&FrameTimeDiagnosticsPlugin::FPS)
+                .and_then(|d| d.smoothed())
+                .unwrap_or(0.0);
+            let ft = store
+                .get(&FrameTimeDiagnosticsPlugin::FRAME_TIME)
+                .and_then(|d| d.smoothed())
+                .unwrap_or(0.0);
+            ui.label(format!(
+                "{fps:.0} FPS, frame {ft:.2} ms, update {:.2} ms, {} substeps",
+                profile.update_ms, profile.substeps
+            ));
+            // Per-stage table.
+            let total: f64 = profile.stages.iter().map(|s| s.ms).sum::<f64>().max(1e-9);
+            egui::Grid::new("stages").striped(true).show(ui, |ui| {
+                for h in ["stage", "last", "mean", "max", "share"] {
+                    ui.strong(h);
+                }
+                ui.end_row();
+                for s in &profile.stages {
+                    ui.label(s.name);
+                    if s.ran {
+                        let d = store.get(&paths::stage(s.name));
+                        let mean = d.and_then(|d| d.average()).unwrap_or(0.0);
+                        let max = d
+                            .map(|d| d.values().cloned().fold(0.0, f64::max))
+                            .unwrap_or(0.0);
+                        ui.label(format!("{:.3}", s.ms));
+                        ui.label(format!("{mean:.3}"));
+                        ui.label(format!("{max:.3}"));
+                        ui.label(format!("{:.0}%", 100.0 * s.ms / total));
+                    } else {
+                        ui.weak("skipped");
+                    }
+                    ui.end_row();
+                }
+            });
+            // Stacked history of stage times.
+            let names: Vec<&str> = profile.stages.iter().map(|s| s.name).collect();
+            Plot::new("stage_history")
+                .height(130.0)
+                .legend(Legend::default())
+                .show(ui, |plot| {
+                    let n = names.len();
+                    let mut base = vec![0.0; state.history.len()];
+                    for k in 0..n {
+                        let pts: Vec<[f64; 2]> = state
+                            .history
+                            .iter()
+                            .enumerate()
+                            .map(|(i, row)| {
+                                base[i] += row.get(k).copied().unwrap_or(0.0);
+                                [i as f64, base[i]]
+                            })
+                            .collect();
+                        plot.line(Line::new(names[k], PlotPoints::from(pts)).fill(0.0));
+                    }
+                });
+            ui.separator();
+            ui.label(format!(
+                "particles {:.0}   neighbours {:.1}   memory {:.2} MB",
+                value(&paths::PARTICLES),
+                value(&paths::MEAN_NEIGHBOURS),
+                value(&paths::MEMORY) / 1e6
+            ));
+            ui.label(format!(
+            "density error mean {:.3}% max {:.2}%   CFL {:.2}   v_max {:.2} m/s   iterations {:.0}",
+            value(&paths::DENSITY_ERROR_MEAN),
+            value(&paths::DENSITY_ERROR_MAX),
+            value(&paths::MAX_CFL),
+            value(&paths::MAX_SPEED),
+            value(&paths::PRESSURE_ITERATIONS)
+        ));
+            if let Some(err) = fluid.as_ref().and_then(|f| f.last_error.clone()) {
+                ui.colored_label(egui::Color32::LIGHT_RED, err);
+            }
+            ui.separator();
+            // Controls.
+            ui.horizontal(|ui| {
+                if ui
+                    .button(if clock.paused { "Run" } else { "Pause" })
+                    .clicked()
+                {
+                    clock.paused = !clock.paused;
+                }
+                if ui.button("Step").clicked() {
+                    clock.paused = true;
+                    clock.step_once();
+                }
+                if let Some(lib) = library.as_mut()
+                    && ui.button("Reset").clicked()
+                {
+                    lib.reload = true;
+                }
+                ui.add(egui::Slider::new(&mut clock.speed, 0.1..=2.0).text("speed"));
+            });
+            if let Some(lib) = library.as_mut() {
+                let mut current = lib.current;
+                egui::ComboBox::from_label("scene")
+                    .selected_text(lib.active().map(|s| s.name.clone()).unwrap_or_default())
+                    .show_ui(ui, |ui| {
+                        for (i, s) in lib.scenes.iter().enumerate() {
+                            ui.selectable_value(&mut current, i, s.name.clone());
+                        }
+                    });
+                if current != lib.current {
+                    lib.select(current);
+                }
+            }
+            ui.horizontal(|ui| {
+                ui.label("colour");
+                ui.radio_value(&mut *coloring, ParticleColoring::Speed, "speed");
+                ui.radio_value(&mut *coloring, ParticleColoring::Density, "density");
+                ui.radio_value(&mut *coloring, ParticleColoring::Water, "water");
+            });
+            for mut d in &mut domains {
+                let Some(p0) = d.sph_params().copied() else {
+                    continue;
+                };
+                let mut p = p0;
+                ui.horizontal(|ui| {
+                    ui.label("solver");
+                    ui.radio_value(&mut p.solver, PressureSolver::Clavet, "Clavet");
+                    ui.radio_value(
+                        &mut p.solver,
+                        PressureSolver::Incompressible,
+                        "incompressible",
+                    );
+                });
+                let s = p.particle_spacing;
+                ui.add(
+                    egui::Slider::new(&mut p.smoothing_radius, (1.5 * s)..=(3.5 * s)).text("h (m)"),
+                );
+                match p.solver {
+                    PressureSolver::Clavet => {
+                        ui.add(
+                            egui::Slider::new(&mut p.clavet.stiffness, 10.0..=2000.0)
+                                .logarithmic(true)
+                                .text("stiffness k"),
+                        );
+                        ui.add(
+                            egui::Slider::new(&mut p.clavet.near_stiffness, 0.0..=2000.0)
+                                .text("near stiffness"),
+                        );
+                        ui.add(
+                            egui::Slider::new(&mut p.clavet.linear_viscosity, 0.0..=20.0)
+                                .text("viscosity σ (1/s)"),
+                        );
+                    }
+                    PressureSolver::Incompressible => {
+                        ui.add(
+                            egui::Slider::new(&mut p.incompressible.tolerance, 1e-4..=1e-1)
+                                .logarithmic(true)
+                                .text("tolerance"),
+                        );
+                        ui.add(
+                            egui::Slider::new(&mut p.incompressible.max_iterations, 2..=200)
+                                .text("max iterations"),
+                        );
+                        ui.add(
+                            egui::Slider::new(&mut p.incompressible.viscosity, 0.0..=0.05)
+                                .text("viscosity ν (m²/s)"),
+                        );
+                    }
+                }
+                ui.add(
+                    egui::Slider::new(&mut p.max_substeps, p.min_substeps..=256)
+                        .text("max substeps"),
+                );
+                if p != p0
+                    && let Some(dst) = d.sph_params_mut()
+                {
+                    *dst = p;
+                }
+            }
+            for (i, mut e) in emitters.iter_mut().enumerate() {
+                let (mut rate, mut cap) = (e.rate, e.max_particles.unwrap_or(0));
+                ui.horizontal(|ui| {
+                    ui.add(
+                        egui::Slider::new(&mut rate, 0.0..=2000.0)
+                            .text(format!("emitter {i} rate/s")),
+                    );
+                    ui.add(egui::DragValue::new(&mut cap).prefix("cap "));
+                });
+                if rate != e.rate {
+                    e.rate = rate;
+                }
+                let cap = (cap > 0).then_some(cap);
+                if cap != e.max_particles {
+                    e.max_particles = cap;
+                }
+            }
+        });
+    captured.0 = ctx.egui_wants_pointer_input() || ctx.is_pointer_over_egui();
+    Ok(())
+}

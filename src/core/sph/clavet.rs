@@ -10,7 +10,9 @@
 //! half of every pair term, `Δx_i = −Σ_j dt² [½(P_i+P_j) q + ½(Pn_i+Pn_j) q²] r̂_ij`,
 //! which conserves momentum exactly and is independent of thread scheduling.
 
-use super::{density_stats, DENSITY, INTEGRATE, PRESSURE, SphSolver, VISCOSITY, WALLS, coincident_dir};
+use super::{
+    DENSITY, INTEGRATE, PRESSURE, SphSolver, VISCOSITY, WALLS, coincident_dir, density_stats,
+};
 use crate::core::par;
 use glam::Vec2;
 
@@ -53,7 +55,8 @@ impl SphSolver {
         {
             use rayon::prelude::*;
             let stage = if viscous { VISCOSITY } else { DENSITY };
-            let (dv, dens, near, nbrs) = (&mut self.dv, &mut self.dens, &mut self.near, &mut self.nbrs);
+            let (dv, dens, near, nbrs) =
+                (&mut self.dv, &mut self.dens, &mut self.near, &mut self.nbrs);
             self.timers.time(stage, || {
                 dv.par_iter_mut()
                     .zip(dens.par_iter_mut())
@@ -79,7 +82,11 @@ impl SphSolver {
                             rho_n += q2 * q;
                             c = c.saturating_add(1);
                             if viscous {
-                                let rhat = if r > 1e-6 * h { dx / r } else { coincident_dir(ids[i], ids[j]) };
+                                let rhat = if r > 1e-6 * h {
+                                    dx / r
+                                } else {
+                                    coincident_dir(ids[i], ids[j])
+                                };
                                 let u = (vi - vel[j]).dot(rhat);
                                 if u > 0.0 {
                                     // Never more than stops the approach (Jacobi overshoot guard).
@@ -130,7 +137,11 @@ impl SphSolver {
                             return;
                         }
                         let r = r2.sqrt();
-                        let rhat = if r > 1e-6 * h { d / r } else { coincident_dir(ids[i], ids[j]) };
+                        let rhat = if r > 1e-6 * h {
+                            d / r
+                        } else {
+                            coincident_dir(ids[i], ids[j])
+                        };
                         let q = 1.0 - r * inv_h;
                         let mag = 0.5 * (pi + press[j]) * q + 0.5 * (pni + near_press[j]) * q * q;
                         dx -= rhat * (dt2 * mag);

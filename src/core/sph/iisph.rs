@@ -7,7 +7,7 @@
 //! acceleration (pressure mirroring), with `V_b` the tabulated boundary volume
 //! of a flat wall at the particle's parry2d distance.
 
-use super::{density_stats, DENSITY, INTEGRATE, PRESSURE, SphSolver, VISCOSITY, WALLS};
+use super::{DENSITY, INTEGRATE, PRESSURE, SphSolver, VISCOSITY, WALLS, density_stats};
 use crate::core::par;
 use glam::Vec2;
 use rayon::prelude::*;
@@ -34,7 +34,10 @@ impl SphSolver {
         let w0 = kernel.w(0.0);
         let grid = &self.grid;
         let b = &self.boundaries;
-        let table = self.wall_volume.as_ref().expect("wall volume exists for IISPH");
+        let table = self
+            .wall_volume
+            .as_ref()
+            .expect("wall volume exists for IISPH");
         let pos = &self.particles.pos;
         let vel = &self.particles.vel;
         // Density (fluid + walls) and the wall-volume gradient.
@@ -151,7 +154,9 @@ impl SphSolver {
             let omega = ip.relaxation;
             self.timers.time(PRESSURE, || {
                 loop {
-                    pressure_acceleration(accp, press, pos, dens, bgrad, grid, &kernel, m, rho0, h2);
+                    pressure_acceleration(
+                        accp, press, pos, dens, bgrad, grid, &kernel, m, rho0, h2,
+                    );
                     let acc = &*accp;
                     par::gather(ap, |i| {
                         let xi = pos[i];
@@ -169,8 +174,10 @@ impl SphSolver {
                     });
                     iters += 1;
                     let apr = &*ap;
-                    let err = par::sum(n, |i| ((apr[i] - src[i]) / rho0).max(0.0) as f64) / n.max(1) as f64;
-                    let done = (err as f32 <= ip.tolerance && iters >= ip.min_iterations) || iters >= ip.max_iterations;
+                    let err = par::sum(n, |i| ((apr[i] - src[i]) / rho0).max(0.0) as f64)
+                        / n.max(1) as f64;
+                    let done = (err as f32 <= ip.tolerance && iters >= ip.min_iterations)
+                        || iters >= ip.max_iterations;
                     if done {
                         break;
                     }

@@ -34,7 +34,14 @@ use crate::core::timing::StageTimes;
 use glam::Vec2;
 
 /// Stage names in run order (indices used with [`StageTimes`]).
-pub const STAGES: [&str; 6] = ["neighbours", "density", "viscosity", "pressure", "integrate", "walls"];
+pub const STAGES: [&str; 6] = [
+    "neighbours",
+    "density",
+    "viscosity",
+    "pressure",
+    "integrate",
+    "walls",
+];
 const NEIGHBOURS: usize = 0;
 const DENSITY: usize = 1;
 const VISCOSITY: usize = 2;
@@ -335,7 +342,8 @@ impl SphSolver {
                 sub = min_dt.min(remaining);
                 self.stats.substeps_capped = true;
             }
-            self.boundaries.set_substep(t / dt, ((t + sub) / dt).min(1.0));
+            self.boundaries
+                .set_substep(t / dt, ((t + sub) / dt).min(1.0));
             self.substep(sub);
             let vel = &self.particles.vel;
             let vmax = par::max(vel.len(), |i| vel[i].length());
@@ -402,7 +410,9 @@ impl SphSolver {
     /// Drops particles whose state went non-finite and counts them (never silent).
     fn remove_nonfinite(&mut self) {
         let parts = &self.particles;
-        let bad = par::count(parts.len(), |i| !(parts.pos[i].is_finite() && parts.vel[i].is_finite()));
+        let bad = par::count(parts.len(), |i| {
+            !(parts.pos[i].is_finite() && parts.vel[i].is_finite())
+        });
         if bad == 0 {
             return;
         }
@@ -417,7 +427,6 @@ impl SphSolver {
         self.prev.clear();
         self.press.clear();
     }
-
 }
 
 /// Mean neighbour count and density error from the density pass's buffers.
@@ -439,7 +448,11 @@ fn density_stats(stats: &mut SphStats, nb: &[u16], dens: &[f32], rest: f32) {
 /// the two members of the pair so they separate.
 #[inline]
 fn coincident_dir(id_i: u32, id_j: u32) -> Vec2 {
-    let (a, b) = if id_i < id_j { (id_i, id_j) } else { (id_j, id_i) };
+    let (a, b) = if id_i < id_j {
+        (id_i, id_j)
+    } else {
+        (id_j, id_i)
+    };
     let hsh = a.wrapping_mul(0x9E37_79B9) ^ b.wrapping_mul(0x85EB_CA6B);
     let ang = (hsh >> 8) as f32 * (std::f32::consts::TAU / (1u32 << 24) as f32);
     let d = Vec2::from_angle(ang);

@@ -127,7 +127,10 @@ impl SphParams {
             return Err(ParamError::new(
                 "smoothing_radius",
                 self.smoothing_radius,
-                format!("≥ particle_spacing ({}), ideally 2–2.5 ×", self.particle_spacing),
+                format!(
+                    "≥ particle_spacing ({}), ideally 2–2.5 ×",
+                    self.particle_spacing
+                ),
             ));
         }
         check_min("density", self.density, 0.0, false)?;
@@ -139,7 +142,12 @@ impl SphParams {
             check_min("clavet.rest_density", r, 0.0, false)?;
         }
         check_min("clavet.linear_viscosity", c.linear_viscosity, 0.0, true)?;
-        check_min("clavet.quadratic_viscosity", c.quadratic_viscosity, 0.0, true)?;
+        check_min(
+            "clavet.quadratic_viscosity",
+            c.quadratic_viscosity,
+            0.0,
+            true,
+        )?;
         let i = &self.incompressible;
         check_min("incompressible.viscosity", i.viscosity, 0.0, true)?;
         check_range("incompressible.tolerance", i.tolerance, 1e-7, 0.5)?;
@@ -151,10 +159,17 @@ impl SphParams {
             ));
         }
         if !(i.relaxation > 0.0 && i.relaxation <= 1.0) {
-            return Err(ParamError::new("incompressible.relaxation", i.relaxation, "a number in (0, 1]"));
+            return Err(ParamError::new(
+                "incompressible.relaxation",
+                i.relaxation,
+                "a number in (0, 1]",
+            ));
         }
         check_range("cfl", self.cfl, 1e-3, 1.0)?;
-        if self.min_substeps == 0 || self.max_substeps < self.min_substeps || self.max_substeps > 10_000 {
+        if self.min_substeps == 0
+            || self.max_substeps < self.min_substeps
+            || self.max_substeps > 10_000
+        {
             return Err(ParamError::new(
                 "max_substeps",
                 (self.min_substeps, self.max_substeps),

@@ -1,7 +1,10 @@
 //! Uniform neighbour grid built by counting sort.
 //!
-//! Cells are at least the interaction radius `h` wide, so every neighbour of a
-//! particle lies in the 3 × 3 block of cells around it and no pair is missed.
+//! Cells are `h` tall and `h/2` wide (at least). A particle's neighbours lie
+//! in the three rows of cells around it, and in each row within the cells
+//! covering `[x − h, x + h]`, so no pair is missed; a row's cells are one
+//! contiguous index range. This visits ~6.75 h² of candidates instead of the
+//! 9 h² of a 3 × 3 search with square h-wide cells, and keeps the inner loop long.
 //! After [`NeighbourGrid::build`] the caller reorders its particle arrays with
 //! [`NeighbourGrid::permute`]: particles of one cell are then contiguous, and a
 //! row of three cells is one contiguous index range (good for caches, no lists).
@@ -16,8 +19,9 @@ const MAX_CELLS: usize = 1 << 24;
 #[derive(Debug, Clone, Default)]
 pub struct NeighbourGrid {
     origin: Vec2,
-    inv_cell: f32,
+    inv_cell: Vec2,
     cell: f32,
+    h: f32,
     nx: usize,
     ny: usize,
     /// `cell_start[c]..cell_start[c + 1]` are the particles of cell `c`.
@@ -45,7 +49,7 @@ impl NeighbourGrid {
         let ext = (max - min).max(Vec2::splat(h));
         let mut cell = h;
         loop {
-            let nx = (ext.x / cell).ceil().max(1.0) as usize;
+            let nx = (ext.x / (0.5 * cell)).ceil().max(1.0) as usize;
             let ny = (ext.y / cell).ceil().max(1.0) as usize;
             if nx * ny <= MAX_CELLS {
                 self.nx = nx;
@@ -56,7 +60,8 @@ impl NeighbourGrid {
         }
         self.origin = min;
         self.cell = cell;
-        self.inv_cell = 1.0 / cell;
+        self.h = cell;
+        self.inv_cell = Vec2::new(2.0 / cell, 1.0 / cell);
         let n = pos.len();
         let cells = self.nx * self.ny;
         self.cell_of.resize(n, 0);
@@ -132,15 +137,15 @@ impl NeighbourGrid {
         std::mem::swap(data, scratch);
     }
 
-    /// Calls `f(j)` for each particle `j` (sorted index) in the 3 × 3 cells around `p`.
-    /// The caller filters by distance.
+    /// Calls `f(j)` for each particle `j` (sorted index) that may lie within `h`
+    /// of `p`. The caller filters by distance.
     #[inline]
     pub fn for_each_near(&self, p: Vec2, mut f: impl FnMut(usize)) {
         let g = (p - self.origin) * self.inv_cell;
-        let cx = (g.x.max(0.0) as usize).min(self.nx - 1);
         let cy = (g.y.max(0.0) as usize).min(self.ny - 1);
-        let x0 = cx.saturating_sub(1);
-        let x1 = (cx + 1).min(self.nx - 1);
+        let reach = self.h * self.inv_cell.x;
+        let x0 = ((g.x - reach).max(0.0) as usize).min(self.nx - 1);
+        let x1 = ((g.x + reach).max(0.0) as usize).min(self.nx - 1);
         for y in cy.saturating_sub(1)..=(cy + 1).min(self.ny - 1) {
             let row = y * self.nx;
             let a = self.cell_start[row + x0] as usize;

@@ -81,8 +81,10 @@ fn emitted_at(hz: f64, seconds: f64, cap: Option<u32>) -> (u64, f64, usize) {
         1.0 / hz,
     )));
     let world = app.world_mut();
-    let mut p = SphParams::default();
-    p.gravity = Vec2::ZERO;
+    let p = SphParams {
+        gravity: Vec2::ZERO,
+        ..Default::default()
+    };
     world.spawn(FluidDomain::sph(Vec2::ZERO, Vec2::new(4.0, 4.0), p));
     let mut em = FluidEmitter::new(Vec2::X, 2.0, 97.0);
     em.width = 0.2;
@@ -123,7 +125,8 @@ fn emitter_cap_is_respected() {
 #[test]
 fn invalid_parameters_name_the_field_and_range() {
     let domain = || Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::ONE));
-    let cases: [(fn(&mut SphParams), &str); 5] = [
+    type Edit = fn(&mut SphParams);
+    let cases: [(Edit, &str); 5] = [
         (|p| p.smoothing_radius = f32::NAN, "smoothing_radius"),
         (|p| p.particle_spacing = -1.0, "particle_spacing"),
         (

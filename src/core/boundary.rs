@@ -337,29 +337,22 @@ impl Boundaries {
         (x, v)
     }
 
-    /// Boundary volume `Σ V_b` and its gradient at `p`, from every wall within
-    /// the kernel support (flat-wall density map per wall).
+    /// Calls `f(distance, normal)` for every wall surface within `h` of `p`
+    /// (domain edges and colliders; `normal` points from the wall to `p`).
     #[inline]
-    pub fn wall_volume(&self, p: Vec2, table: &WallVolume, h: f32) -> (f32, Vec2) {
-        let mut vol = 0.0;
-        let mut grad = Vec2::ZERO;
+    pub fn for_each_wall(&self, p: Vec2, h: f32, mut f: impl FnMut(f32, Vec2)) {
         let d = &self.domain;
-        let mut add = |dist: f32, n: Vec2| {
-            let (v, dv) = table.at(dist);
-            vol += v;
-            grad += n * dv;
-        };
         if d.edges[0] == EdgeKind::Wall && p.x - d.min.x < h {
-            add(p.x - d.min.x, Vec2::X);
+            f(p.x - d.min.x, Vec2::X);
         }
         if d.edges[1] == EdgeKind::Wall && d.max.x - p.x < h {
-            add(d.max.x - p.x, Vec2::NEG_X);
+            f(d.max.x - p.x, Vec2::NEG_X);
         }
         if d.edges[2] == EdgeKind::Wall && p.y - d.min.y < h {
-            add(p.y - d.min.y, Vec2::Y);
+            f(p.y - d.min.y, Vec2::Y);
         }
         if d.edges[3] == EdgeKind::Wall && d.max.y - p.y < h {
-            add(d.max.y - p.y, Vec2::NEG_Y);
+            f(d.max.y - p.y, Vec2::NEG_Y);
         }
         for c in &self.colliders {
             let (amin, amax) = c.aabb;
@@ -370,9 +363,24 @@ impl Boundaries {
             let off = p - pr.point;
             let dist = off.length();
             if dist < h && !pr.is_inside && dist > 0.0 {
-                add(dist, off / dist);
+                f(dist, off / dist);
             }
         }
+    }
+
+    /// Boundary volume and its gradient at `p` for the incompressible solver.
+    /// Two walls meeting at a box corner overlap in the quarter-plane behind
+    /// both; that part is counted once (`V₁ + V₂ − V₁V₂`, exact for a separable kernel).
+    #[inline]
+    pub fn wall_volume(&self, p: Vec2, table: &WallVolume, h: f32) -> (f32, Vec2) {
+        let mut vol = 0.0;
+        let mut grad = Vec2::ZERO;
+        self.for_each_wall(p, h, |dist, n| {
+            let (v, dv) = table.at(dist);
+            // Union with what is already there: V ← V + v − V v.
+            grad = grad * (1.0 - v) + n * dv * (1.0 - vol);
+            vol += v - vol * v;
+        });
         (vol, grad)
     }
 }

@@ -67,71 +67,109 @@ impl CubicSpline {
     }
 }
 
-/// Boundary volume of a flat wall: `V(d) = ∫ W dA` over the half-plane that lies
-/// beyond a wall at distance `d` from the particle, tabulated once per kernel.
-/// `V(0) = ½`, `V(h) = 0`. Its derivative gives the wall's density gradient
-/// (a one-dimensional "density map", Koschier & Bender 2017, for flat walls).
+/// Contributions of a flat wall, tabulated against the distance `d` from the
+/// particle to the wall surface.
+///
+/// The wall is modelled as a continuation of the fluid's own square lattice
+/// behind the surface (ghost rows at `s/2 + k s` beyond it), averaged over the
+/// lateral offset. Using the same discretisation as the fluid makes a freshly
+/// filled block exactly at rest density next to a wall (a continuous integral
+/// over the half-plane is a few % off and kicks the fluid at t = 0).
+/// Each channel sums `f(r, r̂·n)` over the ghosts (`r̂·n` = how much the ghost
+/// lies straight behind the particle).
 #[derive(Debug, Clone)]
-pub struct WallVolume {
+pub struct WallTable {
     h: f32,
+    channels: usize,
     table: Vec<f32>,
-    slope: Vec<f32>,
 }
 
-impl WallVolume {
-    const SAMPLES: usize = 128;
+impl WallTable {
+    const SAMPLES: usize = 96;
+    const OFFSETS: usize = 16;
 
-    /// Integrates the kernel numerically (midpoint rule on a 400 × 200 grid).
-    pub fn new(kernel: &CubicSpline) -> Self {
-        let h = kernel.radius();
+    /// Tabulates `channels` functions `f(k, r, cos)` for `k` in `0..channels`.
+    pub fn new(spacing: f32, h: f32, channels: usize, f: impl Fn(usize, f32, f32) -> f32) -> Self {
         let n = Self::SAMPLES;
-        // Strip integral: S(y) = ∫ W(√(x²+y²)) dx over x, for y in [0, h].
-        let ny = 800;
-        let nx = 400;
-        let dy = h / ny as f32;
-        let dx = h / nx as f32;
-        let strip: Vec<f64> = (0..ny)
-            .map(|k| {
-                let y = (k as f32 + 0.5) * dy;
-                let mut s = 0.0f64;
-                for i in 0..nx {
-                    let x = (i as f32 + 0.5) * dx;
-                    s += kernel.w((x * x + y * y).sqrt()) as f64;
-                }
-                2.0 * s * dx as f64
-            })
-            .collect();
-        let mut table = vec![0.0f32; n + 1];
-        for (s, t) in table.iter_mut().enumerate() {
-            let d = s as f32 / n as f32 * h;
-            let mut acc = 0.0f64;
-            for (k, v) in strip.iter().enumerate() {
-                let y = (k as f32 + 0.5) * dy;
-                if y > d {
-                    acc += v * dy as f64;
+        let s = spacing;
+        let reach = (h / s).ceil() as i32 + 1;
+        let mut table = vec![0.0f32; (n + 1) * channels];
+        for i in 0..=n {
+            let d = i as f32 / n as f32 * h;
+            for o in 0..Self::OFFSETS {
+                let u = (o as f32 + 0.5) / Self::OFFSETS as f32 * s;
+                for k in 0..=reach {
+                    let y = d + 0.5 * s + k as f32 * s;
+                    if y >= h {
+                        break;
+                    }
+                    for c in -reach..=reach {
+                        let x = u + c as f32 * s;
+                        let r = (x * x + y * y).sqrt();
+                        if r < h {
+                            for ch in 0..channels {
+                                table[i * channels + ch] += f(ch, r, y / r) / Self::OFFSETS as f32;
+                            }
+                        }
+                    }
                 }
             }
-            *t = acc as f32;
         }
-        let slope = (0..n)
-            .map(|s| (table[s + 1] - table[s]) * n as f32 / h)
-            .collect();
-        Self { h, table, slope }
+        Self { h, channels, table }
     }
 
-    /// `(V(d), dV/dd)` for a wall at distance `d ≥ 0` (`(0, 0)` beyond the support).
+    /// Channel `ch` at distance `d` (0 beyond the support), linearly interpolated.
     #[inline]
-    pub fn at(&self, d: f32) -> (f32, f32) {
+    pub fn at(&self, ch: usize, d: f32) -> f32 {
         if d >= self.h {
-            return (0.0, 0.0);
+            return 0.0;
         }
         let x = d.max(0.0) / self.h * Self::SAMPLES as f32;
         let i = (x as usize).min(Self::SAMPLES - 1);
         let f = x - i as f32;
-        (
-            self.table[i] + (self.table[i + 1] - self.table[i]) * f,
-            self.slope[i],
-        )
+        let a = self.table[i * self.channels + ch];
+        let b = self.table[(i + 1) * self.channels + ch];
+        a + (b - a) * f
+    }
+
+    /// `d/dd` of channel `ch` (piecewise constant).
+    #[inline]
+    pub fn slope(&self, ch: usize, d: f32) -> f32 {
+        if d >= self.h {
+            return 0.0;
+        }
+        let x = d.max(0.0) / self.h * Self::SAMPLES as f32;
+        let i = (x as usize).min(Self::SAMPLES - 1);
+        (self.table[(i + 1) * self.channels + ch] - self.table[i * self.channels + ch])
+            * Self::SAMPLES as f32
+            / self.h
+    }
+}
+
+/// Boundary volume of a wall for the incompressible solver: `V(d) = Σ_ghost W / Σ_lattice W`
+/// (the fraction of a full neighbourhood the wall supplies; ½ at contact).
+#[derive(Debug, Clone)]
+pub struct WallVolume(WallTable);
+
+impl WallVolume {
+    /// For `kernel` and particle spacing `spacing`.
+    pub fn new(kernel: &CubicSpline, spacing: f32) -> Self {
+        let h = kernel.radius();
+        let n = (h / spacing).ceil() as i32 + 1;
+        let mut full = 0.0f64;
+        for a in -n..=n {
+            for b in -n..=n {
+                full += kernel.w(((a * a + b * b) as f32).sqrt() * spacing) as f64;
+            }
+        }
+        let inv = (1.0 / full) as f32;
+        Self(WallTable::new(spacing, h, 1, |_, r, _| kernel.w(r) * inv))
+    }
+
+    /// `(V(d), dV/dd)`.
+    #[inline]
+    pub fn at(&self, d: f32) -> (f32, f32) {
+        (self.0.at(0, d), self.0.slope(0, d))
     }
 }
 
@@ -170,11 +208,25 @@ mod tests {
     }
 
     #[test]
-    fn wall_volume_is_half_at_contact_and_zero_at_support() {
-        let k = CubicSpline::new(0.05);
-        let v = WallVolume::new(&k);
-        assert!((v.at(0.0).0 - 0.5).abs() < 2e-3, "{}", v.at(0.0).0);
-        assert_eq!(v.at(0.05).0, 0.0);
-        assert!(v.at(0.01).1 < 0.0);
+    fn wall_volume_completes_the_lattice() {
+        // A lattice particle half a spacing from the wall: fluid rows + ghost rows = full lattice.
+        let s = 0.01;
+        let k = CubicSpline::new(2.0 * s);
+        let v = WallVolume::new(&k, s);
+        let mut fluid = 0.0;
+        let mut full = 0.0;
+        for a in -4i32..=4 {
+            for b in -4i32..=4 {
+                let w = k.w(((a * a + b * b) as f32).sqrt() * s);
+                full += w;
+                if b >= 0 {
+                    fluid += w;
+                }
+            }
+        }
+        let total = fluid / full + v.at(0.5 * s).0;
+        assert!((total - 1.0).abs() < 2e-3, "fluid + wall = {total}");
+        assert!(v.at(0.0).0 > v.at(0.5 * s).0 && v.at(0.5 * s).1 < 0.0);
+        assert_eq!(v.at(2.0 * s).0, 0.0);
     }
 }

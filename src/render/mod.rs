@@ -239,7 +239,7 @@ fn update_particle_mesh(
 /// Gives new walls a mesh of their outline.
 fn wall_visuals(
     mut commands: Commands,
-    walls: Query<(Entity, &FluidWall), Or<(Added<FluidWall>, Changed<FluidWall>)>>,
+    walls: Query<(Entity, &FluidWall), Changed<FluidWall>>,
     mut meshes: ResMut<Assets<Mesh>>,
     mut materials: ResMut<Assets<ColorMaterial>>,
 ) {

@@ -146,9 +146,8 @@ fn overlay(
                 .height(130.0)
                 .legend(Legend::default())
                 .show(ui, |plot| {
-                    let n = names.len();
                     let mut base = vec![0.0; state.history.len()];
-                    for k in 0..n {
+                    for (k, name) in names.iter().enumerate() {
                         let pts: Vec<[f64; 2]> = state
                             .history
                             .iter()
@@ -158,7 +157,7 @@ fn overlay(
                                 [i as f64, base[i]]
                             })
                             .collect();
-                        plot.line(Line::new(names[k], PlotPoints::from(pts)).fill(0.0));
+                        plot.line(Line::new(*name, PlotPoints::from(pts)).fill(0.0));
                     }
                 });
             ui.separator();

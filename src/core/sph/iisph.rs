@@ -12,6 +12,12 @@ use crate::core::par;
 use glam::Vec2;
 use rayon::prelude::*;
 
+/// Wall pressure mirroring: the wall's ghosts carry the particle's own pressure,
+/// so the pair term `p_i/ρ_i² + p_b/ρ_b²` doubles.
+const MIRROR: f32 = 2.0;
+/// Warm start: the pressure solve starts from this fraction of the last pressure (IISPH's ½).
+const WARM: f32 = 0.5;
+
 impl SphSolver {
     pub(super) fn iisph_substep(&mut self, dt: f32) {
         let p = self.params;
@@ -31,6 +37,7 @@ impl SphSolver {
         }
         self.nbrs.resize(n, 0);
         let kernel = self.kernel;
+
         let w0 = kernel.w(0.0);
         let grid = &self.grid;
         let b = &self.boundaries;
@@ -135,9 +142,9 @@ impl SphSolver {
                         *s = rho0 - rho_star;
                         let gi = gsum * m;
                         let ri2 = dens[i] * dens[i];
-                        *a = -dt2 / ri2 * ((gi + bi * 2.0).dot(gi + bi) + m * m * g2);
+                        *a = -dt2 / ri2 * ((gi + bi * MIRROR).dot(gi + bi) + m * m * g2);
                         // Warm start from half the previous pressure.
-                        *pr *= 0.5;
+                        *pr *= WARM;
                     });
             });
         }
@@ -223,6 +230,16 @@ impl SphSolver {
             }
         }
         self.stats.pressure_iterations = iters;
+        // Convergence-driven step control: an unconverged solve leaves compression
+        // that the next step would amplify, so the next substeps are shorter.
+        if iters >= ip.max_iterations {
+            self.solve_dt = dt * 0.5;
+        } else if iters * 3 < ip.max_iterations {
+            self.solve_dt = (self.solve_dt * 1.25).max(dt * 1.25);
+            if self.solve_dt > 1.0 {
+                self.solve_dt = f32::INFINITY;
+            }
+        }
     }
 }
 
@@ -252,6 +269,6 @@ fn pressure_acceleration(
             }
             a -= kernel.grad(d, r2.sqrt()) * (m * (pi + press[j] / (dens[j] * dens[j])));
         });
-        a - bgrad[i] * (2.0 * pi * rho0)
+        a - bgrad[i] * (MIRROR * pi * rho0)
     });
 }

@@ -91,6 +91,9 @@ pub struct SphSolver {
     clavet_rest: f32,
     clavet_weight: f32,
     wall_speed: f32,
+    /// Substep cap learnt from the pressure solve: halved when it fails to
+    /// converge within `max_iterations`, grown again while it converges easily.
+    solve_dt: f32,
     // Per-particle scratch, kept in particle order.
     prev: Vec<Vec2>,
     dens: Vec<f32>,
@@ -139,6 +142,7 @@ impl SphSolver {
             clavet_rest: params.clavet_rest_density(),
             clavet_weight: params.clavet_lattice_weight(),
             wall_speed: 0.0,
+            solve_dt: f32::INFINITY,
             prev: Vec::new(),
             dens: Vec::new(),
             press: Vec::new(),
@@ -186,7 +190,7 @@ impl SphSolver {
                 }
             }
             PressureSolver::Incompressible => {
-                self.wall_volume = Some(WallVolume::new(&self.kernel));
+                self.wall_volume = Some(WallVolume::new(&self.kernel, params.particle_spacing));
                 self.near = Vec::new();
                 self.near_press = Vec::new();
                 self.dv = Vec::new();
@@ -307,6 +311,7 @@ impl SphSolver {
                 if g > 0.0 {
                     dt = dt.min((p.cfl * h / g).sqrt());
                 }
+                dt = dt.min(self.solve_dt);
             }
         }
         dt

@@ -229,6 +229,13 @@ fn update_particle_mesh(
         }
         idx.extend_from_slice(&[base, base + 1, base + 2, base, base + 2, base + 3]);
     }
+    if n == 0 {
+        // Keep one degenerate triangle: Bevy's mesh allocator dislikes empty buffers.
+        pos.extend([[0.0, 0.0, 0.0]; 3]);
+        uv.extend([[0.0, 0.0]; 3]);
+        col.extend([[0.0, 0.0, 0.0, 0.0]; 3]);
+        idx.extend([0, 1, 2]);
+    }
     mesh.insert_attribute(Mesh::ATTRIBUTE_POSITION, pos);
     mesh.insert_attribute(Mesh::ATTRIBUTE_UV_0, uv);
     mesh.insert_attribute(Mesh::ATTRIBUTE_COLOR, col);

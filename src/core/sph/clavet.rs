@@ -44,6 +44,8 @@ impl SphSolver {
         self.nbrs.resize(n, 0);
         self.dv.resize(n, Vec2::ZERO);
         let grid = &self.grid;
+        let b = &self.boundaries;
+        let walls = &self.clavet_walls;
         let pos = &self.particles.pos;
         let vel = &self.particles.vel;
         let ids = &self.particles.id;
@@ -95,6 +97,9 @@ impl SphSolver {
                                 }
                             }
                         });
+                        // Walls add near density from ghost rows behind their surface:
+                        // a short-range, purely repulsive cushion (no adhesion).
+                        b.for_each_wall(xi, h, |dist, _| rho_n += walls.at(0, dist));
                         *dvi = acc;
                         *d = rho;
                         *nr = rho_n;
@@ -146,6 +151,9 @@ impl SphSolver {
                         let mag = 0.5 * (pi + press[j]) * q + 0.5 * (pni + near_press[j]) * q * q;
                         dx -= rhat * (dt2 * mag);
                     });
+                    b.for_each_wall(xi, h, |dist, nrm| {
+                        dx += nrm * (dt2 * pni * walls.at(1, dist))
+                    });
                     xi + dx + dv[i] * dt
                 });
             });
@@ -156,7 +164,6 @@ impl SphSolver {
         {
             let parts = &mut self.particles;
             let prev = &self.prev;
-            let b = &self.boundaries;
             self.timers.time(INTEGRATE, || {
                 par::for_each2(&mut parts.pos, &mut parts.vel, |i, x, v| {
                     *v = (*x - prev[i]) / dt;

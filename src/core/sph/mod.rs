@@ -27,7 +27,7 @@ pub use params::{ClavetParams, IncompressibleParams, PressureSolver, SphParams};
 use crate::core::boundary::Boundaries;
 use crate::core::error::ParamError;
 use crate::core::grid::NeighbourGrid;
-use crate::core::kernel::{CubicSpline, WallVolume};
+use crate::core::kernel::{CubicSpline, WallTable, WallVolume};
 use crate::core::par;
 use crate::core::particles::Particles;
 use crate::core::timing::StageTimes;
@@ -88,6 +88,8 @@ pub struct SphSolver {
     grid: NeighbourGrid,
     kernel: CubicSpline,
     wall_volume: Option<WallVolume>,
+    /// Clavet walls: ghost-row `Σq³` (near density) and `Σq² cos` (near push).
+    clavet_walls: WallTable,
     clavet_rest: f32,
     clavet_weight: f32,
     wall_speed: f32,
@@ -139,6 +141,7 @@ impl SphSolver {
             grid: NeighbourGrid::default(),
             kernel: CubicSpline::new(params.smoothing_radius),
             wall_volume: None,
+            clavet_walls: clavet_wall_table(&params),
             clavet_rest: params.clavet_rest_density(),
             clavet_weight: params.clavet_lattice_weight(),
             wall_speed: 0.0,
@@ -178,6 +181,7 @@ impl SphSolver {
         self.params = params;
         self.kernel = CubicSpline::new(params.smoothing_radius);
         self.clavet_rest = params.clavet_rest_density();
+        self.clavet_walls = clavet_wall_table(&params);
         self.clavet_weight = params.clavet_lattice_weight();
         match params.solver {
             PressureSolver::Clavet => {
@@ -447,6 +451,14 @@ fn density_stats(stats: &mut SphStats, nb: &[u16], dens: &[f32], rest: f32) {
     let err = |i: usize| (dens[i] / rest - 1.0).max(0.0);
     stats.density_error_mean = (par::sum(n, |i| err(i) as f64) / n as f64) as f32;
     stats.density_error_max = par::max(n, err);
+}
+
+fn clavet_wall_table(p: &SphParams) -> WallTable {
+    let h = p.smoothing_radius;
+    WallTable::new(p.particle_spacing, h, 2, |ch, r, cos| {
+        let q = 1.0 - r / h;
+        if ch == 0 { q * q * q } else { q * q * cos }
+    })
 }
 
 /// A deterministic unit direction for two coincident particles, opposite for

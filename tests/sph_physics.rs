@@ -42,11 +42,13 @@ fn kinetic(s: &SphSolver) -> f64 {
 }
 
 #[test]
-#[ignore = "known failure (issue 2 open): p(y) slope 3 % below ρg, and spurious surface-particle speed spikes"]
+#[ignore = "known failure (issue 2 open): density and pressure pass, but free-surface particles spike to ~0.5 m/s"]
 fn hydrostatic_column_incompressible() {
     // 0.5 m of water in a 0.4 m wide tank, s = 1 cm.
     let (w, depth, s) = (0.4f32, 0.5f32, 0.01f32);
     let mut p = params(PressureSolver::Incompressible, s);
+    // A wider kernel (≈ 20 neighbours) for an accurate discrete pressure gradient.
+    p.smoothing_radius = 2.5 * s;
     p.incompressible.viscosity = 0.01; // settles the start-up transient faster
     // The solver stops once its *predicted* mean error is below the tolerance; half
     // the 0.1 % target keeps the measured error (after the step) below it.
@@ -109,6 +111,23 @@ fn hydrostatic_column_incompressible() {
     assert!(
         (slope / -(p.density * G) as f64 - 1.0).abs() <= 0.02,
         "pressure gradient {slope}"
+    );
+    let cref = (G * depth).sqrt();
+    let fast = (0..sph.particles.len())
+        .max_by(|&a, &b| {
+            sph.particles.vel[a]
+                .length()
+                .total_cmp(&sph.particles.vel[b].length())
+        })
+        .unwrap();
+    println!(
+        "fastest at {} v {}",
+        sph.particles.pos[fast], sph.particles.vel[fast]
+    );
+    assert!(
+        worst_speed < 0.01 * cref,
+        "max speed {worst_speed} vs 1 % of √(gH) = {}",
+        0.01 * cref
     );
 }
 

@@ -158,6 +158,8 @@ pub struct Boundaries {
     pub domain_contact: Contact,
     /// Gap kept between a resolved particle and a surface (m).
     pub skin: f32,
+    /// Length of the current substep (s), for wall velocities.
+    sub_dt: f32,
 }
 
 impl Boundaries {
@@ -169,12 +171,14 @@ impl Boundaries {
             sinks: Vec::new(),
             domain_contact: Contact::default(),
             skin: 1e-5,
+            sub_dt: 0.0,
         }
     }
 
     /// Sets the colliders' poses for the substep covering fractions `s0..s1`
     /// of the current update.
-    pub fn set_substep(&mut self, s0: f32, s1: f32) {
+    pub fn set_substep(&mut self, s0: f32, s1: f32, dt: f32) {
+        self.sub_dt = dt;
         for c in &mut self.colliders {
             c.set_substep(s0, s1);
         }
@@ -341,18 +345,24 @@ impl Boundaries {
     /// (domain edges and colliders; `normal` points from the wall to `p`).
     #[inline]
     pub fn for_each_wall(&self, p: Vec2, h: f32, mut f: impl FnMut(f32, Vec2)) {
+        self.for_each_moving_wall(p, h, |d, n, _| f(d, n));
+    }
+
+    /// Like [`Self::for_each_wall`], with the wall surface's velocity over the substep.
+    #[inline]
+    pub fn for_each_moving_wall(&self, p: Vec2, h: f32, mut f: impl FnMut(f32, Vec2, Vec2)) {
         let d = &self.domain;
         if d.edges[0] == EdgeKind::Wall && p.x - d.min.x < h {
-            f(p.x - d.min.x, Vec2::X);
+            f(p.x - d.min.x, Vec2::X, Vec2::ZERO);
         }
         if d.edges[1] == EdgeKind::Wall && d.max.x - p.x < h {
-            f(d.max.x - p.x, Vec2::NEG_X);
+            f(d.max.x - p.x, Vec2::NEG_X, Vec2::ZERO);
         }
         if d.edges[2] == EdgeKind::Wall && p.y - d.min.y < h {
-            f(p.y - d.min.y, Vec2::Y);
+            f(p.y - d.min.y, Vec2::Y, Vec2::ZERO);
         }
         if d.edges[3] == EdgeKind::Wall && d.max.y - p.y < h {
-            f(d.max.y - p.y, Vec2::NEG_Y);
+            f(d.max.y - p.y, Vec2::NEG_Y, Vec2::ZERO);
         }
         for c in &self.colliders {
             let (amin, amax) = c.aabb;
@@ -363,7 +373,13 @@ impl Boundaries {
             let off = p - pr.point;
             let dist = off.length();
             if dist < h && !pr.is_inside && dist > 0.0 {
-                f(dist, off / dist);
+                let vw = if self.sub_dt > 0.0 {
+                    let local = c.p1.inverse_transform_point(pr.point);
+                    (pr.point - c.p0.transform_point(local)) / self.sub_dt
+                } else {
+                    Vec2::ZERO
+                };
+                f(dist, off / dist, vw);
             }
         }
     }
@@ -372,16 +388,20 @@ impl Boundaries {
     /// Two walls meeting at a box corner overlap in the quarter-plane behind
     /// both; that part is counted once (`V₁ + V₂ − V₁V₂`, exact for a separable kernel).
     #[inline]
-    pub fn wall_volume(&self, p: Vec2, table: &WallVolume, h: f32) -> (f32, Vec2) {
+    /// The third value, `Σ ∇V_w · v_w`, is the rate at which moving walls
+    /// sweep volume over the particle (their velocity enters the density change).
+    pub fn wall_volume(&self, p: Vec2, table: &WallVolume, h: f32) -> (f32, Vec2, f32) {
         let mut vol = 0.0;
         let mut grad = Vec2::ZERO;
-        self.for_each_wall(p, h, |dist, n| {
+        let mut flux = 0.0;
+        self.for_each_moving_wall(p, h, |dist, n, vw| {
             let (v, dv) = table.at(dist);
             // Union with what is already there: V ← V + v − V v.
             grad = grad * (1.0 - v) + n * dv * (1.0 - vol);
+            flux += (n * dv).dot(vw);
             vol += v - vol * v;
         });
-        (vol, grad)
+        (vol, grad, flux)
     }
 }
 
@@ -413,7 +433,7 @@ mod tests {
     fn fast_particle_does_not_tunnel_thin_wall() {
         let mut b = Boundaries::new(DomainBox::closed(Vec2::splat(-10.0), Vec2::splat(10.0)));
         b.colliders.push(wall_at(0.0, 0.001));
-        b.set_substep(0.0, 1.0);
+        b.set_substep(0.0, 1.0, 0.1);
         let (x, v) = b.resolve(
             Vec2::new(-1.0, 0.0),
             Vec2::new(1.0, 0.0),
@@ -430,7 +450,7 @@ mod tests {
         let mut c = wall_at(-1.0, 0.01);
         c.move_to(Pose::from_translation(Vec2::new(1.0, 0.0)));
         b.colliders.push(c);
-        b.set_substep(0.0, 1.0);
+        b.set_substep(0.0, 1.0, 0.1);
         let p = Vec2::new(0.0, 0.0);
         let (x, v) = b.resolve(p, p, Vec2::ZERO, 0.1);
         assert!(x.x > 1.0, "particle left behind at {x}");

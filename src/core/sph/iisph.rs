@@ -52,13 +52,15 @@ impl SphSolver {
             let dens = &mut self.dens;
             let bgrad = &mut self.bgrad;
             let nbrs = &mut self.nbrs;
+            let flux = &mut self.src;
             self.timers.time(DENSITY, || {
                 dens.par_iter_mut()
                     .zip(bgrad.par_iter_mut())
                     .zip(nbrs.par_iter_mut())
+                    .zip(flux.par_iter_mut())
                     .with_min_len(par::MIN_LEN)
                     .enumerate()
-                    .for_each(|(i, ((d, bg), nb))| {
+                    .for_each(|(i, (((d, bg), nb), fl))| {
                         let xi = pos[i];
                         let mut sum = w0;
                         let mut c = 0u16;
@@ -69,10 +71,12 @@ impl SphSolver {
                                 c = c.saturating_add(1);
                             }
                         });
-                        let (vb, gb) = b.wall_volume(xi, table, h);
+                        let (vb, gb, wall_flux) = b.wall_volume(xi, table, h);
                         *d = m * sum + rho0 * vb;
                         *bg = gb;
                         *nb = c;
+                        // Kept in `src` until the source pass reads it.
+                        *fl = wall_flux;
                     });
             });
         }
@@ -138,7 +142,8 @@ impl SphSolver {
                             g2 += gw.length_squared();
                         });
                         let bi = bgrad[i] * rho0;
-                        let rho_star = dens[i] + dt * (m * div + vi.dot(bi));
+                        // Walls: only the velocity relative to the (moving) wall compresses.
+                        let rho_star = dens[i] + dt * (m * div + vi.dot(bi) - rho0 * *s);
                         *s = rho0 - rho_star;
                         let gi = gsum * m;
                         let ri2 = dens[i] * dens[i];

@@ -352,7 +352,7 @@ impl SphSolver {
                 self.stats.substeps_capped = true;
             }
             self.boundaries
-                .set_substep(t / dt, ((t + sub) / dt).min(1.0));
+                .set_substep(t / dt, ((t + sub) / dt).min(1.0), sub);
             self.substep(sub);
             let vel = &self.particles.vel;
             let vmax = par::max(vel.len(), |i| vel[i].length());
@@ -367,7 +367,7 @@ impl SphSolver {
             c.prev = c.pose;
         }
         self.wall_speed = 0.0;
-        self.boundaries.set_substep(0.0, 1.0);
+        self.boundaries.set_substep(0.0, 1.0, 0.0);
         self.stats.substeps = n;
         self.stats.total_substeps += n as u64;
         self.stats.max_cfl = max_cfl;

@@ -112,7 +112,7 @@ fn main() {
     );
     println!("{:<12} {:>10} {:>7}", "stage", "ms/update", "share");
     let total: f64 = stage_sum.values().map(|v| v.0).sum::<f64>().max(1e-12);
-    for name in bevy_fluid::diagnostics::sph::STAGES {
+    for name in bevy_fluid::diagnostics::sph::stages() {
         if let Some((ms, ran)) = stage_sum.get(name) {
             if *ran {
                 println!(

@@ -74,19 +74,22 @@ fn build_sink_shapes(
     }
 }
 
+/// The walls a solver reads each step.
+pub type WallQuery<'w, 's> = Query<
+    'w,
+    's,
+    (
+        Entity,
+        &'static FluidWall,
+        &'static ColliderShape,
+        &'static Transform,
+        Option<&'static mut LastPose>,
+    ),
+>;
+
 /// Collects the walls in entity order (deterministic) as solver colliders,
 /// each moving from its last pose to its current one.
-pub fn gather_colliders(
-    walls: &mut Query<(
-        Entity,
-        &FluidWall,
-        &ColliderShape,
-        &Transform,
-        Option<&mut LastPose>,
-    )>,
-    commands: &mut Commands,
-    out: &mut Vec<Collider>,
-) {
+pub fn gather_colliders(walls: &mut WallQuery, commands: &mut Commands, out: &mut Vec<Collider>) {
     let mut list: Vec<_> = walls.iter_mut().collect();
     list.sort_by_key(|(e, ..)| *e);
     out.clear();

@@ -11,16 +11,11 @@ use bevy::prelude::*;
 /// Paths of the SPH diagnostics.
 pub mod sph {
     use super::DiagnosticPath;
-    /// Stage timers (ms per update, summed over substeps), in run order.
-    pub const STAGES: [&str; 7] = [
-        "emit",
-        "neighbours",
-        "density",
-        "viscosity",
-        "pressure",
-        "integrate",
-        "walls",
-    ];
+    /// Stage timers (ms per update, summed over substeps), in run order: the
+    /// Bevy layer's `emit`, then the core solver's stages.
+    pub fn stages() -> impl Iterator<Item = &'static str> {
+        std::iter::once("emit").chain(crate::core::sph::STAGES)
+    }
     /// Whole update (ms).
     pub const STEP: DiagnosticPath = DiagnosticPath::const_new("fluid/sph/step");
     /// Particle count.
@@ -105,7 +100,7 @@ impl Plugin for FluidDiagnosticsPlugin {
         app.init_resource::<DiagnosticsStore>()
             .init_resource::<FluidProfile>()
             .register_type::<FluidProfile>();
-        for name in sph::STAGES {
+        for name in sph::stages() {
             app.register_diagnostic(
                 Diagnostic::new(sph::stage(name))
                     .with_suffix("ms")

@@ -10,9 +10,9 @@
 //! | `step_sph` | `Step` | syncs walls and sinks, emits, advances with CFL substeps |
 //! | `write_sph_diagnostics` | `Writeback` | timers, counters, accuracy into `DiagnosticsStore` |
 
-use crate::colliders::{ColliderShape, LastPose, gather_colliders, gather_sinks};
+use crate::colliders::{ColliderShape, WallQuery, gather_colliders, gather_sinks};
 use crate::components::{
-    EmitterCounter, FluidBlock, FluidDomain, FluidEmitter, FluidSink, FluidWall, SolverKind,
+    EmitterCounter, FluidBlock, FluidDomain, FluidEmitter, FluidSink, SolverKind,
 };
 use crate::core::boundary::{Boundaries, DomainBox};
 use crate::core::emitter::EmitterSpec;
@@ -169,13 +169,7 @@ fn fill_blocks(
     mut fluid: ResMut<SphFluid>,
     blocks: Query<(Entity, &FluidBlock)>,
     domains: Query<&FluidDomain>,
-    mut walls: Query<(
-        Entity,
-        &FluidWall,
-        &ColliderShape,
-        &Transform,
-        Option<&mut LastPose>,
-    )>,
+    mut walls: WallQuery,
 ) {
     if blocks.is_empty() {
         return;
@@ -205,13 +199,7 @@ fn step_sph(
     mut commands: Commands,
     mut fluid: ResMut<SphFluid>,
     clock: Res<FluidClock>,
-    mut walls: Query<(
-        Entity,
-        &FluidWall,
-        &ColliderShape,
-        &Transform,
-        Option<&mut LastPose>,
-    )>,
+    mut walls: WallQuery,
     sinks: Query<(Entity, &ColliderShape, &Transform), With<FluidSink>>,
     mut emitters: Query<(Entity, &FluidEmitter, &Transform, &mut EmitterCounter)>,
 ) {
@@ -283,7 +271,7 @@ fn write_sph_diagnostics(
     }
     let s = &fluid.solver;
     let ms = |d: Duration| d.as_secs_f64() * 1e3;
-    let mut stages = Vec::with_capacity(paths::STAGES.len());
+    let mut stages = Vec::with_capacity(8);
     stages.push(StageReport {
         path: "fluid/sph/emit".into(),
         name: "emit",

@@ -27,9 +27,10 @@ fn dam_break(n: usize, solver: PressureSolver) -> SphSolver {
     )
     .unwrap();
     sph.fill_rect(Vec2::ZERO, Vec2::new(2.0, 1.0), Vec2::ZERO);
-    // A few substeps so the fluid is moving and sorted.
-    for _ in 0..5 {
-        sph.substep(1e-4);
+    // Let the block collapse for 100 stable substeps first: a moving fluid's
+    // neighbour pattern is irregular (a fresh lattice flatters branch prediction).
+    for _ in 0..100 {
+        let _ = sph.step(2e-4);
     }
     sph
 }
@@ -61,7 +62,7 @@ fn bench(c: &mut Criterion) {
                     BenchmarkId::new(format!("{threads}t"), count),
                     &count,
                     |b, _| {
-                        b.iter(|| pool.install(|| sph.substep(1e-4)));
+                        b.iter(|| pool.install(|| sph.substep(2e-4)));
                     },
                 );
             }

@@ -248,6 +248,17 @@ fn step_sph(
         error!("{e}");
         f.last_error = Some(e.to_string());
     }
+    if f.solver.stats.substeps_capped {
+        // The CFL bound wanted more substeps than `max_substeps`: say so (once per episode).
+        let msg = format!(
+            "CFL not met: the update needed more than max_substeps = {} substeps",
+            f.solver.params().max_substeps
+        );
+        if f.last_error.as_deref() != Some(msg.as_str()) {
+            warn!("{msg}");
+            f.last_error = Some(msg);
+        }
+    }
     if f.solver.stats.nonfinite_removed > 0 && f.last_error.is_none() {
         let msg = format!(
             "instability: {} particles reached non-finite state and were removed",

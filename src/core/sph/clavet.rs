@@ -89,12 +89,12 @@ impl SphSolver {
                                 } else {
                                     coincident_dir(ids[i], ids[j])
                                 };
-                                let u = (vi - vel[j]).dot(rhat);
-                                if u > 0.0 {
-                                    // Never more than stops the approach (Jacobi overshoot guard).
-                                    let imp = (dt * q * (sigma * u + beta * u * u)).min(u);
-                                    acc -= rhat * (0.5 * imp);
-                                }
+                                // Approaching pairs only (u > 0), branch-free: receding pairs
+                                // give u = 0 and no impulse. Never more than stops the
+                                // approach (Jacobi overshoot guard).
+                                let u = (vi - vel[j]).dot(rhat).max(0.0);
+                                let imp = (dt * q * (sigma * u + beta * u * u)).min(u);
+                                acc -= rhat * (0.5 * imp);
                             }
                         });
                         // Walls add near density from ghost rows behind their surface:

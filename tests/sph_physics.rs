@@ -42,7 +42,7 @@ fn kinetic(s: &SphSolver) -> f64 {
 }
 
 #[test]
-#[ignore = "known failure (issue 2 open): density and pressure pass, but free-surface particles spike to ~0.5 m/s"]
+#[ignore = "known failure (issue 2 open): density passes; floor pressure +2.06 % (limit 2 %) and free-surface particles pop to ~0.2 m/s"]
 fn hydrostatic_column_incompressible() {
     // 0.5 m of water in a 0.4 m wide tank, s = 1 cm.
     let (w, depth, s) = (0.4f32, 0.5f32, 0.01f32);

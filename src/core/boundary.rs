@@ -390,18 +390,33 @@ impl Boundaries {
     #[inline]
     /// The third value, `Σ ∇V_w · v_w`, is the rate at which moving walls
     /// sweep volume over the particle (their velocity enters the density change).
-    pub fn wall_volume(&self, p: Vec2, table: &WallVolume, h: f32) -> (f32, Vec2, f32) {
+    ///
+    /// The fourth value is `M·g`, with `M = Σ_b V_b ∇W_ib ⊗ (x_b − x_i)`: ghost
+    /// pressures extrapolated hydrostatically (`p_b = p_i + ρ₀ g·(x_b − x_i)`, Band et
+    /// al. 2018) add `−(ρ₀/ρ_i)² M g` to the particle's acceleration, the support a
+    /// wall-side particle would otherwise lack (without it, fluid slides down walls).
+    pub fn wall_volume(
+        &self,
+        p: Vec2,
+        table: &WallVolume,
+        h: f32,
+        g: Vec2,
+    ) -> (f32, Vec2, f32, Vec2) {
         let mut vol = 0.0;
         let mut grad = Vec2::ZERO;
         let mut flux = 0.0;
+        let mut mg = Vec2::ZERO;
         self.for_each_moving_wall(p, h, |dist, n, vw| {
             let (v, dv) = table.at(dist);
+            let (mnn, mtt) = table.moments(dist);
+            let gn = g.dot(n);
+            mg += n * (mnn * gn) + (g - n * gn) * mtt;
             // Union with what is already there: V ← V + v − V v.
             grad = grad * (1.0 - v) + n * dv * (1.0 - vol);
             flux += (n * dv).dot(vw);
             vol += v - vol * v;
         });
-        (vol, grad, flux)
+        (vol, grad, flux, mg)
     }
 }
 

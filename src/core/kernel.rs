@@ -163,13 +163,26 @@ impl WallVolume {
             }
         }
         let inv = (1.0 / full) as f32;
-        Self(WallTable::new(spacing, h, 1, |_, r, _| kernel.w(r) * inv))
+        // Channels: V, and the normal/tangential moments M_nn, M_tt of
+        // M = Σ_b V_b ∇W_ib ⊗ (x_b − x_i) (the wall's share of the identity a full
+        // neighbourhood gives; it carries the hydrostatic gradient of the ghost pressure).
+        Self(WallTable::new(spacing, h, 3, |ch, r, cos| match ch {
+            0 => kernel.w(r) * inv,
+            1 => -kernel.dw(r) * r * cos * cos * inv,
+            _ => -kernel.dw(r) * r * (1.0 - cos * cos) * inv,
+        }))
     }
 
     /// `(V(d), dV/dd)`.
     #[inline]
     pub fn at(&self, d: f32) -> (f32, f32) {
         (self.0.at(0, d), self.0.slope(0, d))
+    }
+
+    /// `(M_nn(d), M_tt(d))`.
+    #[inline]
+    pub fn moments(&self, d: f32) -> (f32, f32) {
+        (self.0.at(1, d), self.0.at(2, d))
     }
 }
 

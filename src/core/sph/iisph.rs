@@ -53,14 +53,16 @@ impl SphSolver {
             let bgrad = &mut self.bgrad;
             let nbrs = &mut self.nbrs;
             let flux = &mut self.src;
+            let support = &mut self.vadv;
             self.timers.time(DENSITY, || {
                 dens.par_iter_mut()
                     .zip(bgrad.par_iter_mut())
                     .zip(nbrs.par_iter_mut())
                     .zip(flux.par_iter_mut())
+                    .zip(support.par_iter_mut())
                     .with_min_len(par::MIN_LEN)
                     .enumerate()
-                    .for_each(|(i, (((d, bg), nb), fl))| {
+                    .for_each(|(i, ((((d, bg), nb), fl), sup))| {
                         let xi = pos[i];
                         let mut sum = w0;
                         let mut c = 0u16;
@@ -71,8 +73,11 @@ impl SphSolver {
                                 c = c.saturating_add(1);
                             }
                         });
-                        let (vb, gb, wall_flux) = b.wall_volume(xi, table, h);
+                        let (vb, gb, wall_flux, mg) = b.wall_volume(xi, table, h, g);
                         *d = m * sum + rho0 * vb;
+                        // Kept in `vadv` until the viscosity pass adds it.
+                        let r = rho0 / *d;
+                        *sup = -mg * (r * r);
                         *bg = gb;
                         *nb = c;
                         // Kept in `src` until the source pass reads it.
@@ -90,25 +95,31 @@ impl SphSolver {
             if nu > 0.0 {
                 let eps = 0.01 * (0.5 * h) * (0.5 * h);
                 self.timers.time(VISCOSITY, || {
-                    par::gather(vadv, |i| {
-                        let xi = pos[i];
-                        let vi = vel[i];
-                        let mut a = Vec2::ZERO;
-                        grid.for_each_near(xi, |j| {
-                            let d = xi - pos[j];
-                            let r2 = d.length_squared();
-                            if j == i || r2 >= h2 {
-                                return;
-                            }
-                            let r = r2.sqrt();
-                            let vij = vi - vel[j];
-                            a += kernel.grad(d, r) * ((m / dens[j]) * vij.dot(d) / (r2 + eps));
+                    vadv.par_iter_mut()
+                        .with_min_len(par::MIN_LEN)
+                        .enumerate()
+                        .for_each(|(i, out)| {
+                            let xi = pos[i];
+                            let vi = vel[i];
+                            let mut a = Vec2::ZERO;
+                            grid.for_each_near(xi, |j| {
+                                let d = xi - pos[j];
+                                let r2 = d.length_squared();
+                                if j == i || r2 >= h2 {
+                                    return;
+                                }
+                                let r = r2.sqrt();
+                                let vij = vi - vel[j];
+                                a += kernel.grad(d, r) * ((m / dens[j]) * vij.dot(d) / (r2 + eps));
+                            });
+                            *out = vi + (g + *out + a * (8.0 * nu)) * dt;
                         });
-                        vi + (g + a * (8.0 * nu)) * dt
-                    });
                 });
             } else {
-                par::gather(vadv, |i| vel[i] + g * dt);
+                vadv.par_iter_mut()
+                    .with_min_len(par::MIN_LEN)
+                    .enumerate()
+                    .for_each(|(i, out)| *out = vel[i] + (g + *out) * dt);
             }
         }
         let vadv = &self.vadv;

@@ -156,6 +156,26 @@ impl NeighbourGrid {
         }
     }
 
+    /// Calls `f(j, x_i − x_j, r²)` for every other particle `j` within `h`
+    /// (`h2 = h²`) of particle `i` (sorted indices).
+    #[inline]
+    pub fn for_each_neighbour(
+        &self,
+        pos: &[Vec2],
+        i: usize,
+        h2: f32,
+        mut f: impl FnMut(usize, Vec2, f32),
+    ) {
+        let xi = pos[i];
+        self.for_each_near(xi, |j| {
+            let d = xi - pos[j];
+            let r2 = d.length_squared();
+            if j != i && r2 < h2 {
+                f(j, d, r2);
+            }
+        });
+    }
+
     /// Bytes held by the grid's buffers.
     pub fn memory_bytes(&self) -> usize {
         (self.cell_start.capacity() + self.cell_of.capacity() + self.order.capacity()) * 4

@@ -66,12 +66,9 @@ impl SphSolver {
                         let xi = pos[i];
                         let mut sum = w0;
                         let mut c = 0u16;
-                        grid.for_each_near(xi, |j| {
-                            let r2 = (xi - pos[j]).length_squared();
-                            if j != i && r2 < h2 {
-                                sum += kernel.w(r2.sqrt());
-                                c = c.saturating_add(1);
-                            }
+                        grid.for_each_neighbour(pos, i, h2, |_, _, r2| {
+                            sum += kernel.w(r2.sqrt());
+                            c = c.saturating_add(1);
                         });
                         let (vb, gb, wall_flux, mg) = b.wall_volume(xi, table, h, g);
                         *d = m * sum + rho0 * vb;
@@ -99,15 +96,9 @@ impl SphSolver {
                         .with_min_len(par::MIN_LEN)
                         .enumerate()
                         .for_each(|(i, out)| {
-                            let xi = pos[i];
                             let vi = vel[i];
                             let mut a = Vec2::ZERO;
-                            grid.for_each_near(xi, |j| {
-                                let d = xi - pos[j];
-                                let r2 = d.length_squared();
-                                if j == i || r2 >= h2 {
-                                    return;
-                                }
+                            grid.for_each_neighbour(pos, i, h2, |j, d, r2| {
                                 let r = r2.sqrt();
                                 let vij = vi - vel[j];
                                 a += kernel.grad(d, r) * ((m / dens[j]) * vij.dot(d) / (r2 + eps));
@@ -136,17 +127,11 @@ impl SphSolver {
                     .with_min_len(par::MIN_LEN)
                     .enumerate()
                     .for_each(|(i, ((s, a), pr))| {
-                        let xi = pos[i];
                         let vi = vadv[i];
                         let mut div = 0.0f32;
                         let mut gsum = Vec2::ZERO;
                         let mut g2 = 0.0f32;
-                        grid.for_each_near(xi, |j| {
-                            let d = xi - pos[j];
-                            let r2 = d.length_squared();
-                            if j == i || r2 >= h2 {
-                                return;
-                            }
+                        grid.for_each_neighbour(pos, i, h2, |j, d, r2| {
                             let gw = kernel.grad(d, r2.sqrt());
                             div += (vi - vadv[j]).dot(gw);
                             gsum += gw;
@@ -182,15 +167,9 @@ impl SphSolver {
                     );
                     let acc = &*accp;
                     par::gather(ap, |i| {
-                        let xi = pos[i];
                         let ai = acc[i];
                         let mut s = 0.0f32;
-                        grid.for_each_near(xi, |j| {
-                            let d = xi - pos[j];
-                            let r2 = d.length_squared();
-                            if j == i || r2 >= h2 {
-                                return;
-                            }
+                        grid.for_each_neighbour(pos, i, h2, |j, d, r2| {
                             s += (ai - acc[j]).dot(kernel.grad(d, r2.sqrt()));
                         });
                         dt2 * (m * s + ai.dot(bgrad[i] * rho0))
@@ -274,15 +253,9 @@ fn pressure_acceleration(
     h2: f32,
 ) {
     par::gather(out, |i| {
-        let xi = pos[i];
         let pi = press[i] / (dens[i] * dens[i]);
         let mut a = Vec2::ZERO;
-        grid.for_each_near(xi, |j| {
-            let d = xi - pos[j];
-            let r2 = d.length_squared();
-            if j == i || r2 >= h2 {
-                return;
-            }
+        grid.for_each_neighbour(pos, i, h2, |j, d, r2| {
             a -= kernel.grad(d, r2.sqrt()) * (m * (pi + press[j] / (dens[j] * dens[j])));
         });
         a - bgrad[i] * (MIRROR * pi * rho0)

@@ -111,12 +111,6 @@ impl NeighbourGrid {
         self.alive
     }
 
-    /// `true` when the last build dropped particles or changed their order.
-    pub fn is_identity(&self) -> bool {
-        self.alive == self.order.len()
-            && self.order.iter().enumerate().all(|(i, &o)| o as usize == i)
-    }
-
     /// Reorders `data` into cell order and drops the dead particles.
     pub fn permute<T: Copy + Send + Sync + Default>(
         &self,

@@ -67,6 +67,19 @@ impl CubicSpline {
     }
 }
 
+/// `Σ f(r)` over the offsets `r` of a square lattice of spacing `spacing`
+/// around one of its points (the point itself included, `r = 0`), out to `reach`.
+pub fn lattice_sum(spacing: f32, reach: f32, f: impl Fn(f32) -> f64) -> f64 {
+    let n = (reach / spacing).ceil() as i32 + 1;
+    let mut sum = 0.0;
+    for a in -n..=n {
+        for b in -n..=n {
+            sum += f(((a * a + b * b) as f32).sqrt() * spacing);
+        }
+    }
+    sum
+}
+
 /// Contributions of a flat wall, tabulated against the distance `d` from the
 /// particle to the wall surface.
 ///
@@ -118,15 +131,23 @@ impl WallTable {
         Self { h, channels, table }
     }
 
-    /// Channel `ch` at distance `d` (0 beyond the support), linearly interpolated.
+    /// Sample index and fraction for distance `d`, `None` beyond the support.
     #[inline]
-    pub fn at(&self, ch: usize, d: f32) -> f32 {
+    fn sample(&self, d: f32) -> Option<(usize, f32)> {
         if d >= self.h {
-            return 0.0;
+            return None;
         }
         let x = d.max(0.0) / self.h * Self::SAMPLES as f32;
         let i = (x as usize).min(Self::SAMPLES - 1);
-        let f = x - i as f32;
+        Some((i, x - i as f32))
+    }
+
+    /// Channel `ch` at distance `d` (0 beyond the support), linearly interpolated.
+    #[inline]
+    pub fn at(&self, ch: usize, d: f32) -> f32 {
+        let Some((i, f)) = self.sample(d) else {
+            return 0.0;
+        };
         let a = self.table[i * self.channels + ch];
         let b = self.table[(i + 1) * self.channels + ch];
         a + (b - a) * f
@@ -135,11 +156,9 @@ impl WallTable {
     /// `d/dd` of channel `ch` (piecewise constant).
     #[inline]
     pub fn slope(&self, ch: usize, d: f32) -> f32 {
-        if d >= self.h {
+        let Some((i, _)) = self.sample(d) else {
             return 0.0;
-        }
-        let x = d.max(0.0) / self.h * Self::SAMPLES as f32;
-        let i = (x as usize).min(Self::SAMPLES - 1);
+        };
         (self.table[(i + 1) * self.channels + ch] - self.table[i * self.channels + ch])
             * Self::SAMPLES as f32
             / self.h
@@ -155,13 +174,7 @@ impl WallVolume {
     /// For `kernel` and particle spacing `spacing`.
     pub fn new(kernel: &CubicSpline, spacing: f32) -> Self {
         let h = kernel.radius();
-        let n = (h / spacing).ceil() as i32 + 1;
-        let mut full = 0.0f64;
-        for a in -n..=n {
-            for b in -n..=n {
-                full += kernel.w(((a * a + b * b) as f32).sqrt() * spacing) as f64;
-            }
-        }
+        let full = lattice_sum(spacing, h, |r| kernel.w(r) as f64);
         let inv = (1.0 / full) as f32;
         // Channels: V, and the normal/tangential moments M_nn, M_tt of
         // M = Σ_b V_b ∇W_ib ⊗ (x_b − x_i) (the wall's share of the identity a full

@@ -59,8 +59,6 @@ struct ParticleMesh;
 #[derive(Resource)]
 struct ParticleAssets {
     mesh: Handle<Mesh>,
-    blob: Handle<Image>,
-    material: Handle<ColorMaterial>,
 }
 
 /// Draws particles and walls and lets the pointer drag walls.
@@ -129,20 +127,16 @@ fn setup_assets(
     let material = materials.add(ColorMaterial {
         color: Color::WHITE,
         alpha_mode: AlphaMode2d::Blend,
-        texture: Some(blob.clone()),
+        texture: Some(blob),
         ..default()
     });
     commands.spawn((
         ParticleMesh,
         Mesh2d(mesh.clone()),
-        MeshMaterial2d(material.clone()),
+        MeshMaterial2d(material),
         Transform::from_xyz(0.0, 0.0, 1.0),
     ));
-    commands.insert_resource(ParticleAssets {
-        mesh,
-        blob,
-        material,
-    });
+    commands.insert_resource(ParticleAssets { mesh });
 }
 
 fn ramp(t: f32, stops: &[[f32; 3]]) -> [f32; 3] {
@@ -165,13 +159,9 @@ fn update_particle_mesh(
     scale: Res<ColorScale>,
     mut vis: Query<&mut Visibility, With<ParticleMesh>>,
 ) {
-    let (Some(assets), Some(mut mesh)) = (
-        assets.as_ref(),
-        assets.as_ref().and_then(|a| meshes.get_mut(&a.mesh)),
-    ) else {
+    let Some(mut mesh) = assets.as_ref().and_then(|a| meshes.get_mut(&a.mesh)) else {
         return;
     };
-    let _ = &assets.blob;
     let Some(fluid) = fluid else {
         for mut v in &mut vis {
             *v = Visibility::Hidden;
@@ -240,7 +230,6 @@ fn update_particle_mesh(
     mesh.insert_attribute(Mesh::ATTRIBUTE_UV_0, uv);
     mesh.insert_attribute(Mesh::ATTRIBUTE_COLOR, col);
     mesh.insert_indices(Indices::U32(idx));
-    let _ = &assets.material;
 }
 
 /// Gives new walls a mesh of their outline.

@@ -233,13 +233,9 @@ fn step_sph(
         };
         let alive = f.solver.particles.len();
         let solver = &mut f.solver;
-        let mut new = Vec::new();
         counter
             .state
-            .advance(&spec, dt, spacing, alive, |p, v| new.push((p, v)));
-        for (p, v) in new {
-            solver.spawn(p, v);
-        }
+            .advance(&spec, dt, spacing, alive, |p, v| solver.spawn(p, v));
         counter.emitted = counter.state.emitted;
         f.emitted = true;
     }

@@ -25,7 +25,7 @@ impl SphSolver {
         let h = p.smoothing_radius;
         let h2 = h * h;
         let rho0 = p.density;
-        let m = p.particle_mass();
+        let m = self.mass;
         let g = p.gravity;
         self.sort();
         let n = self.particles.len();

@@ -91,6 +91,7 @@ pub struct SphSolver {
     /// Clavet walls: ghost-row `Σq³` (near density) and `Σq² cos` (near push).
     clavet_walls: WallTable,
     clavet_rest: f32,
+    mass: f32,
     clavet_weight: f32,
     wall_speed: f32,
     /// Substep cap learnt from the pressure solve: halved when it fails to
@@ -143,6 +144,7 @@ impl SphSolver {
             wall_volume: None,
             clavet_walls: clavet_wall_table(&params),
             clavet_rest: params.clavet_rest_density(),
+            mass: params.particle_mass(),
             clavet_weight: params.clavet_lattice_weight(),
             wall_speed: 0.0,
             solve_dt: f32::INFINITY,
@@ -181,6 +183,7 @@ impl SphSolver {
         self.params = params;
         self.kernel = CubicSpline::new(params.smoothing_radius);
         self.clavet_rest = params.clavet_rest_density();
+        self.mass = params.particle_mass();
         self.clavet_walls = clavet_wall_table(&params);
         self.clavet_weight = params.clavet_lattice_weight();
         match params.solver {
@@ -231,7 +234,7 @@ impl SphSolver {
         let gravity = self.params.gravity;
         self.params.gravity = Vec2::ZERO;
         for _ in 0..iterations {
-            let dt = self.stable_dt().min(0.01);
+            let dt = self.stable_dt(self.max_speed()).min(0.01);
             self.substep(dt);
             // Critically damped: keep half the velocity so the packing converges fast.
             self.particles.vel.iter_mut().for_each(|v| *v *= 0.5);
@@ -287,13 +290,18 @@ impl SphSolver {
             + self.su.capacity() * 4
     }
 
-    /// Largest stable substep for the current state.
-    fn stable_dt(&self) -> f32 {
+    /// Largest particle speed.
+    fn max_speed(&self) -> f32 {
+        let vel = &self.particles.vel;
+        par::max(vel.len(), |i| vel[i].length())
+    }
+
+    /// Largest stable substep for particles no faster than `vmax`.
+    fn stable_dt(&self, vmax: f32) -> f32 {
         let p = &self.params;
         let h = p.smoothing_radius;
-        let vel = &self.particles.vel;
         // Moving walls count: they must not cross more than cfl·h per substep either.
-        let vmax = par::max(vel.len(), |i| vel[i].length()).max(self.wall_speed);
+        let vmax = vmax.max(self.wall_speed);
         let mut dt = p.cfl * h / vmax.max(1e-6);
         match p.solver {
             PressureSolver::Clavet => {
@@ -337,9 +345,11 @@ impl SphSolver {
         self.stats.substeps_capped = false;
         let min_dt = dt / p.max_substeps as f32;
         let max_dt = dt / p.min_substeps as f32;
+        // The speed measured after each substep bounds the next one.
+        let mut vmax = self.max_speed();
         while t < dt * (1.0 - 1e-6) {
             let remaining = dt - t;
-            let stable = self.stable_dt().min(max_dt);
+            let stable = self.stable_dt(vmax).min(max_dt);
             let mut sub = if stable >= remaining {
                 remaining
             } else if stable * 2.0 >= remaining {
@@ -354,8 +364,7 @@ impl SphSolver {
             self.boundaries
                 .set_substep(t / dt, ((t + sub) / dt).min(1.0), sub);
             self.substep(sub);
-            let vel = &self.particles.vel;
-            let vmax = par::max(vel.len(), |i| vel[i].length());
+            vmax = self.max_speed();
             max_cfl = max_cfl.max(vmax * sub / p.smoothing_radius);
             iters += self.stats.pressure_iterations;
             t += sub;

@@ -1,6 +1,7 @@
 //! SPH parameters, their defaults and their validation.
 
 use crate::core::error::{ParamError, check_min, check_range};
+use crate::core::kernel::{CubicSpline, lattice_sum};
 use glam::Vec2;
 use serde::{Deserialize, Serialize};
 
@@ -187,23 +188,10 @@ impl SphParams {
     /// `ρ₀ = ρ_lat + (k_near/k) ρ_near,lat` (so a block at rest does not burst).
     pub fn clavet_rest_density(&self) -> f32 {
         self.clavet.rest_density.unwrap_or_else(|| {
-            let s = self.particle_spacing;
-            let h = self.smoothing_radius;
-            let n = (h / s).ceil() as i32 + 1;
-            let (mut rho, mut near) = (0.0, 0.0);
-            for a in -n..=n {
-                for b in -n..=n {
-                    let r = ((a * a + b * b) as f32).sqrt() * s;
-                    if (a, b) != (0, 0) && r < h {
-                        let q = 1.0 - r / h;
-                        rho += q * q;
-                        near += q * q * q;
-                    }
-                }
-            }
+            let rho = self.clavet_lattice(2) as f32;
             let c = &self.clavet;
             if c.stiffness > 0.0 {
-                rho + c.near_stiffness / c.stiffness * near
+                rho + c.near_stiffness / c.stiffness * self.clavet_lattice(3) as f32
             } else {
                 rho
             }
@@ -213,34 +201,29 @@ impl SphParams {
     /// `Σ_{j≠i} (1 − r/h)` of a square lattice at the spacing: how many
     /// neighbours' worth of kernel weight a particle feels (sets the stiffness bound).
     pub fn clavet_lattice_weight(&self) -> f32 {
-        let s = self.particle_spacing;
+        self.clavet_lattice(1) as f32
+    }
+
+    /// `Σ_{j≠i, r<h} (1 − r/h)^power` over the square lattice.
+    fn clavet_lattice(&self, power: i32) -> f64 {
         let h = self.smoothing_radius;
-        let n = (h / s).ceil() as i32 + 1;
-        let mut w = 0.0;
-        for a in -n..=n {
-            for b in -n..=n {
-                let r = ((a * a + b * b) as f32).sqrt() * s;
-                if (a, b) != (0, 0) && r < h {
-                    w += 1.0 - r / h;
-                }
+        lattice_sum(self.particle_spacing, h, |r| {
+            if r > 0.0 && r < h {
+                ((1.0 - r / h) as f64).powi(power)
+            } else {
+                0.0
             }
-        }
-        w
+        })
     }
 
     /// Mass of one particle per metre of depth (kg/m): `ρ₀ / Σ_j W(r_j)` over a
     /// square lattice at the spacing, so a freshly filled block is exactly at
     /// rest density (≈ `ρ₀ s²`; the kernel sum differs from 1/s² by a few %).
     pub fn particle_mass(&self) -> f32 {
-        let k = crate::core::kernel::CubicSpline::new(self.smoothing_radius);
-        let s = self.particle_spacing;
-        let n = (self.smoothing_radius / s).ceil() as i32 + 1;
-        let mut sum = 0.0f64;
-        for a in -n..=n {
-            for b in -n..=n {
-                sum += k.w(((a * a + b * b) as f32).sqrt() * s) as f64;
-            }
-        }
+        let k = CubicSpline::new(self.smoothing_radius);
+        let sum = lattice_sum(self.particle_spacing, self.smoothing_radius, |r| {
+            k.w(r) as f64
+        });
         (self.density as f64 / sum) as f32
     }
 }

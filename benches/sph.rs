@@ -27,10 +27,11 @@ fn dam_break(n: usize, solver: PressureSolver) -> SphSolver {
     )
     .unwrap();
     sph.fill_rect(Vec2::ZERO, Vec2::new(2.0, 1.0), Vec2::ZERO);
-    // Let the block collapse for 100 stable substeps first: a moving fluid's
-    // neighbour pattern is irregular (a fresh lattice flatters branch prediction).
-    for _ in 0..100 {
-        let _ = sph.step(2e-4);
+    // Let the block collapse for 0.2 s first (adaptive substeps): a moving,
+    // splashing fluid's neighbour pattern is irregular, and a fresh lattice
+    // flatters both caches and branch prediction.
+    for _ in 0..12 {
+        let _ = sph.step(1.0 / 60.0);
     }
     sph
 }

@@ -150,6 +150,27 @@ impl NeighbourGrid {
         }
     }
 
+    /// The (up to three) contiguous sorted-index ranges that may hold particles
+    /// within `h` of `p`, one per row (missing rows are empty ranges): the form
+    /// for branch-free inner loops over slices, which the compiler vectorises.
+    #[inline(always)]
+    pub fn near_ranges(&self, p: Vec2) -> [std::ops::Range<usize>; 3] {
+        let g = (p - self.origin) * self.inv_cell;
+        let cy = (g.y.max(0.0) as usize).min(self.ny - 1);
+        let reach = self.h * self.inv_cell.x;
+        let x0 = ((g.x - reach).max(0.0) as usize).min(self.nx - 1);
+        let x1 = ((g.x + reach).max(0.0) as usize).min(self.nx - 1);
+        let row = |y: usize| {
+            let r = y * self.nx;
+            self.cell_start[r + x0] as usize..self.cell_start[r + x1 + 1] as usize
+        };
+        [
+            if cy > 0 { row(cy - 1) } else { 0..0 },
+            row(cy),
+            if cy + 1 < self.ny { row(cy + 1) } else { 0..0 },
+        ]
+    }
+
     /// Calls `f(j, x_i − x_j, r²)` for every other particle `j` within `h`
     /// (`h2 = h²`) of particle `i` (sorted indices).
     #[inline]

@@ -13,15 +13,18 @@
 use super::{
     DENSITY, INTEGRATE, PRESSURE, SphSolver, VISCOSITY, WALLS, coincident_dir, density_stats,
 };
+use crate::core::grid::NeighbourGrid;
 use crate::core::par;
 use glam::Vec2;
+use std::ops::Range;
 
 impl SphSolver {
     pub(super) fn clavet_substep(&mut self, dt: f32) {
         let p = self.params;
         let h = p.smoothing_radius;
-        let h2 = h * h;
         let inv_h = 1.0 / h;
+        // Pairs closer than this are "coincident": no direction from their offset.
+        let eps2 = (1e-6 * h) * (1e-6 * h);
         let g = p.gravity;
         // Prediction.
         {
@@ -54,6 +57,14 @@ impl SphSolver {
         let viscous = sigma > 0.0 || beta > 0.0;
         let rest = self.clavet_rest;
         let (k, kn) = (p.clavet.stiffness, p.clavet.near_stiffness);
+        let c1 = Consts {
+            inv_h,
+            far: 2.0 * h,
+            eps2,
+            dt,
+            sigma,
+            beta,
+        };
         {
             use rayon::prelude::*;
             let stage = if viscous { VISCOSITY } else { DENSITY };
@@ -69,34 +80,22 @@ impl SphSolver {
                     .for_each(|(i, (((dvi, d), nr), nb))| {
                         let xi = pos[i];
                         let vi = vel[i];
-                        let mut acc = Vec2::ZERO;
-                        let (mut rho, mut rho_n, mut c) = (0.0f32, 0.0f32, 0u16);
-                        grid.for_each_near(xi, |j| {
-                            let dx = pos[j] - xi;
-                            let r2 = dx.length_squared();
-                            if j == i || r2 >= h2 {
-                                return;
-                            }
-                            let r = r2.sqrt();
-                            let q = 1.0 - r * inv_h;
-                            let q2 = q * q;
-                            rho += q2;
-                            rho_n += q2 * q;
-                            c = c.saturating_add(1);
-                            if viscous {
-                                let rhat = if r > 1e-6 * h {
-                                    dx / r
-                                } else {
-                                    coincident_dir(ids[i], ids[j])
-                                };
-                                // Approaching pairs only (u > 0), branch-free: receding pairs
-                                // give u = 0 and no impulse. Never more than stops the
-                                // approach (Jacobi overshoot guard).
-                                let u = (vi - vel[j]).dot(rhat).max(0.0);
-                                let imp = (dt * q * (sigma * u + beta * u * u)).min(u);
-                                acc -= rhat * (0.5 * imp);
-                            }
-                        });
+                        let l = Pass1::gather(grid, pos, vel, xi, vi, viscous, &c1);
+                        let (mut acc, mut rho, mut rho_n, c, coinc) = l.sum();
+                        rho -= 1.0;
+                        rho_n -= 1.0;
+                        if viscous && coinc > 1 {
+                            // Rare: coincident pairs get a deterministic direction.
+                            grid.for_each_near(xi, |j| {
+                                if j != i && (pos[j] - xi).length_squared() <= eps2 {
+                                    let rhat = coincident_dir(ids[i], ids[j]);
+                                    let u = (vi - vel[j]).dot(rhat).max(0.0);
+                                    let imp = (dt * (sigma * u + beta * u * u)).min(u);
+                                    acc -= rhat * (0.5 * imp);
+                                }
+                            });
+                        }
+                        let c = c.saturating_sub(1).min(u16::MAX as u32) as u16;
                         // Walls add near density from ghost rows behind their surface:
                         // a short-range, purely repulsive cushion (no adhesion).
                         b.for_each_wall(xi, h, |dist, _| rho_n += walls.at(0, dist));
@@ -130,27 +129,21 @@ impl SphSolver {
             let out = &mut self.sv;
             out.resize(n, Vec2::ZERO);
             let dt2 = dt * dt;
+            let c2 = Consts { dt: dt2, ..c1 };
             self.timers.time(PRESSURE, || {
                 par::gather(out, |i| {
                     let xi = pos[i];
                     let (pi, pni) = (press[i], near_press[i]);
-                    let mut dx = Vec2::ZERO;
-                    grid.for_each_near(xi, |j| {
-                        let d = pos[j] - xi;
-                        let r2 = d.length_squared();
-                        if j == i || r2 >= h2 {
-                            return;
-                        }
-                        let r = r2.sqrt();
-                        let rhat = if r > 1e-6 * h {
-                            d / r
-                        } else {
-                            coincident_dir(ids[i], ids[j])
-                        };
-                        let q = 1.0 - r * inv_h;
-                        let mag = 0.5 * (pi + press[j]) * q + 0.5 * (pni + near_press[j]) * q * q;
-                        dx -= rhat * (dt2 * mag);
-                    });
+                    let l = Pass2::gather(grid, pos, press, near_press, xi, pi, pni, &c2);
+                    let (mut dx, coinc) = l.sum();
+                    if coinc > 1 {
+                        grid.for_each_near(xi, |j| {
+                            if j != i && (pos[j] - xi).length_squared() <= eps2 {
+                                let mag = 0.5 * (pi + press[j]) + 0.5 * (pni + near_press[j]);
+                                dx -= coincident_dir(ids[i], ids[j]) * (dt2 * mag);
+                            }
+                        });
+                    }
                     b.for_each_wall(xi, h, |dist, nrm| {
                         dx += nrm * (dt2 * pni * walls.at(1, dist))
                     });
@@ -183,5 +176,349 @@ impl SphSolver {
             }
         }
         self.stats.pressure_iterations = 1;
+    }
+}
+
+/// Lanes per chunk: candidates are processed eight at a time with one
+/// accumulator per lane (summed in a fixed order at the end), so the compiler
+/// vectorises the pair arithmetic without reassociating float sums, and results
+/// stay bit-identical whatever the thread count.
+const L: usize = 8;
+
+/// Per-pass constants of the lane kernels.
+#[derive(Clone, Copy)]
+struct Consts {
+    inv_h: f32,
+    /// Offset given to padding lanes: beyond `h`, so they contribute zero.
+    far: f32,
+    eps2: f32,
+    /// `dt` in pass 1, `dt²` in pass 2.
+    dt: f32,
+    sigma: f32,
+    beta: f32,
+}
+
+/// Lane accumulators of the fused density + viscosity pass.
+#[derive(Default)]
+struct Pass1 {
+    rho: [f32; L],
+    rho_n: [f32; L],
+    count: [f32; L],
+    coinc: [f32; L],
+    ax: [f32; L],
+    ay: [f32; L],
+}
+
+/// True when the CPU runs the 8-wide AVX2 build of the lane kernels (checked
+/// once; the portable build is the SSE2 one). Both give identical sums: no FMA
+/// contraction either way, and the same lane order.
+fn avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        static HAS: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+        *HAS.get_or_init(|| std::is_x86_feature_detected!("avx2"))
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    false
+}
+
+impl Pass1 {
+    /// All candidates of particle `xi`.
+    #[allow(clippy::too_many_arguments)]
+    fn gather(
+        grid: &NeighbourGrid,
+        pos: &[Vec2],
+        vel: &[Vec2],
+        xi: Vec2,
+        vi: Vec2,
+        viscous: bool,
+        c: &Consts,
+    ) -> Self {
+        #[inline(always)]
+        fn body(
+            g: &NeighbourGrid,
+            pos: &[Vec2],
+            vel: &[Vec2],
+            xi: Vec2,
+            vi: Vec2,
+            visc: bool,
+            c: &Consts,
+        ) -> Pass1 {
+            let mut l = Pass1::default();
+            for rg in g.near_ranges(xi) {
+                if visc {
+                    l.row::<true>(pos, vel, rg, xi, vi, c);
+                } else {
+                    l.row::<false>(pos, vel, rg, xi, vi, c);
+                }
+            }
+            l
+        }
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        fn wide(
+            g: &NeighbourGrid,
+            pos: &[Vec2],
+            vel: &[Vec2],
+            xi: Vec2,
+            vi: Vec2,
+            visc: bool,
+            c: &Consts,
+        ) -> Pass1 {
+            body(g, pos, vel, xi, vi, visc, c)
+        }
+        #[cfg(target_arch = "x86_64")]
+        if avx2() {
+            // SAFETY: the CPU supports AVX2 (checked at run time).
+            return unsafe { wide(grid, pos, vel, xi, vi, viscous, c) };
+        }
+        body(grid, pos, vel, xi, vi, viscous, c)
+    }
+
+    /// One candidate row. `q = max(1 − r/h, 0)` zeroes pairs beyond `h`; the
+    /// self pair (q = 1, no relative velocity) is removed by the caller.
+    #[inline(always)]
+    fn row<const VISC: bool>(
+        &mut self,
+        pos: &[Vec2],
+        vel: &[Vec2],
+        rg: Range<usize>,
+        xi: Vec2,
+        vi: Vec2,
+        c: &Consts,
+    ) {
+        let (xj, vj) = (&pos[rg.clone()], &vel[rg]);
+        for (xs, vs) in xj.chunks(L).zip(vj.chunks(L)) {
+            let (mut dx, mut dy) = ([c.far; L], [0.0; L]);
+            let (mut ux, mut uy) = ([0.0; L], [0.0; L]);
+            for k in 0..xs.len() {
+                dx[k] = xs[k].x - xi.x;
+                dy[k] = xs[k].y - xi.y;
+                if VISC {
+                    ux[k] = vi.x - vs[k].x;
+                    uy[k] = vi.y - vs[k].y;
+                }
+            }
+            for k in 0..L {
+                let r2 = dx[k] * dx[k] + dy[k] * dy[k];
+                let r = r2.sqrt();
+                let q = (1.0 - r * c.inv_h).max(0.0);
+                let q2 = q * q;
+                self.rho[k] += q2;
+                self.rho_n[k] += q2 * q;
+                self.count[k] += if q > 0.0 { 1.0 } else { 0.0 };
+                self.coinc[k] += if r2 <= c.eps2 { 1.0 } else { 0.0 };
+                if VISC {
+                    let inv_r = if r2 > c.eps2 { 1.0 / r } else { 0.0 };
+                    let (nx, ny) = (dx[k] * inv_r, dy[k] * inv_r);
+                    // Approaching pairs only (u > 0): receding pairs give u = 0 and
+                    // no impulse. Never more than stops the approach (Jacobi
+                    // overshoot guard).
+                    let u = (ux[k] * nx + uy[k] * ny).max(0.0);
+                    let imp = 0.5 * (c.dt * q * (c.sigma * u + c.beta * u * u)).min(u);
+                    self.ax[k] -= nx * imp;
+                    self.ay[k] -= ny * imp;
+                }
+            }
+        }
+    }
+
+    /// `(Δv, ρ, ρ_near, neighbours, coincident pairs)`, the self pair included.
+    fn sum(&self) -> (Vec2, f32, f32, u32, u32) {
+        let s = |a: &[f32; L]| a.iter().fold(0.0f32, |t, &x| t + x);
+        (
+            Vec2::new(s(&self.ax), s(&self.ay)),
+            s(&self.rho),
+            s(&self.rho_n),
+            s(&self.count) as u32,
+            s(&self.coinc) as u32,
+        )
+    }
+}
+
+/// Lane accumulators of the relaxation pass.
+#[derive(Default)]
+struct Pass2 {
+    dx: [f32; L],
+    dy: [f32; L],
+    coinc: [f32; L],
+}
+
+impl Pass2 {
+    /// All candidates of particle `xi`.
+    #[allow(clippy::too_many_arguments)]
+    fn gather(
+        grid: &NeighbourGrid,
+        pos: &[Vec2],
+        press: &[f32],
+        near: &[f32],
+        xi: Vec2,
+        pi: f32,
+        pni: f32,
+        c: &Consts,
+    ) -> Self {
+        #[inline(always)]
+        #[allow(clippy::too_many_arguments)]
+        fn body(
+            g: &NeighbourGrid,
+            pos: &[Vec2],
+            press: &[f32],
+            near: &[f32],
+            xi: Vec2,
+            pi: f32,
+            pni: f32,
+            c: &Consts,
+        ) -> Pass2 {
+            let mut l = Pass2::default();
+            for rg in g.near_ranges(xi) {
+                l.row(pos, press, near, rg, xi, pi, pni, c);
+            }
+            l
+        }
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        #[allow(clippy::too_many_arguments)]
+        fn wide(
+            g: &NeighbourGrid,
+            pos: &[Vec2],
+            press: &[f32],
+            near: &[f32],
+            xi: Vec2,
+            pi: f32,
+            pni: f32,
+            c: &Consts,
+        ) -> Pass2 {
+            body(g, pos, press, near, xi, pi, pni, c)
+        }
+        #[cfg(target_arch = "x86_64")]
+        if avx2() {
+            // SAFETY: the CPU supports AVX2 (checked at run time).
+            return unsafe { wide(grid, pos, press, near, xi, pi, pni, c) };
+        }
+        body(grid, pos, press, near, xi, pi, pni, c)
+    }
+
+    /// One candidate row of `Δx_i −= dt² [½(P_i+P_j) q + ½(Pn_i+Pn_j) q²] r̂_ij`.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn row(
+        &mut self,
+        pos: &[Vec2],
+        press: &[f32],
+        near: &[f32],
+        rg: Range<usize>,
+        xi: Vec2,
+        pi: f32,
+        pni: f32,
+        c: &Consts,
+    ) {
+        let (xj, pj, pnj) = (&pos[rg.clone()], &press[rg.clone()], &near[rg]);
+        for ((xs, ps), pns) in xj.chunks(L).zip(pj.chunks(L)).zip(pnj.chunks(L)) {
+            let (mut dx, mut dy) = ([c.far; L], [0.0; L]);
+            let (mut p, mut pn) = ([0.0; L], [0.0; L]);
+            for k in 0..xs.len() {
+                dx[k] = xs[k].x - xi.x;
+                dy[k] = xs[k].y - xi.y;
+                p[k] = ps[k];
+                pn[k] = pns[k];
+            }
+            for k in 0..L {
+                let r2 = dx[k] * dx[k] + dy[k] * dy[k];
+                let r = r2.sqrt();
+                let q = (1.0 - r * c.inv_h).max(0.0);
+                self.coinc[k] += if r2 <= c.eps2 { 1.0 } else { 0.0 };
+                let inv_r = if r2 > c.eps2 { 1.0 / r } else { 0.0 };
+                let mag = 0.5 * (pi + p[k]) * q + 0.5 * (pni + pn[k]) * q * q;
+                let w = inv_r * c.dt * mag;
+                self.dx[k] -= dx[k] * w;
+                self.dy[k] -= dy[k] * w;
+            }
+        }
+    }
+
+    /// `(Δx, coincident pairs)`, the self pair included.
+    fn sum(&self) -> (Vec2, u32) {
+        let s = |a: &[f32; L]| a.iter().fold(0.0f32, |t, &x| t + x);
+        (Vec2::new(s(&self.dx), s(&self.dy)), s(&self.coinc) as u32)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The lane kernels against a plain pair loop: densities, neighbour counts,
+    /// viscosity impulse and relaxation displacement, for a crowd and for fewer
+    /// particles than lanes.
+    #[test]
+    fn lane_kernels_match_pair_loop() {
+        let mut s = 777u32;
+        let mut rnd = || {
+            s ^= s << 13;
+            s ^= s >> 17;
+            s ^= s << 5;
+            s as f32 / u32::MAX as f32
+        };
+        for n in [5usize, 3000] {
+            let h = 0.05;
+            let raw: Vec<Vec2> = (0..n).map(|_| Vec2::new(rnd(), rnd() * 0.5)).collect();
+            let vraw: Vec<Vec2> = (0..n)
+                .map(|_| Vec2::new(rnd() - 0.5, rnd() - 0.5))
+                .collect();
+            let mut g = NeighbourGrid::default();
+            g.build(Vec2::ZERO, Vec2::new(1.0, 0.5), h, &raw, |_| false);
+            let (mut pos, mut vel) = (raw.clone(), vraw.clone());
+            g.permute(&mut pos, &mut Vec::new());
+            g.permute(&mut vel, &mut Vec::new());
+            let press: Vec<f32> = (0..n).map(|_| rnd() * 10.0 - 3.0).collect();
+            let near: Vec<f32> = (0..n).map(|_| rnd() * 5.0).collect();
+            let c = Consts {
+                inv_h: 1.0 / h,
+                far: 2.0 * h,
+                eps2: 1e-12 * h * h,
+                dt: 1e-3,
+                sigma: 2.0,
+                beta: 0.5,
+            };
+            for i in 0..n {
+                let (xi, vi) = (pos[i], vel[i]);
+                let (acc, rho, rho_n, cnt, _) =
+                    Pass1::gather(&g, &pos, &vel, xi, vi, true, &c).sum();
+                let (dx, _) =
+                    Pass2::gather(&g, &pos, &press, &near, xi, press[i], near[i], &c).sum();
+                let (mut e_acc, mut e_rho, mut e_rn, mut e_c, mut e_dx) =
+                    (Vec2::ZERO, 0.0f32, 0.0f32, 0u32, Vec2::ZERO);
+                for j in (0..n).filter(|&j| j != i) {
+                    let d = pos[j] - xi;
+                    let r = d.length();
+                    if r >= h {
+                        continue;
+                    }
+                    let q = 1.0 - r / h;
+                    let rh = d / r;
+                    e_rho += q * q;
+                    e_rn += q * q * q;
+                    e_c += 1;
+                    let u = (vi - vel[j]).dot(rh).max(0.0);
+                    e_acc -= rh * (0.5 * (c.dt * q * (c.sigma * u + c.beta * u * u)).min(u));
+                    let mag = 0.5 * (press[i] + press[j]) * q + 0.5 * (near[i] + near[j]) * q * q;
+                    e_dx -= rh * (c.dt * mag);
+                }
+                assert_eq!(cnt - 1, e_c, "neighbours of {i}");
+                assert!((rho - 1.0 - e_rho).abs() < 1e-4 * (1.0 + e_rho), "ρ {i}");
+                assert!(
+                    (rho_n - 1.0 - e_rn).abs() < 1e-4 * (1.0 + e_rn),
+                    "ρ_near {i}"
+                );
+                assert!(
+                    (acc - e_acc).length() < 1e-5 * (1.0 + e_acc.length()),
+                    "Δv {i}"
+                );
+                assert!(
+                    (dx - e_dx).length() < 1e-4 * (1e-3 + e_dx.length()),
+                    "Δx {i}"
+                );
+            }
+        }
     }
 }

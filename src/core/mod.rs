@@ -17,12 +17,14 @@
 //! | [`emitter`] | exact-rate particle emitters |
 //! | [`timing`] | per-stage timers that the Bevy layer turns into diagnostics |
 //! | [`sph`] | the SPH solver: Clavet double-density relaxation and IISPH |
+//! | [`lbm`] | the D2Q9 lattice Boltzmann solver: Navier–Stokes and shallow water |
 
 pub mod boundary;
 pub mod emitter;
 pub mod error;
 pub mod grid;
 pub mod kernel;
+pub mod lbm;
 pub mod par;
 pub mod particles;
 pub mod sph;

@@ -54,6 +54,13 @@ impl StageTimes {
         r
     }
 
+    /// Adds `d` to stage `index` (measured by the caller).
+    pub fn add(&mut self, index: usize, d: Duration) {
+        let s = &mut self.stages[index];
+        s.time += d;
+        s.ran = true;
+    }
+
     /// Marks stage `index` as run (its work was fused into another stage's timer).
     pub fn mark_ran(&mut self, index: usize) {
         self.stages[index].ran = true;

@@ -1,0 +1,209 @@
+//! The D2Q9 lattice and the per-node collision shared by the fused kernel and
+//! the boundary fix-ups. Everything here is in lattice units (Δx = Δt = 1).
+//!
+//! One equilibrium form covers both models:
+//! `f_q^eq = w_q [P_q + ρ (3 c·u + 4.5 (c·u)² − 1.5 u²)]` with `P_q = ρ` for
+//! Navier–Stokes and, for Zhou's shallow-water equilibrium, `P_q = 1.5 g' h²`
+//! on the moving links and `P_0 = (9h − 7.5 g' h²)/4` on the rest link
+//! (`g' = gΔt²/Δx²`); both satisfy `Σ w_q P_q = ρ`.
+//!
+//! Populations are stored *shifted*: `f̃_q = f_q − f_q^rest`, the deviation
+//! from the rest equilibrium at the reference density/depth ρ_ref. The
+//! deviations are small, so f32 keeps ~10× more significant digits of the
+//! flow than storing `f` itself (mass and velocity sums lose no precision to
+//! the large rest part).
+
+/// Lattice velocities: rest, E, N, W, S, NE, NW, SW, SE.
+pub const C: [(i32, i32); 9] = [
+    (0, 0),
+    (1, 0),
+    (0, 1),
+    (-1, 0),
+    (0, -1),
+    (1, 1),
+    (-1, 1),
+    (-1, -1),
+    (1, -1),
+];
+/// Weights.
+pub const W: [f32; 9] = [
+    4.0 / 9.0,
+    1.0 / 9.0,
+    1.0 / 9.0,
+    1.0 / 9.0,
+    1.0 / 9.0,
+    1.0 / 36.0,
+    1.0 / 36.0,
+    1.0 / 36.0,
+    1.0 / 36.0,
+];
+/// Opposite direction of each link.
+pub const OPP: [usize; 9] = [0, 3, 4, 1, 2, 7, 8, 5, 6];
+const CX: [f32; 9] = [0.0, 1.0, 0.0, -1.0, 0.0, 1.0, -1.0, -1.0, 1.0];
+const CY: [f32; 9] = [0.0, 0.0, 1.0, 0.0, -1.0, 1.0, 1.0, -1.0, -1.0];
+
+/// Constants of one collision, in lattice units.
+#[derive(Debug, Clone, Copy)]
+pub struct Collide {
+    /// Base relaxation time τ.
+    pub tau: f32,
+    /// TRT magic parameter Λ (ignored by BGK).
+    pub magic: f32,
+    /// `18 √2 C_s²` of the Smagorinsky model.
+    pub smag: f32,
+    /// Uniform body acceleration (lattice units).
+    pub accel: [f32; 2],
+    /// Shallow water: `g' = g Δt²/Δx²` in the equilibrium (1/m).
+    pub g_eq: f32,
+    /// Shallow water: `g Δt²/Δx · ∇z_b`, the bed-slope force per unit depth.
+    pub slope: [f32; 2],
+    /// Shallow water: `g n² Δx` of Manning friction (the `h^⅓` comes per node).
+    pub manning: f32,
+    /// Optional limit on `|u|` relative to `c_s` (NS) or `√(g'h)` (SWE).
+    pub limit: Option<f32>,
+    /// Reference density/depth of the shift.
+    pub rho_ref: f32,
+}
+
+/// Equilibrium populations.
+#[inline(always)]
+pub fn equilibrium<const SWE: bool>(rho: f32, ux: f32, uy: f32, g_eq: f32) -> [f32; 9] {
+    equilibrium_shifted::<SWE>(rho, 0.0, ux, uy, g_eq)
+}
+
+/// Equilibrium minus the rest equilibrium at `rho − drho`, computed from the
+/// deviation `drho` without cancellation.
+#[inline(always)]
+pub fn equilibrium_shifted<const SWE: bool>(
+    rho: f32,
+    drho: f32,
+    ux: f32,
+    uy: f32,
+    g_eq: f32,
+) -> [f32; 9] {
+    let usq = 1.5 * (ux * ux + uy * uy);
+    // Deviation of P_q and P_0 from their rest values.
+    let (dp, dp0) = if SWE {
+        let r0 = rho - drho;
+        let dp = 1.5 * g_eq * drho * (rho + r0);
+        (dp, 0.25 * (9.0 * drho - 5.0 * dp))
+    } else {
+        (drho, drho)
+    };
+    let mut f = [0.0; 9];
+    f[0] = W[0] * (dp0 - rho * usq);
+    for q in 1..9 {
+        let cu = CX[q] * ux + CY[q] * uy;
+        f[q] = W[q] * (dp + rho * (3.0 * cu + 4.5 * cu * cu - usq));
+    }
+    f
+}
+
+/// Output of one node's collision.
+#[derive(Debug, Clone, Copy)]
+pub struct NodeOut {
+    /// Post-collision populations.
+    pub f: [f32; 9],
+    /// Density or depth.
+    pub rho: f32,
+    /// Velocity (lattice units, half-force corrected).
+    pub u: [f32; 2],
+}
+
+/// Moments, forcing and TRT/BGK collision (with optional Smagorinsky) of one
+/// node's post-streaming shifted populations (returns shifted ones). Guo forcing: the velocity includes half
+/// the force, and the source term is split into its symmetric part (relaxed
+/// with τ⁺) and antisymmetric part (τ⁻).
+#[inline(always)]
+pub fn collide<const SWE: bool, const TRT: bool, const SMAG: bool>(
+    f: [f32; 9],
+    k: &Collide,
+) -> NodeOut {
+    let mut drho = 0.0;
+    let (mut jx, mut jy) = (0.0, 0.0);
+    for q in 0..9 {
+        drho += f[q];
+        jx += CX[q] * f[q];
+        jy += CY[q] * f[q];
+    }
+    let rho = k.rho_ref + drho;
+    let inv = 1.0 / rho;
+    let mut fx = rho * k.accel[0];
+    let mut fy = rho * k.accel[1];
+    if SWE {
+        // Bed slope −g h ∇z_b and Manning shear −g n² u|u| / h^⅓ (explicit in u).
+        fx -= rho * k.slope[0];
+        fy -= rho * k.slope[1];
+        if k.manning > 0.0 {
+            let (ux0, uy0) = (jx * inv, jy * inv);
+            let cf = k.manning / rho.max(1e-6).cbrt();
+            let s = (ux0 * ux0 + uy0 * uy0).sqrt();
+            fx -= cf * ux0 * s;
+            fy -= cf * uy0 * s;
+        }
+    }
+    let mut ux = (jx + 0.5 * fx) * inv;
+    let mut uy = (jy + 0.5 * fy) * inv;
+    if let Some(lim) = k.limit {
+        let c = if SWE {
+            (k.g_eq * rho).max(0.0).sqrt()
+        } else {
+            1.0 / 3f32.sqrt()
+        };
+        let s2 = ux * ux + uy * uy;
+        let m = lim * c;
+        if s2 > m * m {
+            let sc = m / s2.sqrt();
+            ux *= sc;
+            uy *= sc;
+        }
+    }
+    // Shifted like f, so f − f^eq = f̃ − f̃^eq.
+    let feq = equilibrium_shifted::<SWE>(rho, drho, ux, uy, k.g_eq);
+    let mut tau = k.tau;
+    if SMAG {
+        let (mut pxx, mut pyy, mut pxy) = (0.0, 0.0, 0.0);
+        for q in 1..9 {
+            let d = f[q] - feq[q];
+            pxx += CX[q] * CX[q] * d;
+            pyy += CY[q] * CY[q] * d;
+            pxy += CX[q] * CY[q] * d;
+        }
+        let pi = (pxx * pxx + pyy * pyy + 2.0 * pxy * pxy).sqrt();
+        tau = 0.5 * (tau + (tau * tau + k.smag * pi * inv).sqrt());
+    }
+    let wp = 1.0 / tau;
+    let wm = if TRT {
+        1.0 / (0.5 + k.magic / (tau - 0.5))
+    } else {
+        wp
+    };
+    // Guo source, split: S⁺ = w(9(c·u)(c·F) − 3u·F), S⁻ = w·3 c·F.
+    let uf = ux * fx + uy * fy;
+    let mut out = [0.0; 9];
+    out[0] = f[0] - wp * (f[0] - feq[0]) + (1.0 - 0.5 * wp) * W[0] * (-3.0 * uf);
+    for q in [1usize, 2, 5, 6] {
+        let o = OPP[q];
+        let (sp, sm) = (0.5 * (f[q] + f[o]), 0.5 * (f[q] - f[o]));
+        let (ep, em) = (0.5 * (feq[q] + feq[o]), 0.5 * (feq[q] - feq[o]));
+        let cu = CX[q] * ux + CY[q] * uy;
+        let cf = CX[q] * fx + CY[q] * fy;
+        let s_plus = W[q] * (9.0 * cu * cf - 3.0 * uf);
+        let s_minus = W[q] * 3.0 * cf;
+        let relax_p = -wp * (sp - ep) + (1.0 - 0.5 * wp) * s_plus;
+        let relax_m = -wm * (sm - em) + (1.0 - 0.5 * wm) * s_minus;
+        out[q] = f[q] + relax_p + relax_m;
+        out[o] = f[o] + relax_p - relax_m;
+    }
+    NodeOut {
+        f: out,
+        rho,
+        u: [ux, uy],
+    }
+}
+
+/// Lattice direction components as floats.
+#[inline(always)]
+pub fn cxy(q: usize) -> (f32, f32) {
+    (CX[q], CY[q])
+}

@@ -1,0 +1,984 @@
+//! D2Q9 lattice Boltzmann: Navier–Stokes and shallow water on one lattice.
+//!
+//! | stage | what it does |
+//! |---|---|
+//! | `boundaries` | re-rasterise moving colliders, refill uncovered nodes, periodic ghosts |
+//! | `collide_stream` | the fused pull-stream + collide kernel (half-way bounce-back, moving walls, Guo forcing, BGK/TRT, Smagorinsky) and the Zou–He / zero-gradient edge fix-ups |
+//! | `macroscopic` | mass, extreme density/depth, Mach/Froude and finiteness checks |
+//! | `forces` | momentum exchange on every collider (drag and lift) |
+//!
+//! Layout: the lattice has a one-node ghost frame; populations are stored per
+//! row as nine contiguous lanes (`[row][q][x]`), so one row of the output is
+//! one contiguous chunk that a rayon task owns, and the pull reads shifted
+//! contiguous slices of three input rows (vectorisable). Two lattices (A/B)
+//! are swapped after each step. Sums are f64 in fixed row order.
+
+pub mod kernel;
+pub mod params;
+
+pub use params::{Collision, LbmEdge, LbmModel, LbmParams, Limiter, Profile, ShallowWater};
+
+use crate::core::boundary::Collider;
+use crate::core::error::ParamError;
+use crate::core::timing::StageTimes;
+use glam::Vec2;
+use kernel::{C, Collide, OPP, W, collide, cxy, equilibrium, equilibrium_shifted};
+use rayon::prelude::*;
+
+/// Stage names, in run order (diagnostics `fluid/lbm/<stage>`).
+pub const STAGES: [&str; 4] = ["boundaries", "collide_stream", "macroscopic", "forces"];
+const BOUNDARIES: usize = 0;
+const COLLIDE_STREAM: usize = 1;
+const MACROSCOPIC: usize = 2;
+const FORCES: usize = 3;
+
+/// Owner tag of a node: what made it solid.
+const FLUID: u16 = 0;
+const PAINTED: u16 = 1;
+const EDGE: u16 = 2;
+/// Collider `k` owns nodes tagged `FIRST_COLLIDER + k`.
+const FIRST_COLLIDER: u16 = 3;
+
+/// Measured state after a step.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LbmStats {
+    /// Total mass (Σρ over fluid nodes, lattice units; SWE: Σh in m).
+    pub mass: f64,
+    /// `(mass − initial mass) / initial mass`.
+    pub mass_drift: f64,
+    /// Largest Mach (NS) or Froude (SWE) number.
+    pub max_number: f32,
+    /// Smallest density or depth.
+    pub min_value: f32,
+    /// Largest speed (m/s).
+    pub max_speed: f32,
+    /// Fluid nodes.
+    pub fluid_nodes: usize,
+    /// Non-finite values found (the step was rejected if > 0).
+    pub nonfinite: usize,
+    /// `max_number` exceeded the configured limit.
+    pub over_limit: bool,
+    /// Steps taken since creation.
+    pub steps: u64,
+}
+
+/// A rejected step: the state before it is kept.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error(
+    "LBM step {step} unstable: {nonfinite} non-finite values, min density/depth {min_value}, max Mach/Froude {max_number}; state kept from the previous step"
+)]
+pub struct LbmUnstable {
+    /// Step index.
+    pub step: u64,
+    /// Non-finite values.
+    pub nonfinite: usize,
+    /// Smallest density or depth.
+    pub min_value: f32,
+    /// Largest Mach/Froude number.
+    pub max_number: f32,
+}
+
+/// A boundary link between a fluid node and a collider's solid node.
+#[derive(Debug, Clone, Copy)]
+struct Link {
+    node: u32,
+    q: u8,
+    owner: u16,
+}
+
+/// The lattice solver.
+#[derive(Debug, Clone)]
+pub struct LbmSolver {
+    params: LbmParams,
+    /// World position of the lattice's lower-left corner (m).
+    origin: Vec2,
+    wp: usize,
+    hp: usize,
+    f: Vec<f32>,
+    g: Vec<f32>,
+    rho: Vec<f32>,
+    ux: Vec<f32>,
+    uy: Vec<f32>,
+    owner: Vec<u16>,
+    solid: Vec<u8>,
+    painted: Vec<u8>,
+    /// Solid-node wall velocity (lattice units).
+    wall_ux: Vec<f32>,
+    wall_uy: Vec<f32>,
+    moving: bool,
+    links: Vec<Link>,
+    forces: Vec<Vec2>,
+    initial_mass: f64,
+    stats: LbmStats,
+    timers: StageTimes,
+}
+
+/// `[row][q][x]` index.
+#[inline(always)]
+fn at(wp: usize, y: usize, q: usize, x: usize) -> usize {
+    (y * 9 + q) * wp + x
+}
+
+impl LbmSolver {
+    /// A lattice at rest (or at the initial velocity), lower-left corner at `origin`.
+    pub fn new(params: LbmParams, origin: Vec2) -> Result<Self, ParamError> {
+        params.validate()?;
+        let (wp, hp) = (params.width + 2, params.height + 2);
+        let n = wp * hp;
+        let mut s = Self {
+            params,
+            origin,
+            wp,
+            hp,
+            f: vec![0.0; 9 * n],
+            g: vec![0.0; 9 * n],
+            rho: vec![0.0; n],
+            ux: vec![0.0; n],
+            uy: vec![0.0; n],
+            owner: vec![FLUID; n],
+            solid: vec![0; n],
+            painted: vec![0; n],
+            wall_ux: vec![0.0; n],
+            wall_uy: vec![0.0; n],
+            moving: false,
+            links: Vec::new(),
+            forces: Vec::new(),
+            initial_mass: 0.0,
+            stats: LbmStats::default(),
+            timers: StageTimes::new(&STAGES),
+        };
+        s.mark_edges();
+        let (r0, u0) = (params.initial_value, params.initial_velocity);
+        s.init_with(|_| (r0, u0));
+        Ok(s)
+    }
+
+    /// Sets every fluid node to the equilibrium of `field(world position) =
+    /// (density or depth, velocity in m/s)`, and resets the mass reference.
+    pub fn init_with(&mut self, field: impl Fn(Vec2) -> (f32, Vec2) + Sync) {
+        let e = self.params.lattice_speed();
+        let g_eq = self.collide_consts().g_eq;
+        let swe = self.is_swe();
+        let (wp, w, h) = (self.wp, self.params.width, self.params.height);
+        for y in 1..=h {
+            for x in 1..=w {
+                let p = y * wp + x;
+                let (r, u) = if self.solid[p] != 0 {
+                    (self.params.initial_value, Vec2::ZERO)
+                } else {
+                    field(self.node_pos(x - 1, y - 1))
+                };
+                let u = u / e;
+                self.set_node(p, r, u.x, u.y, g_eq, swe);
+            }
+        }
+        self.sync_ghosts();
+        self.initial_mass = self.mass();
+        self.stats.mass = self.initial_mass;
+    }
+
+    fn set_node(&mut self, p: usize, r: f32, ux: f32, uy: f32, g_eq: f32, swe: bool) {
+        let dr = r - self.params.initial_value;
+        let fe = if swe {
+            equilibrium_shifted::<true>(r, dr, ux, uy, g_eq)
+        } else {
+            equilibrium_shifted::<false>(r, dr, ux, uy, g_eq)
+        };
+        let (y, x) = (p / self.wp, p % self.wp);
+        for (q, v) in fe.iter().enumerate() {
+            self.f[at(self.wp, y, q, x)] = *v;
+        }
+        self.rho[p] = r;
+        self.ux[p] = ux;
+        self.uy[p] = uy;
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &LbmParams {
+        &self.params
+    }
+
+    /// Changes parameters that keep the lattice size and edges (τ, C_s,
+    /// collision, forces, limiter, physics constants).
+    pub fn set_params(&mut self, params: LbmParams) -> Result<(), ParamError> {
+        params.validate()?;
+        if params.width != self.params.width || params.height != self.params.height {
+            return Err(ParamError::new(
+                "width/height",
+                (params.width, params.height),
+                "the lattice's own size (rebuild the solver to resize)",
+            ));
+        }
+        let edges_changed = params.edges != self.params.edges;
+        self.params = params;
+        if edges_changed {
+            self.mark_edges();
+        }
+        Ok(())
+    }
+
+    fn is_swe(&self) -> bool {
+        matches!(self.params.model, LbmModel::ShallowWater(_))
+    }
+
+    /// World position of node `(x, y)` (0-based interior indices).
+    pub fn node_pos(&self, x: usize, y: usize) -> Vec2 {
+        self.origin + (Vec2::new(x as f32, y as f32) + 0.5) * self.params.spacing
+    }
+
+    /// World rectangle covered by the lattice.
+    pub fn bounds(&self) -> (Vec2, Vec2) {
+        let s = self.params.spacing;
+        (
+            self.origin,
+            self.origin + Vec2::new(self.params.width as f32, self.params.height as f32) * s,
+        )
+    }
+
+    /// Interior node holding world point `p`, if any.
+    pub fn node_at(&self, p: Vec2) -> Option<(usize, usize)> {
+        let g = (p - self.origin) / self.params.spacing;
+        if g.x < 0.0 || g.y < 0.0 {
+            return None;
+        }
+        let (x, y) = (g.x as usize, g.y as usize);
+        (x < self.params.width && y < self.params.height).then_some((x, y))
+    }
+
+    fn collide_consts(&self) -> Collide {
+        let p = &self.params;
+        let (dx, dt) = (p.spacing, p.time_step);
+        let to_lat = dt * dt / dx;
+        let (g_eq, slope, manning) = match p.model {
+            LbmModel::ShallowWater(s) => (
+                s.gravity * dt * dt / (dx * dx),
+                [
+                    s.gravity * to_lat * s.bed_slope.x,
+                    s.gravity * to_lat * s.bed_slope.y,
+                ],
+                s.gravity * s.manning * s.manning * dx,
+            ),
+            LbmModel::NavierStokes => (0.0, [0.0; 2], 0.0),
+        };
+        let (magic, _) = match p.collision {
+            Collision::Trt { magic } => (magic, true),
+            Collision::Bgk => (0.0, false),
+        };
+        Collide {
+            tau: p.tau,
+            magic,
+            smag: 18.0 * std::f32::consts::SQRT_2 * p.smagorinsky * p.smagorinsky,
+            accel: [p.body_force.x * to_lat, p.body_force.y * to_lat],
+            g_eq,
+            slope,
+            manning,
+            limit: p.limiter.map(|l| l.max_number),
+            rho_ref: p.initial_value,
+        }
+    }
+
+    /// Ghost-frame solid flags and velocities from the edge kinds.
+    fn mark_edges(&mut self) {
+        let (wp, hp) = (self.wp, self.hp);
+        let e = self.params.lattice_speed();
+        let edges = self.params.edges;
+        let set = |s: &mut Self, p: usize, edge: LbmEdge, y: usize| {
+            let (solid, v) = match edge {
+                LbmEdge::Wall { velocity } => (true, velocity / e),
+                LbmEdge::Velocity { speed, profile } => {
+                    let h = s.params.height as f32;
+                    let t = ((y as f32 - 0.5) / h).clamp(0.0, 1.0);
+                    let k = match profile {
+                        Profile::Uniform => 1.0,
+                        Profile::Parabolic => 4.0 * t * (1.0 - t),
+                    };
+                    // Inflow: into the domain from the left (+x) or right (−x).
+                    let dir = if p % wp == 0 { 1.0 } else { -1.0 };
+                    (true, Vec2::new(dir * speed * k / e, 0.0))
+                }
+                LbmEdge::Pressure { .. } | LbmEdge::ZeroGradient => (true, Vec2::ZERO),
+                LbmEdge::Periodic => (false, Vec2::ZERO),
+            };
+            s.owner[p] = if solid { EDGE } else { FLUID };
+            s.solid[p] = solid as u8;
+            s.wall_ux[p] = v.x;
+            s.wall_uy[p] = v.y;
+        };
+        for y in 0..hp {
+            set(self, y * wp, edges[0], y);
+            set(self, y * wp + wp - 1, edges[1], y);
+        }
+        for x in 0..wp {
+            set(self, x, edges[2], 0);
+            set(self, (hp - 1) * wp + x, edges[3], hp - 1);
+        }
+        self.refresh_moving();
+        self.sync_ghosts();
+    }
+
+    fn refresh_moving(&mut self) {
+        self.moving = self
+            .wall_ux
+            .iter()
+            .zip(&self.wall_uy)
+            .any(|(a, b)| *a != 0.0 || *b != 0.0);
+    }
+
+    /// Copies periodic edges' populations and masks into the ghost frame.
+    fn sync_ghosts(&mut self) {
+        let (wp, hp) = (self.wp, self.hp);
+        let (w, h) = (self.params.width, self.params.height);
+        let px = self.params.edges[0] == LbmEdge::Periodic;
+        let py = self.params.edges[2] == LbmEdge::Periodic;
+        let copy = |s: &mut Self, dst: (usize, usize), src: (usize, usize)| {
+            for q in 0..9 {
+                s.f[at(wp, dst.1, q, dst.0)] = s.f[at(wp, src.1, q, src.0)];
+            }
+            let (d, sp) = (dst.1 * wp + dst.0, src.1 * wp + src.0);
+            s.solid[d] = s.solid[sp];
+            s.wall_ux[d] = s.wall_ux[sp];
+            s.wall_uy[d] = s.wall_uy[sp];
+            s.rho[d] = s.rho[sp];
+        };
+        if px {
+            for y in 1..=h {
+                copy(self, (0, y), (w, y));
+                copy(self, (w + 1, y), (1, y));
+            }
+        }
+        if py {
+            let xr = if px { 0..wp } else { 1..wp - 1 };
+            for x in xr {
+                copy(self, (x, 0), (x, h));
+                copy(self, (x, hp - 1), (x, 1));
+            }
+        }
+    }
+
+    /// Paints (or, with `solid = false`, erases) a disc of radius `r` (m) of
+    /// solid nodes around world point `c`. Erased nodes are refilled from
+    /// their fluid neighbours' equilibrium.
+    pub fn paint(&mut self, c: Vec2, r: f32, solid: bool) {
+        let s = self.params.spacing;
+        let (w, h) = (self.params.width, self.params.height);
+        let g = (c - self.origin) / s - 0.5;
+        let rr = (r / s).max(0.5);
+        let x0 = (g.x - rr).floor().max(0.0) as usize;
+        let y0 = (g.y - rr).floor().max(0.0) as usize;
+        let x1 = ((g.x + rr).ceil().max(0.0) as usize).min(w.saturating_sub(1));
+        let y1 = ((g.y + rr).ceil().max(0.0) as usize).min(h.saturating_sub(1));
+        if g.x + rr < 0.0 || g.y + rr < 0.0 || x0 >= w || y0 >= h {
+            return;
+        }
+        let mut changed = false;
+        for y in y0..=y1 {
+            for x in x0..=x1 {
+                if Vec2::new(x as f32 - g.x, y as f32 - g.y).length() <= rr {
+                    let p = (y + 1) * self.wp + x + 1;
+                    changed |= self.painted[p] != solid as u8;
+                    self.painted[p] = solid as u8;
+                }
+            }
+        }
+        if changed {
+            self.apply_masks(None);
+        }
+    }
+
+    /// Number of painted solid nodes.
+    pub fn painted_nodes(&self) -> usize {
+        self.painted.iter().filter(|&&p| p != 0).count()
+    }
+
+    /// Clears every painted node.
+    pub fn clear_paint(&mut self) {
+        self.painted.fill(0);
+        self.apply_masks(None);
+    }
+
+    /// Rasterises `colliders` (moved from `prev` to `pose` over `dt` seconds):
+    /// nodes whose centre lies inside become solid with the wall's velocity.
+    pub fn set_colliders(&mut self, colliders: &[Collider], dt: f32) {
+        let t = std::time::Instant::now();
+        self.apply_masks(Some((colliders, dt)));
+        self.forces.resize(colliders.len(), Vec2::ZERO);
+        self.timers.add(BOUNDARIES, t.elapsed());
+    }
+
+    /// Starts a new update's stage timers (the Bevy layer calls it once per update).
+    pub fn begin_update(&mut self) {
+        self.timers.reset();
+    }
+
+    /// Recomputes owners from edges, paint and colliders; refills uncovered nodes.
+    fn apply_masks(&mut self, colliders: Option<(&[Collider], f32)>) {
+        let (wp, w, h) = (self.wp, self.params.width, self.params.height);
+        let e = self.params.lattice_speed();
+        let old_solid: Vec<u8> = self.solid.clone();
+        let keep_colliders = colliders.is_none();
+        for y in 1..=h {
+            for x in 1..=w {
+                let p = y * wp + x;
+                let was_collider = self.owner[p] >= FIRST_COLLIDER;
+                if keep_colliders && was_collider {
+                    continue;
+                }
+                self.owner[p] = if self.painted[p] != 0 { PAINTED } else { FLUID };
+                self.wall_ux[p] = 0.0;
+                self.wall_uy[p] = 0.0;
+            }
+        }
+        if let Some((cs, dt)) = colliders {
+            let s = self.params.spacing;
+            for (k, c) in cs.iter().enumerate() {
+                let bb = c.shape.compute_aabb(&c.pose);
+                let lo = ((bb.mins - self.origin) / s - 0.5).floor().max(Vec2::ZERO);
+                let hi = ((bb.maxs - self.origin) / s - 0.5).ceil();
+                if hi.x < 0.0 || hi.y < 0.0 {
+                    continue;
+                }
+                let (x0, y0) = (lo.x as usize, lo.y as usize);
+                let x1 = (hi.x as usize).min(w - 1);
+                let y1 = (hi.y as usize).min(h - 1);
+                for y in y0..=y1 {
+                    for x in x0..=x1 {
+                        let pt = self.node_pos(x, y);
+                        if !c.shape.contains_point(&c.pose, pt) {
+                            continue;
+                        }
+                        let p = (y + 1) * wp + x + 1;
+                        self.owner[p] = FIRST_COLLIDER + k as u16;
+                        let local = c.pose.inverse_transform_point(pt);
+                        let v = if dt > 0.0 {
+                            (pt - c.prev.transform_point(local)) / dt
+                        } else {
+                            Vec2::ZERO
+                        };
+                        self.wall_ux[p] = v.x / e;
+                        self.wall_uy[p] = v.y / e;
+                    }
+                }
+            }
+        }
+        for y in 1..=h {
+            for x in 1..=w {
+                let p = y * wp + x;
+                self.solid[p] = (self.owner[p] != FLUID) as u8;
+            }
+        }
+        // Refill nodes a wall uncovered from their fluid neighbours' equilibrium.
+        let g_eq = self.collide_consts().g_eq;
+        let swe = self.is_swe();
+        for y in 1..=h {
+            for x in 1..=w {
+                let p = y * wp + x;
+                if old_solid[p] == 0 || self.solid[p] != 0 {
+                    continue;
+                }
+                let (mut r, mut u, mut n) = (0.0f32, Vec2::ZERO, 0.0f32);
+                for &(cx, cy) in &C[1..] {
+                    let np = (y as i32 + cy) as usize * wp + (x as i32 + cx) as usize;
+                    if old_solid[np] == 0 && self.solid[np] == 0 {
+                        r += self.rho[np];
+                        u += Vec2::new(self.ux[np], self.uy[np]);
+                        n += 1.0;
+                    }
+                }
+                let (r, u) = if n > 0.0 {
+                    (r / n, u / n)
+                } else {
+                    (self.params.initial_value, Vec2::ZERO)
+                };
+                self.set_node(p, r, u.x, u.y, g_eq, swe);
+            }
+        }
+        self.refresh_moving();
+        self.sync_ghosts();
+        self.rebuild_links();
+    }
+
+    fn rebuild_links(&mut self) {
+        let (wp, w, h) = (self.wp, self.params.width, self.params.height);
+        self.links.clear();
+        for y in 1..=h {
+            for x in 1..=w {
+                let p = y * wp + x;
+                if self.solid[p] != 0 {
+                    continue;
+                }
+                for (q, &(cx, cy)) in C.iter().enumerate().skip(1) {
+                    // Pulled from p − c_q: a solid there reflects link q at p.
+                    let src = (y as i32 - cy) as usize * wp + (x as i32 - cx) as usize;
+                    let o = self.owner[src];
+                    if o >= FIRST_COLLIDER {
+                        self.links.push(Link {
+                            node: p as u32,
+                            q: q as u8,
+                            owner: o - FIRST_COLLIDER,
+                        });
+                    }
+                }
+            }
+        }
+    }
+
+    /// One lattice step. On a non-finite or non-positive density/depth the
+    /// step is rejected (the previous state is kept) and reported.
+    pub fn step(&mut self) -> Result<(), LbmUnstable> {
+        let t = std::time::Instant::now();
+        self.sync_ghosts();
+        self.timers.add(BOUNDARIES, t.elapsed());
+        let k = self.collide_consts();
+        let swe = self.is_swe();
+        let trt = matches!(self.params.collision, Collision::Trt { .. });
+        let smag = self.params.smagorinsky > 0.0;
+        let t = std::time::Instant::now();
+        macro_rules! run {
+            ($swe:literal, $trt:literal, $smag:literal) => {{
+                if self.moving {
+                    self.stream_collide::<$swe, $trt, $smag, true>(&k)
+                } else {
+                    self.stream_collide::<$swe, $trt, $smag, false>(&k)
+                }
+                self.edge_fixups::<$swe, $trt, $smag>(&k)
+            }};
+        }
+        match (swe, trt, smag) {
+            (false, false, false) => run!(false, false, false),
+            (false, false, true) => run!(false, false, true),
+            (false, true, false) => run!(false, true, false),
+            (false, true, true) => run!(false, true, true),
+            (true, false, false) => run!(true, false, false),
+            (true, false, true) => run!(true, false, true),
+            (true, true, false) => run!(true, true, false),
+            (true, true, true) => run!(true, true, true),
+        }
+        self.timers.add(COLLIDE_STREAM, t.elapsed());
+        if !self.links.is_empty() {
+            // Reads the pre-step populations (A).
+            let t = std::time::Instant::now();
+            self.momentum_exchange();
+            self.timers.add(FORCES, t.elapsed());
+        }
+        let t = std::time::Instant::now();
+        let st = self.measure();
+        self.timers.add(MACROSCOPIC, t.elapsed());
+        let steps = self.stats.steps + 1;
+        if st.nonfinite > 0 || st.min_value <= 0.0 {
+            // Keep A (the last good state) and rebuild its macroscopic fields.
+            self.macroscopic_from(false);
+            self.stats.steps = steps;
+            self.stats.nonfinite = st.nonfinite;
+            return Err(LbmUnstable {
+                step: steps,
+                nonfinite: st.nonfinite,
+                min_value: st.min_value,
+                max_number: st.max_number,
+            });
+        }
+        std::mem::swap(&mut self.f, &mut self.g);
+        self.stats = LbmStats { steps, ..st };
+        Ok(())
+    }
+
+    /// The fused pull-stream + collide kernel over all interior rows: each
+    /// output row gathers from three input rows, so rows run in parallel.
+    fn stream_collide<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: bool>(
+        &mut self,
+        k: &Collide,
+    ) {
+        let (wp, w, h) = (self.wp, self.params.width, self.params.height);
+        let f = &self.f;
+        let solid = &self.solid;
+        let (wux, wuy) = (&self.wall_ux, &self.wall_uy);
+        let ref_rho = self.params.initial_value;
+        let g_rows = &mut self.g[9 * wp..9 * wp * (h + 1)];
+        let rho = self.rho[wp..wp * (h + 1)].par_chunks_mut(wp);
+        let ux = self.ux[wp..wp * (h + 1)].par_chunks_mut(wp);
+        let uy = self.uy[wp..wp * (h + 1)].par_chunks_mut(wp);
+        g_rows
+            .par_chunks_mut(9 * wp)
+            .zip(rho.zip(ux).zip(uy))
+            .enumerate()
+            .for_each(|(r, (out, ((rho_o, ux_o), uy_o)))| {
+                let y = r + 1;
+                // Source slices: lane q of node x pulls from (x − cx, y − cy).
+                let src: [&[f32]; 9] = std::array::from_fn(|q| {
+                    let (cx, cy) = C[q];
+                    let sy = (y as i32 - cy) as usize;
+                    let o = at(wp, sy, q, 1).wrapping_sub(cx as isize as usize);
+                    &f[o..o + w]
+                });
+                let own: [&[f32]; 9] = std::array::from_fn(|q| {
+                    let o = at(wp, y, q, 1);
+                    &f[o..o + w]
+                });
+                let mask: [&[u8]; 9] = std::array::from_fn(|q| {
+                    let (cx, cy) = C[q];
+                    let o = ((y as i32 - cy) as usize * wp + 1).wrapping_sub(cx as isize as usize);
+                    &solid[o..o + w]
+                });
+                let wall: [(&[f32], &[f32]); 9] = std::array::from_fn(|q| {
+                    let (cx, cy) = C[q];
+                    let o = ((y as i32 - cy) as usize * wp + 1).wrapping_sub(cx as isize as usize);
+                    (&wux[o..o + w], &wuy[o..o + w])
+                });
+                let me = &solid[y * wp + 1..y * wp + 1 + w];
+                let mut lanes: Vec<&mut [f32]> =
+                    out.chunks_mut(wp).map(|c| &mut c[1..1 + w]).collect();
+                let (rho_o, ux_o, uy_o) = (
+                    &mut rho_o[1..1 + w],
+                    &mut ux_o[1..1 + w],
+                    &mut uy_o[1..1 + w],
+                );
+                for i in 0..w {
+                    let mut fin = [0.0f32; 9];
+                    let mut r_own = ref_rho;
+                    if MOVING {
+                        for q in 0..9 {
+                            r_own += own[q][i];
+                        }
+                    }
+                    for q in 0..9 {
+                        let pulled = src[q][i];
+                        // Half-way bounce-back: the population that left this node
+                        // towards the wall comes back reversed (+ the wall's momentum).
+                        let mut bb = own[OPP[q]][i];
+                        if MOVING {
+                            let (cx, cy) = cxy(q);
+                            bb += 6.0 * W[q] * r_own * (cx * wall[q].0[i] + cy * wall[q].1[i]);
+                        }
+                        fin[q] = if mask[q][i] != 0 { bb } else { pulled };
+                    }
+                    let n = collide::<SWE, TRT, SMAG>(fin, k);
+                    let is_solid = me[i] != 0;
+                    for q in 0..9 {
+                        lanes[q][i] = if is_solid { 0.0 } else { n.f[q] };
+                    }
+                    rho_o[i] = if is_solid { ref_rho } else { n.rho };
+                    ux_o[i] = if is_solid { 0.0 } else { n.u[0] };
+                    uy_o[i] = if is_solid { 0.0 } else { n.u[1] };
+                }
+            });
+    }
+
+    /// The rest equilibrium that the stored populations are shifted by.
+    fn rest(&self) -> [f32; 9] {
+        let g_eq = self.collide_consts().g_eq;
+        if self.is_swe() {
+            equilibrium::<true>(self.params.initial_value, 0.0, 0.0, g_eq)
+        } else {
+            equilibrium::<false>(self.params.initial_value, 0.0, 0.0, g_eq)
+        }
+    }
+
+    /// Zou–He velocity/pressure edges and zero-gradient edges, on the left and
+    /// right columns, after the main kernel (they overwrite those nodes).
+    fn edge_fixups<const SWE: bool, const TRT: bool, const SMAG: bool>(&mut self, k: &Collide) {
+        let (wp, w, h) = (self.wp, self.params.width, self.params.height);
+        let walls_y = self.params.edges[2] != LbmEdge::Periodic;
+        for side in 0..2 {
+            let edge = self.params.edges[side];
+            let x = if side == 0 { 1 } else { w };
+            match edge {
+                LbmEdge::ZeroGradient => {
+                    let xi = if side == 0 {
+                        2.min(w)
+                    } else {
+                        w.saturating_sub(1).max(1)
+                    };
+                    for y in 1..=h {
+                        let (p, pi) = (y * wp + x, y * wp + xi);
+                        if self.solid[p] != 0 || self.solid[pi] != 0 {
+                            continue;
+                        }
+                        for q in 0..9 {
+                            self.g[at(wp, y, q, x)] = self.g[at(wp, y, q, xi)];
+                        }
+                        self.rho[p] = self.rho[pi];
+                        self.ux[p] = self.ux[pi];
+                        self.uy[p] = self.uy[pi];
+                    }
+                }
+                LbmEdge::Velocity { .. } | LbmEdge::Pressure { .. } => {
+                    let (y0, y1) = if walls_y {
+                        (2, h.saturating_sub(1))
+                    } else {
+                        (1, h)
+                    };
+                    for y in y0..=y1 {
+                        let p = y * wp + x;
+                        if self.solid[p] != 0 {
+                            continue;
+                        }
+                        // Known populations pulled from the interior.
+                        let mut fin = [0.0f32; 9];
+                        for (q, &(cx, cy)) in C.iter().enumerate() {
+                            let s = (y as i32 - cy) as usize * wp + (x as i32 - cx) as usize;
+                            fin[q] = if self.solid[s] != 0 {
+                                self.f[at(wp, y, OPP[q], x)]
+                            } else {
+                                self.f
+                                    [at(wp, (y as i32 - cy) as usize, q, (x as i32 - cx) as usize)]
+                            };
+                        }
+                        let rest = self.rest();
+                        for q in 0..9 {
+                            fin[q] += rest[q];
+                        }
+                        let f = &mut fin;
+                        let (side_sum, tang) = (f[0] + f[2] + f[4], 0.5 * (f[2] - f[4]));
+                        match (side, edge) {
+                            (0, LbmEdge::Velocity { .. }) => {
+                                let u = self.wall_ux[y * wp];
+                                let r = (side_sum + 2.0 * (f[3] + f[6] + f[7])) / (1.0 - u);
+                                f[1] = f[3] + 2.0 / 3.0 * r * u;
+                                f[5] = f[7] - tang + r * u / 6.0;
+                                f[8] = f[6] + tang + r * u / 6.0;
+                            }
+                            (1, LbmEdge::Velocity { .. }) => {
+                                let u = self.wall_ux[y * wp + wp - 1];
+                                let r = (side_sum + 2.0 * (f[1] + f[5] + f[8])) / (1.0 + u);
+                                f[3] = f[1] - 2.0 / 3.0 * r * u;
+                                f[7] = f[5] + tang - r * u / 6.0;
+                                f[6] = f[8] - tang - r * u / 6.0;
+                            }
+                            (0, LbmEdge::Pressure { value }) => {
+                                let r = value;
+                                let u = 1.0 - (side_sum + 2.0 * (f[3] + f[6] + f[7])) / r;
+                                f[1] = f[3] + 2.0 / 3.0 * r * u;
+                                f[5] = f[7] - tang + r * u / 6.0;
+                                f[8] = f[6] + tang + r * u / 6.0;
+                            }
+                            (_, LbmEdge::Pressure { value }) => {
+                                let r = value;
+                                let u = -1.0 + (side_sum + 2.0 * (f[1] + f[5] + f[8])) / r;
+                                f[3] = f[1] - 2.0 / 3.0 * r * u;
+                                f[7] = f[5] + tang - r * u / 6.0;
+                                f[6] = f[8] - tang - r * u / 6.0;
+                            }
+                            _ => {}
+                        }
+                        for q in 0..9 {
+                            fin[q] -= rest[q];
+                        }
+                        let n = collide::<SWE, TRT, SMAG>(fin, k);
+                        for q in 0..9 {
+                            self.g[at(wp, y, q, x)] = n.f[q];
+                        }
+                        self.rho[p] = n.rho;
+                        self.ux[p] = n.u[0];
+                        self.uy[p] = n.u[1];
+                    }
+                }
+                _ => {}
+            }
+        }
+    }
+
+    /// Drag and lift on every collider by momentum exchange over its boundary
+    /// links, from the pre-step populations: per link the wall receives
+    /// `c_q̄ (2 f*_q̄ + 6 w ρ c_q·u_w)` per step (lattice units).
+    fn momentum_exchange(&mut self) {
+        let wp = self.wp;
+        let p = &self.params;
+        let (dx, dt) = (p.spacing, p.time_step);
+        // Lattice momentum per step → N (per metre of depth for NS; SWE: N).
+        let scale = 1000.0 * dx * dx * dx / (dt * dt);
+        for f in &mut self.forces {
+            *f = Vec2::ZERO;
+        }
+        let rest = self.rest();
+        let r0 = self.params.initial_value;
+        for l in &self.links {
+            let node = l.node as usize;
+            let (y, x) = (node / wp, node % wp);
+            let q = l.q as usize;
+            let o = OPP[q];
+            let (cx, cy) = cxy(q);
+            let src = (y as i32 - C[q].1) as usize * wp + (x as i32 - C[q].0) as usize;
+            let mut r = r0;
+            for k in 0..9 {
+                r += self.f[at(wp, y, k, x)];
+            }
+            let fo = self.f[at(wp, y, o, x)] + rest[o];
+            let moving = 6.0 * W[q] * r * (cx * self.wall_ux[src] + cy * self.wall_uy[src]);
+            let m = 2.0 * fo + moving;
+            // c_q̄ = −c_q.
+            self.forces[l.owner as usize] -= Vec2::new(cx, cy) * (m * scale);
+        }
+    }
+
+    /// Per-collider force (N; NS: per metre of depth, with ρ = 1000 kg/m³ at
+    /// lattice density 1), in the order of the last [`Self::set_colliders`].
+    pub fn collider_forces(&self) -> &[Vec2] {
+        &self.forces
+    }
+
+    /// Measures the freshly written lattice (B's macroscopic fields).
+    fn measure(&self) -> LbmStats {
+        let (wp, w, h) = (self.wp, self.params.width, self.params.height);
+        let swe = self.is_swe();
+        let g_eq = self.collide_consts().g_eq;
+        let e = self.params.lattice_speed();
+        let cs = 1.0 / 3f32.sqrt();
+        let rows: Vec<(f64, f32, f32, f32, usize, usize)> = (1..=h)
+            .into_par_iter()
+            .map(|y| {
+                let (mut m, mut mn, mut mx, mut sp, mut nf, mut fl) =
+                    (0.0f64, f32::INFINITY, 0.0f32, 0.0f32, 0usize, 0usize);
+                for x in 1..=w {
+                    let p = y * wp + x;
+                    if self.solid[p] != 0 {
+                        continue;
+                    }
+                    fl += 1;
+                    let (r, u, v) = (self.rho[p], self.ux[p], self.uy[p]);
+                    if !(r.is_finite() && u.is_finite() && v.is_finite()) {
+                        nf += 1;
+                        continue;
+                    }
+                    m += r as f64;
+                    mn = mn.min(r);
+                    let s = (u * u + v * v).sqrt();
+                    sp = sp.max(s);
+                    let c = if swe { (g_eq * r.max(0.0)).sqrt() } else { cs };
+                    mx = mx.max(if c > 0.0 { s / c } else { f32::INFINITY });
+                }
+                (m, mn, mx, sp, nf, fl)
+            })
+            .collect();
+        let mut st = LbmStats {
+            min_value: f32::INFINITY,
+            ..Default::default()
+        };
+        for (m, mn, mx, sp, nf, fl) in rows {
+            st.mass += m;
+            st.min_value = st.min_value.min(mn);
+            st.max_number = st.max_number.max(mx);
+            st.max_speed = st.max_speed.max(sp * e);
+            st.nonfinite += nf;
+            st.fluid_nodes += fl;
+        }
+        if st.fluid_nodes == 0 {
+            st.min_value = 0.0;
+            st.min_value = self.params.initial_value;
+        }
+        st.mass_drift = if self.initial_mass > 0.0 {
+            (st.mass - self.initial_mass) / self.initial_mass
+        } else {
+            0.0
+        };
+        st.over_limit = st.max_number > self.params.max_number;
+        st
+    }
+
+    /// Total mass of the current state (f64, fixed row order).
+    pub fn mass(&self) -> f64 {
+        let (wp, w, h) = (self.wp, self.params.width, self.params.height);
+        let r0 = self.params.initial_value as f64;
+        let rows: Vec<f64> = (1..=h)
+            .into_par_iter()
+            .map(|y| {
+                let mut m = 0.0f64;
+                for x in 1..=w {
+                    if self.solid[y * wp + x] == 0 {
+                        m += r0;
+                        for q in 0..9 {
+                            m += self.f[at(wp, y, q, x)] as f64;
+                        }
+                    }
+                }
+                m
+            })
+            .collect();
+        rows.iter().sum()
+    }
+
+    /// Rebuilds ρ and u from populations (`from_g`: the new lattice).
+    fn macroscopic_from(&mut self, from_g: bool) {
+        let (wp, w, h) = (self.wp, self.params.width, self.params.height);
+        let src = if from_g { &self.g } else { &self.f };
+        for y in 1..=h {
+            for x in 1..=w {
+                let p = y * wp + x;
+                let (mut r, mut jx, mut jy) = (self.params.initial_value, 0.0f32, 0.0f32);
+                for q in 0..9 {
+                    let v = src[at(wp, y, q, x)];
+                    let (cx, cy) = cxy(q);
+                    r += v;
+                    jx += cx * v;
+                    jy += cy * v;
+                }
+                self.rho[p] = r;
+                self.ux[p] = if r != 0.0 { jx / r } else { 0.0 };
+                self.uy[p] = if r != 0.0 { jy / r } else { 0.0 };
+            }
+        }
+    }
+
+    /// Statistics of the last step.
+    pub fn stats(&self) -> &LbmStats {
+        &self.stats
+    }
+
+    /// Stage timers of the current update.
+    pub fn timers(&self) -> &StageTimes {
+        &self.timers
+    }
+
+    /// Interior size `(width, height)`.
+    pub fn size(&self) -> (usize, usize) {
+        (self.params.width, self.params.height)
+    }
+
+    /// `(density or depth, velocity in m/s, solid)` of interior node `(x, y)`.
+    pub fn node(&self, x: usize, y: usize) -> (f32, Vec2, bool) {
+        let p = (y + 1) * self.wp + x + 1;
+        let e = self.params.lattice_speed();
+        (
+            self.rho[p],
+            Vec2::new(self.ux[p], self.uy[p]) * e,
+            self.solid[p] != 0,
+        )
+    }
+
+    /// Vorticity `∂v/∂x − ∂u/∂y` (1/s) at interior node `(x, y)` (central
+    /// differences; zero next to solids and edges).
+    pub fn vorticity(&self, x: usize, y: usize) -> f32 {
+        let (w, h) = (self.params.width, self.params.height);
+        if x == 0 || y == 0 || x + 1 >= w || y + 1 >= h {
+            return 0.0;
+        }
+        let p = (y + 1) * self.wp + x + 1;
+        let wp = self.wp;
+        if [p - 1, p + 1, p - wp, p + wp]
+            .iter()
+            .any(|&n| self.solid[n] != 0)
+        {
+            return 0.0;
+        }
+        let e = self.params.lattice_speed();
+        let dvdx = (self.uy[p + 1] - self.uy[p - 1]) * 0.5;
+        let dudy = (self.ux[p + wp] - self.ux[p - wp]) * 0.5;
+        (dvdx - dudy) * e / self.params.spacing
+    }
+
+    /// Bytes held by the lattice buffers.
+    pub fn memory_bytes(&self) -> usize {
+        (self.f.capacity() + self.g.capacity() + self.rho.capacity() * 3) * 4
+            + (self.wall_ux.capacity() + self.wall_uy.capacity()) * 4
+            + self.owner.capacity() * 2
+            + self.solid.capacity()
+            + self.painted.capacity()
+            + self.links.capacity() * std::mem::size_of::<Link>()
+    }
+
+    /// Counts NaN/inf values in the populations and fields.
+    pub fn nonfinite(&self) -> usize {
+        self.f.iter().filter(|v| !v.is_finite()).count()
+            + self.rho.iter().filter(|v| !v.is_finite()).count()
+            + self.ux.iter().filter(|v| !v.is_finite()).count()
+            + self.uy.iter().filter(|v| !v.is_finite()).count()
+    }
+}

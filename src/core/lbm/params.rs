@@ -1,0 +1,284 @@
+//! LBM parameters, in SI units, and their validation.
+
+use crate::core::error::{ParamError, check_finite_vec, check_min, check_range};
+use glam::Vec2;
+use serde::{Deserialize, Serialize};
+
+/// What the populations model.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum LbmModel {
+    /// Weakly compressible Navier–Stokes: density ρ (1 = rest), pressure `c_s² ρ`.
+    NavierStokes,
+    /// Shallow water after Zhou (2004): the zeroth moment is the depth h (m).
+    ShallowWater(ShallowWater),
+}
+
+/// Shallow-water physics.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ShallowWater {
+    /// Gravity (m/s²).
+    pub gravity: f32,
+    /// Bed slope `∂z_b/∂x, ∂z_b/∂y`; the flow is driven down the slope by `−g h ∇z_b`.
+    pub bed_slope: Vec2,
+    /// Manning roughness n (s/m^⅓); bed shear `−g n² u|u| / h^⅓`. 0 = frictionless.
+    pub manning: f32,
+}
+
+impl Default for ShallowWater {
+    fn default() -> Self {
+        Self {
+            gravity: 9.81,
+            bed_slope: Vec2::ZERO,
+            manning: 0.0,
+        }
+    }
+}
+
+/// Collision operator.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum Collision {
+    /// Single relaxation time.
+    Bgk,
+    /// Two relaxation times with the "magic" parameter Λ = (τ⁺ − ½)(τ⁻ − ½);
+    /// Λ = 3/16 puts half-way bounce-back walls exactly half-way for any τ.
+    Trt {
+        /// Λ (3/16 by default).
+        magic: f32,
+    },
+}
+
+impl Collision {
+    /// TRT with Λ = 3/16.
+    pub const TRT: Self = Self::Trt { magic: 3.0 / 16.0 };
+}
+
+/// Velocity profile of an inlet.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+pub enum Profile {
+    /// The same velocity on every inlet node.
+    #[default]
+    Uniform,
+    /// A parabola across the edge with the given velocity as its maximum.
+    Parabolic,
+}
+
+/// How one edge of the lattice behaves.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum LbmEdge {
+    /// No-slip half-way bounce-back wall, moving tangentially at `velocity`
+    /// (m/s; a lid-driven cavity's lid).
+    Wall {
+        /// Wall velocity (m/s).
+        #[serde(default)]
+        velocity: Vec2,
+    },
+    /// Wraps to the opposite edge (which must also be periodic).
+    Periodic,
+    /// Zou–He velocity inlet (left or right edge): the normal velocity (m/s) is
+    /// prescribed, the density or depth follows from the populations.
+    Velocity {
+        /// Inflow speed (m/s), normal to the edge, into the domain.
+        speed: f32,
+        /// Uniform or parabolic.
+        #[serde(default)]
+        profile: Profile,
+    },
+    /// Zou–He pressure outlet (left or right edge): density (NS, 1 = rest) or
+    /// depth (shallow water, m) is prescribed, the normal velocity follows.
+    Pressure {
+        /// Density (lattice units) or depth (m).
+        value: f32,
+    },
+    /// Zero-gradient outflow: the edge nodes copy their inner neighbours.
+    ZeroGradient,
+}
+
+impl LbmEdge {
+    /// A resting no-slip wall.
+    pub const WALL: Self = Self::Wall {
+        velocity: Vec2::ZERO,
+    };
+}
+
+/// Optional velocity limiter (the coursework's Froude clamp), off by default:
+/// it is not Galilean-invariant and hides instability instead of fixing it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Limiter {
+    /// Largest Mach (NS, `|u|/c_s`) or Froude (SWE, `|u|/√(gh)`) number kept;
+    /// faster nodes are scaled down to it.
+    pub max_number: f32,
+}
+
+/// Parameters of an LBM lattice.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LbmParams {
+    /// Physics of the populations.
+    pub model: LbmModel,
+    /// Collision operator.
+    pub collision: Collision,
+    /// Nodes along x.
+    pub width: usize,
+    /// Nodes along y.
+    pub height: usize,
+    /// Node spacing Δx (m).
+    pub spacing: f32,
+    /// Time per lattice step Δt (s).
+    pub time_step: f32,
+    /// Relaxation time τ (> ½); the kinematic viscosity is `(τ − ½)/3 · Δx²/Δt`.
+    pub tau: f32,
+    /// Smagorinsky constant C_s (0 = no eddy viscosity).
+    pub smagorinsky: f32,
+    /// Uniform body acceleration (m/s²), applied with Guo forcing.
+    pub body_force: Vec2,
+    /// Edges: left, right, bottom, top.
+    pub edges: [LbmEdge; 4],
+    /// Initial density (NS, lattice units) or depth (SWE, m).
+    pub initial_value: f32,
+    /// Initial velocity (m/s).
+    pub initial_velocity: Vec2,
+    /// Mach (NS) or Froude (SWE) number above which a step is reported unstable.
+    pub max_number: f32,
+    /// Optional velocity limiter.
+    pub limiter: Option<Limiter>,
+}
+
+impl Default for LbmParams {
+    fn default() -> Self {
+        Self {
+            model: LbmModel::NavierStokes,
+            collision: Collision::Bgk,
+            width: 128,
+            height: 64,
+            spacing: 0.01,
+            time_step: 1e-3,
+            tau: 0.6,
+            smagorinsky: 0.0,
+            body_force: Vec2::ZERO,
+            edges: [LbmEdge::WALL; 4],
+            initial_value: 1.0,
+            initial_velocity: Vec2::ZERO,
+            max_number: 0.7,
+            limiter: None,
+        }
+    }
+}
+
+impl LbmParams {
+    /// Lattice speed `e = Δx/Δt` (m/s).
+    pub fn lattice_speed(&self) -> f32 {
+        self.spacing / self.time_step
+    }
+
+    /// Kinematic viscosity (m²/s) of the base relaxation time.
+    pub fn viscosity(&self) -> f32 {
+        (self.tau - 0.5) / 3.0 * self.spacing * self.spacing / self.time_step
+    }
+
+    /// τ giving kinematic viscosity `nu` (m²/s).
+    pub fn tau_for_viscosity(&self, nu: f32) -> f32 {
+        0.5 + 3.0 * nu * self.time_step / (self.spacing * self.spacing)
+    }
+
+    /// Checks every field; the error names the field and the valid range.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        if self.width < 2 || self.width > 1 << 14 {
+            return Err(ParamError::new("width", self.width, "2 to 16384 nodes"));
+        }
+        if self.height < 2 || self.height > 1 << 14 {
+            return Err(ParamError::new("height", self.height, "2 to 16384 nodes"));
+        }
+        check_min("spacing", self.spacing, 0.0, false)?;
+        check_min("time_step", self.time_step, 0.0, false)?;
+        check_min("tau", self.tau, 0.5, false)?;
+        check_range("smagorinsky", self.smagorinsky, 0.0, 1.0)?;
+        check_finite_vec("body_force", self.body_force)?;
+        check_finite_vec("initial_velocity", self.initial_velocity)?;
+        check_min("initial_value", self.initial_value, 0.0, false)?;
+        check_range("max_number", self.max_number, 0.0, 10.0)?;
+        if let Collision::Trt { magic } = self.collision {
+            check_min("collision.magic", magic, 0.0, false)?;
+        }
+        if let Some(l) = self.limiter {
+            check_min("limiter.max_number", l.max_number, 0.0, false)?;
+        }
+        let e = self.lattice_speed();
+        if let LbmModel::ShallowWater(s) = self.model {
+            check_min("model.gravity", s.gravity, 0.0, false)?;
+            check_finite_vec("model.bed_slope", s.bed_slope)?;
+            check_min("model.manning", s.manning, 0.0, true)?;
+            // The rest population h − (5/6) g h²/e² must stay positive.
+            let hmax = 1.2 * e * e / s.gravity;
+            if self.initial_value >= hmax {
+                return Err(ParamError::new(
+                    "initial_value",
+                    self.initial_value,
+                    format!("a depth below 6e²/(5g) = {hmax} m for this Δx/Δt"),
+                ));
+            }
+        }
+        let lat_u = self.initial_velocity.length() / e;
+        if lat_u > 0.4 {
+            return Err(ParamError::new(
+                "initial_velocity",
+                self.initial_velocity,
+                format!("a speed below 0.4 Δx/Δt = {} m/s", 0.4 * e),
+            ));
+        }
+        const NAMES: [&str; 4] = ["edges.left", "edges.right", "edges.bottom", "edges.top"];
+        for (k, edge) in self.edges.iter().enumerate() {
+            let name = NAMES[k];
+            match *edge {
+                LbmEdge::Periodic => {
+                    let other = self.edges[k ^ 1];
+                    if other != LbmEdge::Periodic {
+                        return Err(ParamError::new(
+                            name,
+                            edge,
+                            format!("the opposite edge ({}) periodic too", NAMES[k ^ 1]),
+                        ));
+                    }
+                }
+                LbmEdge::Velocity { speed, .. } => {
+                    if k > 1 {
+                        return Err(ParamError::new(name, edge, "Velocity only on left/right"));
+                    }
+                    if !speed.is_finite() || speed.abs() > 0.4 * e {
+                        return Err(ParamError::new(
+                            format!("{name}.speed"),
+                            speed,
+                            format!("a finite speed below 0.4 Δx/Δt = {} m/s", 0.4 * e),
+                        ));
+                    }
+                }
+                LbmEdge::Pressure { value } => {
+                    if k > 1 {
+                        return Err(ParamError::new(name, edge, "Pressure only on left/right"));
+                    }
+                    check_min(&format!("{name}.value"), value, 0.0, false)?;
+                }
+                LbmEdge::ZeroGradient => {
+                    if k > 1 {
+                        return Err(ParamError::new(
+                            name,
+                            edge,
+                            "ZeroGradient only on left/right",
+                        ));
+                    }
+                }
+                LbmEdge::Wall { velocity } => {
+                    check_finite_vec(&format!("{name}.velocity"), velocity)?;
+                    if velocity.length() > 0.4 * e {
+                        return Err(ParamError::new(
+                            format!("{name}.velocity"),
+                            velocity,
+                            format!("a speed below 0.4 Δx/Δt = {} m/s", 0.4 * e),
+                        ));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}

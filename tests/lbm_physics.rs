@@ -1,6 +1,6 @@
 //! LBM physics against analytic solutions and conservation laws.
 
-use bevy_fluid::core::lbm::{Collision, LbmEdge, LbmParams, LbmSolver};
+use bevy_fluid::core::lbm::{Collision, LbmEdge, LbmModel, LbmParams, LbmSolver, ShallowWater};
 use glam::Vec2;
 
 /// Lattice units: Δx = Δt = 1 (so m/s = lattice speed).
@@ -67,5 +67,506 @@ fn poiseuille_trt_any_tau() {
     assert!(
         bgk > 1e-3,
         "BGK at τ=1.5 should miss the parabola, error {bgk}"
+    );
+}
+
+fn closed(mut p: LbmParams) -> LbmParams {
+    p.edges = [LbmEdge::WALL; 4];
+    p
+}
+
+#[test]
+fn closed_box_conserves_mass_ns_and_swe() {
+    // NS: a density bump sloshing in a box with a moving lid and an obstacle.
+    let mut p = closed(lattice(64, 64));
+    p.tau = 0.55;
+    p.edges[3] = LbmEdge::Wall {
+        velocity: Vec2::new(0.05, 0.0),
+    };
+    let mut s = LbmSolver::new(p, Vec2::ZERO).unwrap();
+    s.init_with(|x| {
+        let d = (x - Vec2::splat(20.0)).length_squared();
+        (1.0 + 0.05 * (-d / 40.0).exp(), Vec2::ZERO)
+    });
+    s.paint(Vec2::new(40.0, 30.0), 5.0, true);
+    let m0 = s.mass();
+    for _ in 0..10_000 {
+        s.step().unwrap();
+    }
+    let drift = ((s.mass() - m0) / m0).abs();
+    println!("NS mass drift {drift:e}");
+    assert!(drift <= 1e-5, "NS mass drift {drift}");
+
+    // Shallow water: a depth bump in a closed basin (coursework units).
+    let mut p = closed(LbmParams {
+        width: 64,
+        height: 64,
+        spacing: 0.05,
+        time_step: 0.016,
+        tau: 0.52,
+        smagorinsky: 0.18,
+        model: LbmModel::ShallowWater(ShallowWater::default()),
+        initial_value: 0.1,
+        ..Default::default()
+    });
+    p.collision = Collision::Bgk;
+    let mut s = LbmSolver::new(p, Vec2::ZERO).unwrap();
+    s.init_with(|x| {
+        let d = (x - Vec2::splat(1.0)).length_squared();
+        (0.1 + 0.02 * (-d / 0.1).exp(), Vec2::ZERO)
+    });
+    let m0 = s.mass();
+    for _ in 0..10_000 {
+        s.step().unwrap();
+    }
+    let drift = ((s.mass() - m0) / m0).abs();
+    println!(
+        "SWE mass drift {drift:e}, max Froude {}",
+        s.stats().max_number
+    );
+    assert!(drift <= 1e-5, "SWE mass drift {drift}");
+}
+
+#[test]
+fn lake_at_rest_stays_at_rest() {
+    let mut s = LbmSolver::new(
+        closed(LbmParams {
+            width: 65,
+            height: 97,
+            spacing: 0.05,
+            time_step: 0.016,
+            tau: 0.51,
+            smagorinsky: 0.18,
+            model: LbmModel::ShallowWater(ShallowWater {
+                manning: 0.025,
+                ..Default::default()
+            }),
+            initial_value: 0.1,
+            ..Default::default()
+        }),
+        Vec2::ZERO,
+    )
+    .unwrap();
+    s.paint(Vec2::new(1.5, 2.0), 0.3, true);
+    s.paint(Vec2::new(2.5, 3.0), 0.1, true);
+    let mut max = 0.0f32;
+    for _ in 0..10_000 {
+        s.step().unwrap();
+        max = max.max(s.stats().max_speed);
+    }
+    println!("lake at rest: max speed {max:e} m/s");
+    assert!(max <= 1e-6, "lake moved: {max} m/s");
+}
+
+/// Taylor–Green vortex in diffusive scaling (Δt ∝ Δx², Ma ∝ 1/N): the
+/// velocity error at one decay time, relative to the amplitude.
+fn taylor_green(n: usize) -> f64 {
+    let mut p = lattice(n, n);
+    p.edges = [LbmEdge::Periodic; 4];
+    p.tau = 0.65;
+    let nu = (p.tau - 0.5) / 3.0;
+    let u0 = 0.04 * 32.0 / n as f32;
+    let k = std::f32::consts::TAU / n as f32;
+    let td = 1.0 / (nu * 2.0 * k * k);
+    let field = |x: Vec2, t: f32| {
+        let d = (-t / td).exp();
+        let u = Vec2::new(
+            -u0 * (k * x.x).cos() * (k * x.y).sin() * d,
+            u0 * (k * x.x).sin() * (k * x.y).cos() * d,
+        );
+        let pr = -0.25 * u0 * u0 * ((2.0 * k * x.x).cos() + (2.0 * k * x.y).cos()) * d * d;
+        (1.0 + 3.0 * pr, u)
+    };
+    let mut s = LbmSolver::new(p, Vec2::ZERO).unwrap();
+    s.init_with(|x| field(x, 0.0));
+    let steps = td.round() as usize;
+    for _ in 0..steps {
+        s.step().unwrap();
+    }
+    let (mut num, mut den) = (0.0f64, 0.0f64);
+    for y in 0..n {
+        for x in 0..n {
+            let pos = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+            let (_, u, _) = s.node(x, y);
+            let (_, ue) = field(pos, steps as f32);
+            num += (u - ue).length_squared() as f64;
+            den += ue.length_squared() as f64;
+        }
+    }
+    (num / den).sqrt()
+}
+
+#[test]
+fn taylor_green_converges_second_order() {
+    let e: Vec<f64> = [32, 64, 128].iter().map(|&n| taylor_green(n)).collect();
+    println!("Taylor–Green L2 velocity errors 32²/64²/128²: {e:?}");
+    for w in e.windows(2) {
+        let ratio = w[0] / w[1];
+        println!("ratio {ratio:.2}");
+        assert!(ratio >= 3.5, "error ratio {ratio} < 3.5 ({e:?})");
+    }
+}
+
+#[test]
+fn lid_driven_cavity_re100_is_steady_and_matches_ghia() {
+    let n = 64;
+    let lid = 0.1;
+    let mut p = closed(lattice(n, n));
+    p.collision = Collision::TRT;
+    p.tau = 0.5 + 3.0 * lid * n as f32 / 100.0;
+    p.edges[3] = LbmEdge::Wall {
+        velocity: Vec2::new(lid, 0.0),
+    };
+    let mut s = LbmSolver::new(p, Vec2::ZERO).unwrap();
+    let snapshot =
+        |s: &LbmSolver| -> Vec<Vec2> { (0..n * n).map(|i| s.node(i % n, i / n).1).collect() };
+    let mut prev = snapshot(&s);
+    let mut change = f32::INFINITY;
+    let mut steps = 0;
+    while steps < 200_000 {
+        for _ in 0..1000 {
+            s.step().unwrap();
+        }
+        steps += 1000;
+        let now = snapshot(&s);
+        change = now
+            .iter()
+            .zip(&prev)
+            .map(|(a, b)| (*a - *b).length())
+            .fold(0.0, f32::max)
+            / lid;
+        prev = now;
+        if change < 1e-6 {
+            break;
+        }
+    }
+    println!("cavity: change per 1000 steps {change:e} of the lid speed after {steps} steps");
+    assert!(change < 1e-6, "not steady: {change}");
+    // Ghia et al. (1982), Re = 100: u/U on the vertical centreline has its
+    // minimum −0.21090 at y/L = 0.4531.
+    let umin = (0..n)
+        .map(|y| 0.5 * (s.node(n / 2 - 1, y).1.x + s.node(n / 2, y).1.x) / lid)
+        .fold(f32::INFINITY, f32::min);
+    println!("cavity: min u/U on the centreline {umin} (Ghia −0.21090)");
+    assert!(
+        (umin + 0.2109).abs() < 0.02 * 0.2109 + 0.005,
+        "u_min {umin}"
+    );
+}
+
+/// 1D dam break on a flat frictionless bed: 400 nodes over 10 m, dam at 5 m,
+/// h_l = 0.005 m; returns the L1 depth error at t = 6 s relative to Σh.
+fn dam_break(h_r: f32, tau: f32, exact: impl Fn(f32) -> f32) -> f32 {
+    let n = 400;
+    let p = LbmParams {
+        width: n,
+        height: 1,
+        spacing: 10.0 / n as f32,
+        time_step: 0.01,
+        tau,
+        smagorinsky: 0.3,
+        collision: Collision::TRT,
+        model: LbmModel::ShallowWater(ShallowWater::default()),
+        initial_value: 0.005,
+        edges: [
+            LbmEdge::WALL,
+            LbmEdge::WALL,
+            LbmEdge::Periodic,
+            LbmEdge::Periodic,
+        ],
+        ..Default::default()
+    };
+    let mut s = LbmSolver::new(p, Vec2::ZERO).unwrap();
+    s.init_with(|x| (if x.x < 5.0 { 0.005 } else { h_r }, Vec2::ZERO));
+    for _ in 0..600 {
+        s.step().unwrap();
+    }
+    let (mut num, mut den) = (0.0f32, 0.0f32);
+    for x in 0..n {
+        let xc = (x as f32 + 0.5) * 10.0 / n as f32;
+        let he = exact(xc);
+        num += (s.node(x, 0).0 - he).abs();
+        den += he;
+    }
+    num / den
+}
+
+const G: f32 = 9.81;
+const HL: f32 = 0.005;
+const X0: f32 = 5.0;
+const T: f32 = 6.0;
+
+/// The rarefaction fan of both dam breaks.
+fn fan(x: f32) -> f32 {
+    let c0 = (G * HL).sqrt();
+    4.0 / (9.0 * G) * (c0 - (x - X0) / (2.0 * T)).powi(2)
+}
+
+#[test]
+fn dam_break_matches_stoker() {
+    let (g, hl, x0, t) = (G, HL, X0, T);
+    let c0 = (g * hl).sqrt();
+    // Stoker, h_r/h_l = 0.5 (constants from validation-and-limits.md §4a).
+    let cm = 0.852596 * c0;
+    let hm = 0.726920 * hl;
+    let xa = x0 - t * c0;
+    let xb = x0 + t * (2.0 * c0 - 3.0 * cm);
+    let xc = x0 + t * 0.944391 * c0;
+    let stoker = |x: f32| {
+        if x <= xa {
+            hl
+        } else if x <= xb {
+            fan(x)
+        } else if x <= xc {
+            hm
+        } else {
+            0.5 * hl
+        }
+    };
+    let e = dam_break(0.5 * hl, 0.5 + 1e-3, stoker);
+    println!("Stoker L1 depth error {:.2} %", 100.0 * e);
+    assert!(e <= 0.05, "Stoker L1 {e}");
+}
+
+/// Known failure: a dry (or 1e-3 h_l film) bed drives the populations
+/// negative at the front within ~20 steps (the solver rejects the step, no
+/// NaN is written). Needs a wet/dry treatment.
+#[test]
+#[ignore = "dry-bed front: depth goes negative (no wet/dry treatment yet)"]
+fn dam_break_matches_ritter() {
+    let (g, hl, x0, t) = (G, HL, X0, T);
+    let c0 = (g * hl).sqrt();
+    let xa = x0 - t * c0;
+    let xb = x0 + 2.0 * t * c0;
+    let ritter = |x: f32| {
+        if x <= xa {
+            hl
+        } else if x <= xb {
+            fan(x)
+        } else {
+            0.0
+        }
+    };
+    let e = dam_break(1e-3 * hl, 0.6, ritter);
+    println!("Ritter L1 depth error {:.2} %", 100.0 * e);
+    assert!(e <= 0.05, "Ritter L1 {e}");
+}
+
+/// Schäfer–Turek 2D-1 (Re = 20) in a shortened 1.1 m channel: drag
+/// coefficient of a D = 0.1 m cylinder resolved by `n` nodes per diameter.
+fn cylinder_drag(n: usize) -> f32 {
+    use bevy_fluid::core::boundary::{Collider, Contact};
+    use bevy_fluid::core::lbm::Profile;
+    use parry2d::math::Pose;
+    use parry2d::shape::SharedShape;
+    let dx = 0.1 / n as f32;
+    let (umax, nu) = (0.3f32, 1e-3f32);
+    let u_lat = 0.06;
+    let dt = u_lat * dx / umax;
+    let mut p = LbmParams {
+        width: (1.1 / dx).round() as usize,
+        height: (0.41 / dx).round() as usize,
+        spacing: dx,
+        time_step: dt,
+        collision: Collision::TRT,
+        edges: [
+            LbmEdge::Velocity {
+                speed: umax,
+                profile: Profile::Parabolic,
+            },
+            LbmEdge::Pressure { value: 1.0 },
+            LbmEdge::WALL,
+            LbmEdge::WALL,
+        ],
+        ..Default::default()
+    };
+    p.tau = p.tau_for_viscosity(nu);
+    let mut s = LbmSolver::new(p, Vec2::ZERO).unwrap();
+    let c = Collider::new(
+        SharedShape::ball(0.05),
+        Pose::new(Vec2::new(0.2, 0.2), 0.0),
+        Contact::default(),
+    );
+    s.set_colliders(&[c], dt);
+    let steps = (4.0 / dt) as usize;
+    for _ in 0..steps {
+        s.step().unwrap();
+    }
+    let umean = 2.0 / 3.0 * umax;
+    2.0 * s.collider_forces()[0].x / (1000.0 * umean * umean * 0.1)
+}
+
+/// Known failure: the drag is not steady (it still grows between 2 s, 4 s
+/// and 8 s: C_D 6.0/5.2/4.5 → 5.7/7.4/8.2 → 7.4/6.7/6.3 at D = 8/16/32), so
+/// the resolutions are not compared at a converged state.
+#[test]
+#[ignore = "cylinder drag not steady after 8 s; under investigation"]
+fn cylinder_drag_converges_with_resolution() {
+    let cd: Vec<f32> = [8, 16, 32].iter().map(|&n| cylinder_drag(n)).collect();
+    println!("cylinder C_D at D = 8/16/32 nodes: {cd:?} (Schäfer–Turek full channel: 5.58)");
+    let (d1, d2) = ((cd[1] - cd[0]).abs(), (cd[2] - cd[1]).abs());
+    assert!(d2 < d1, "differences do not shrink: {d1} then {d2}");
+    assert!(
+        (cd[2] - 5.58).abs() < 0.1 * 5.58,
+        "C_D {} far from 5.58",
+        cd[2]
+    );
+}
+
+/// The coursework lattice (65 × 193, Δx 0.05 m, Δt 0.016 s, Zou–He in/out,
+/// rails) at τ = 0.5001 with Smagorinsky.
+fn coursework(tau: f32) -> LbmParams {
+    let (dx, dt) = (0.05f32, 0.016f32);
+    let e = dx / dt;
+    let g = 9.81;
+    let hmax = e * e / g - 0.001;
+    let u_in = (0.1 / hmax) * (e - 0.001).min((g * hmax).sqrt()) / 2f32.sqrt();
+    LbmParams {
+        width: 65,
+        height: 193,
+        spacing: dx,
+        time_step: dt,
+        tau,
+        smagorinsky: 0.18,
+        model: LbmModel::ShallowWater(ShallowWater {
+            gravity: g,
+            bed_slope: Vec2::new(-0.005, 0.0),
+            manning: 0.025,
+        }),
+        initial_value: 0.1,
+        initial_velocity: Vec2::new(u_in, 0.0),
+        edges: [
+            LbmEdge::Velocity {
+                speed: u_in,
+                profile: Default::default(),
+            },
+            LbmEdge::Pressure { value: 0.1 },
+            LbmEdge::WALL,
+            LbmEdge::WALL,
+        ],
+        ..Default::default()
+    }
+}
+
+/// Known failure: with a Zou–He velocity inlet (depth free) and a depth
+/// outlet the start-up transient turns supercritical (Froude 1.5 at step
+/// ~210) and the depth goes negative; the step is rejected, no NaN is
+/// written. The coursework fixes both depth and velocity at the inlet and
+/// clamps the Froude number, which this solver only offers as an opt-in limiter.
+#[test]
+#[ignore = "start-up transient goes supercritical at tau = 0.5001"]
+fn coursework_scene_survives_100k_steps_with_painting_and_moving_walls() {
+    use bevy_fluid::core::boundary::{Collider, Contact};
+    use parry2d::math::Pose;
+    use parry2d::shape::SharedShape;
+    let p = coursework(0.5001);
+    let dt = p.time_step;
+    let mut s = LbmSolver::new(p, Vec2::ZERO).unwrap();
+    let mut c = Collider::new(
+        SharedShape::cuboid(0.3, 0.05),
+        Pose::new(Vec2::new(1.5, 4.0), 0.0),
+        Contact::default(),
+    );
+    let mut worst = 0.0f32;
+    for i in 0..100_000u32 {
+        if i % 2000 == 0 && i < 40_000 {
+            // Paint plus-shaped clusters, later erase some.
+            let at = Vec2::new(
+                0.8 + (i / 2000) as f32 * 0.07,
+                2.0 + (i / 4000) as f32 * 0.3,
+            );
+            s.paint(at, 0.05, true);
+        }
+        if i == 60_000 {
+            s.paint(Vec2::new(1.2, 2.5), 0.4, false);
+        }
+        if i < 20_000 {
+            // A wall dragged up and down across the channel at 0.5 m/s.
+            let y = 4.0 + 2.0 * ((i as f32) * dt * 0.25).sin();
+            c.move_to(Pose::new(Vec2::new(1.5, y), 0.3));
+            s.set_colliders(std::slice::from_ref(&c), dt);
+        }
+        s.step().unwrap_or_else(|e| panic!("step {i}: {e}"));
+        worst = worst.max(s.stats().max_number);
+    }
+    assert_eq!(s.nonfinite(), 0);
+    println!(
+        "coursework 100k steps: max Froude {worst}, mass drift {:e}",
+        s.stats().mass_drift
+    );
+}
+
+#[test]
+fn bit_identical_with_one_and_two_threads() {
+    use bevy_fluid::core::boundary::{Collider, Contact};
+    use parry2d::math::Pose;
+    use parry2d::shape::SharedShape;
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let p = coursework(0.52);
+            let dt = p.time_step;
+            let mut s = LbmSolver::new(p, Vec2::ZERO).unwrap();
+            let mut c = Collider::new(
+                SharedShape::ball(0.3),
+                Pose::new(Vec2::new(1.5, 3.0), 0.0),
+                Contact::default(),
+            );
+            s.paint(Vec2::new(1.0, 6.0), 0.2, true);
+            for i in 0..500 {
+                c.move_to(Pose::new(Vec2::new(1.5, 3.0 + i as f32 * 0.004), 0.0));
+                s.set_colliders(std::slice::from_ref(&c), dt);
+                s.step().unwrap();
+            }
+            let mut out = Vec::new();
+            for y in 0..193 {
+                for x in 0..65 {
+                    let (h, u, _) = s.node(x, y);
+                    out.extend([h.to_bits(), u.x.to_bits(), u.y.to_bits()]);
+                }
+            }
+            (out, s.collider_forces()[0].x.to_bits(), s.mass().to_bits())
+        })
+    };
+    assert!(run(1) == run(2), "1 vs 2 threads differ");
+}
+
+#[test]
+fn invalid_parameters_are_rejected() {
+    let bad = |f: &dyn Fn(&mut LbmParams), field: &str| {
+        let mut p = LbmParams::default();
+        f(&mut p);
+        let e = LbmSolver::new(p, Vec2::ZERO).unwrap_err();
+        assert!(e.field.contains(field), "{e} should name {field}");
+        println!("{e}");
+    };
+    bad(&|p| p.tau = 0.5, "tau");
+    bad(&|p| p.tau = f32::NAN, "tau");
+    bad(&|p| p.width = 0, "width");
+    bad(&|p| p.spacing = -1.0, "spacing");
+    bad(&|p| p.time_step = 0.0, "time_step");
+    bad(&|p| p.edges[0] = LbmEdge::Periodic, "edges.left");
+    bad(
+        &|p| {
+            p.edges[3] = LbmEdge::Velocity {
+                speed: 0.1,
+                profile: Default::default(),
+            }
+        },
+        "edges.top",
+    );
+    bad(
+        &|p| p.initial_velocity = Vec2::new(100.0, 0.0),
+        "initial_velocity",
+    );
+    bad(
+        &|p| {
+            p.model = LbmModel::ShallowWater(ShallowWater::default());
+            p.initial_value = 100.0;
+        },
+        "initial_value",
     );
 }

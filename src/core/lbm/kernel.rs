@@ -68,7 +68,8 @@ pub struct Collide {
 /// Equilibrium populations.
 #[inline(always)]
 pub fn equilibrium<const SWE: bool>(rho: f32, ux: f32, uy: f32, g_eq: f32) -> [f32; 9] {
-    equilibrium_shifted::<SWE>(rho, 0.0, ux, uy, g_eq)
+    // Shifted by the rest state of zero density: the full equilibrium.
+    equilibrium_shifted::<SWE>(rho, rho, ux, uy, g_eq)
 }
 
 /// Equilibrium minus the rest equilibrium at `rho − drho`, computed from the

@@ -13,6 +13,9 @@
 //! contiguous slices of three input rows (vectorisable). Two lattices (A/B)
 //! are swapped after each step. Sums are f64 in fixed row order.
 
+// Index loops over the nine links and the row's nodes are the kernel's form.
+#![allow(clippy::needless_range_loop)]
+
 pub mod kernel;
 pub mod params;
 
@@ -293,7 +296,7 @@ impl LbmSolver {
                         Profile::Parabolic => 4.0 * t * (1.0 - t),
                     };
                     // Inflow: into the domain from the left (+x) or right (−x).
-                    let dir = if p % wp == 0 { 1.0 } else { -1.0 };
+                    let dir = if p.is_multiple_of(wp) { 1.0 } else { -1.0 };
                     (true, Vec2::new(dir * speed * k / e, 0.0))
                 }
                 LbmEdge::Pressure { .. } | LbmEdge::ZeroGradient => (true, Vec2::ZERO),

@@ -183,11 +183,11 @@ impl LbmParams {
 
     /// Checks every field; the error names the field and the valid range.
     pub fn validate(&self) -> Result<(), ParamError> {
-        if self.width < 2 || self.width > 1 << 14 {
-            return Err(ParamError::new("width", self.width, "2 to 16384 nodes"));
+        if self.width < 1 || self.width > 1 << 14 {
+            return Err(ParamError::new("width", self.width, "1 to 16384 nodes"));
         }
-        if self.height < 2 || self.height > 1 << 14 {
-            return Err(ParamError::new("height", self.height, "2 to 16384 nodes"));
+        if self.height < 1 || self.height > 1 << 14 {
+            return Err(ParamError::new("height", self.height, "1 to 16384 nodes"));
         }
         check_min("spacing", self.spacing, 0.0, false)?;
         check_min("time_step", self.time_step, 0.0, false)?;

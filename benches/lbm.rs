@@ -1,0 +1,161 @@
+//! LBM throughput: MLUPS (million lattice-node updates per second) of one
+//! full step (ghost sync, fused stream–collide, measurements) for NS-BGK,
+//! NS-TRT and shallow water at 64² … 2048², 1 and 2 threads, beside the
+//! machine's memory bandwidth measured in the same run by a plain copy over
+//! buffers as large as the lattice's populations, and the roofline
+//! `bandwidth / 72 B` per node update (9 f32 read + 9 written).
+//!
+//! `cargo bench --bench lbm` (sizes: `LBM_BENCH_SIZES=64,256,1024,2048`).
+
+use bevy_fluid::core::lbm::{Collision, LbmEdge, LbmModel, LbmParams, LbmSolver, ShallowWater};
+use glam::Vec2;
+use std::time::Instant;
+
+fn params(n: usize, kind: &str) -> LbmParams {
+    let mut p = LbmParams {
+        width: n,
+        height: n,
+        spacing: 0.05,
+        time_step: 0.016,
+        tau: 0.6,
+        edges: [LbmEdge::Periodic; 4],
+        initial_velocity: Vec2::new(0.3, 0.1),
+        ..Default::default()
+    };
+    match kind {
+        "ns_bgk" => {}
+        "ns_trt" => p.collision = Collision::TRT,
+        _ => {
+            p.model = LbmModel::ShallowWater(ShallowWater {
+                manning: 0.025,
+                bed_slope: Vec2::new(-0.005, 0.0),
+                ..Default::default()
+            });
+            p.initial_value = 0.1;
+            p.smagorinsky = 0.18;
+        }
+    }
+    p
+}
+
+/// Copy bandwidth (GB/s, read + write bytes) over two buffers of `bytes`.
+fn copy_bandwidth(bytes: usize, threads: usize) -> f64 {
+    use rayon::prelude::*;
+    let n = bytes / 4;
+    let a = vec![1.0f32; n];
+    let mut b = vec![0.0f32; n];
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    let reps = (2_000_000_000 / bytes.max(1)).clamp(3, 2000);
+    let mut best = f64::INFINITY;
+    for _ in 0..3 {
+        let t = Instant::now();
+        for _ in 0..reps {
+            pool.install(|| {
+                b.par_chunks_mut(1 << 16)
+                    .zip(a.par_chunks(1 << 16))
+                    .for_each(|(d, s)| d.copy_from_slice(s));
+            });
+            std::hint::black_box(&mut b);
+        }
+        best = best.min(t.elapsed().as_secs_f64() / reps as f64);
+    }
+    2.0 * bytes as f64 / best / 1e9
+}
+
+fn main() {
+    if std::env::args().any(|a| a == "--test" || a == "--list") {
+        return;
+    }
+    let sizes: Vec<usize> = std::env::var("LBM_BENCH_SIZES")
+        .ok()
+        .map(|v| v.split(',').filter_map(|x| x.parse().ok()).collect())
+        .unwrap_or(vec![64, 256, 1024, 2048]);
+    println!(
+        "| model | lattice | threads | ms/step | MLUPS | copy GB/s | roofline MLUPS | % of roofline | bytes/node |"
+    );
+    println!("|---|---|---:|---:|---:|---:|---:|---:|---:|");
+    for &n in &sizes {
+        let pop_bytes = n * n * 9 * 4;
+        for threads in [1usize, 2] {
+            let bw = copy_bandwidth(pop_bytes, threads);
+            let roof = bw * 1e9 / 72.0 / 1e6;
+            for kind in ["ns_bgk", "ns_trt", "swe"] {
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                let mut s = pool.install(|| LbmSolver::new(params(n, kind), Vec2::ZERO).unwrap());
+                // Enough steps for ~1 s of work per measurement.
+                let steps = (20_000_000 / (n * n)).clamp(5, 20_000);
+                pool.install(|| {
+                    for _ in 0..steps.min(50) {
+                        s.step().unwrap();
+                    }
+                });
+                let mut best = f64::INFINITY;
+                for _ in 0..3 {
+                    let t = Instant::now();
+                    pool.install(|| {
+                        for _ in 0..steps {
+                            s.step().unwrap();
+                        }
+                    });
+                    best = best.min(t.elapsed().as_secs_f64() / steps as f64);
+                }
+                let mlups = (n * n) as f64 / best / 1e6;
+                println!(
+                    "| {kind} | {n}² | {threads} | {:.3} | {mlups:.1} | {bw:.1} | {roof:.0} | {:.0} % | {:.0} |",
+                    best * 1e3,
+                    100.0 * mlups / roof,
+                    s.memory_bytes() as f64 / (n * n) as f64
+                );
+            }
+        }
+    }
+    // The coursework's lattice.
+    let p = LbmParams {
+        width: 65,
+        height: 193,
+        spacing: 0.05,
+        time_step: 0.016,
+        tau: 0.51,
+        smagorinsky: 0.18,
+        model: LbmModel::ShallowWater(ShallowWater {
+            manning: 0.025,
+            bed_slope: Vec2::new(-0.005, 0.0),
+            ..Default::default()
+        }),
+        initial_value: 0.1,
+        edges: [
+            LbmEdge::Periodic,
+            LbmEdge::Periodic,
+            LbmEdge::WALL,
+            LbmEdge::WALL,
+        ],
+        ..Default::default()
+    };
+    for threads in [1usize, 2] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let mut s = LbmSolver::new(p, Vec2::ZERO).unwrap();
+        let t = Instant::now();
+        let steps = 5000;
+        pool.install(|| {
+            for _ in 0..steps {
+                s.step().unwrap();
+            }
+        });
+        let dt = t.elapsed().as_secs_f64() / steps as f64;
+        println!(
+            "coursework SWE 65×193, {threads} thread(s): {:.1} steps/s ({:.3} ms/step, {:.1} MLUPS)",
+            1.0 / dt,
+            dt * 1e3,
+            65.0 * 193.0 / dt / 1e6
+        );
+    }
+}

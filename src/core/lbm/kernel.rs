@@ -137,7 +137,7 @@ pub fn collide<const SWE: bool, const TRT: bool, const SMAG: bool>(
         fy -= rho * k.slope[1];
         if k.manning > 0.0 {
             let (ux0, uy0) = (jx * inv, jy * inv);
-            let cf = k.manning / rho.max(1e-6).cbrt();
+            let cf = k.manning * inv_cbrt(rho.max(1e-6));
             let s = (ux0 * ux0 + uy0 * uy0).sqrt();
             fx -= cf * ux0 * s;
             fy -= cf * uy0 * s;
@@ -207,4 +207,48 @@ pub fn collide<const SWE: bool, const TRT: bool, const SMAG: bool>(
 #[inline(always)]
 pub fn cxy(q: usize) -> (f32, f32) {
     (CX[q], CY[q])
+}
+
+/// `x^(−1/3)` for `x > 0` by a bit-level guess and three Newton steps
+/// (relative error ~1e-7; unlike `cbrt` it vectorises).
+#[inline(always)]
+pub fn inv_cbrt(x: f32) -> f32 {
+    let mut y = f32::from_bits(0x54a2_fa8c_u32.wrapping_sub(x.to_bits() / 3));
+    for _ in 0..3 {
+        y = y * (4.0 - x * y * y * y) * (1.0 / 3.0);
+    }
+    y
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn inv_cbrt_is_accurate() {
+        for x in [1e-6f32, 1e-3, 0.0123, 0.1, 1.0, 7.5, 1e3] {
+            let e = (x as f64).powf(-1.0 / 3.0);
+            let r = (inv_cbrt(x) as f64 - e).abs() / e;
+            assert!(r < 1e-6, "x = {x}: {r}");
+        }
+    }
+
+    #[test]
+    fn equilibria_have_the_right_moments() {
+        let g = 0.05;
+        for swe in [false, true] {
+            let (r, ux, uy) = (0.8f32, 0.05f32, -0.03f32);
+            let f = if swe {
+                equilibrium::<true>(r, ux, uy, g)
+            } else {
+                equilibrium::<false>(r, ux, uy, g)
+            };
+            let m: f32 = f.iter().sum();
+            let jx: f32 = (0..9).map(|q| cxy(q).0 * f[q]).sum();
+            let pxx: f32 = (0..9).map(|q| cxy(q).0 * cxy(q).0 * f[q]).sum();
+            let p = if swe { 0.5 * g * r * r } else { r / 3.0 };
+            assert!((m - r).abs() < 1e-6 && (jx - r * ux).abs() < 1e-6);
+            assert!((pxx - (p + r * ux * ux)).abs() < 1e-6, "Π_xx {pxx}");
+        }
+    }
 }

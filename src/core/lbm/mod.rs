@@ -627,41 +627,15 @@ impl LbmSolver {
                     (&wux[o..o + w], &wuy[o..o + w])
                 });
                 let me = &solid[y * wp + 1..y * wp + 1 + w];
-                let mut lanes: Vec<&mut [f32]> =
-                    out.chunks_mut(wp).map(|c| &mut c[1..1 + w]).collect();
-                let (rho_o, ux_o, uy_o) = (
-                    &mut rho_o[1..1 + w],
-                    &mut ux_o[1..1 + w],
-                    &mut uy_o[1..1 + w],
-                );
-                for i in 0..w {
-                    let mut fin = [0.0f32; 9];
-                    let mut r_own = ref_rho;
-                    if MOVING {
-                        for q in 0..9 {
-                            r_own += own[q][i];
-                        }
-                    }
-                    for q in 0..9 {
-                        let pulled = src[q][i];
-                        // Half-way bounce-back: the population that left this node
-                        // towards the wall comes back reversed (+ the wall's momentum).
-                        let mut bb = own[OPP[q]][i];
-                        if MOVING {
-                            let (cx, cy) = cxy(q);
-                            bb += 6.0 * W[q] * r_own * (cx * wall[q].0[i] + cy * wall[q].1[i]);
-                        }
-                        fin[q] = if mask[q][i] != 0 { bb } else { pulled };
-                    }
-                    let n = collide::<SWE, TRT, SMAG>(fin, k);
-                    let is_solid = me[i] != 0;
-                    for q in 0..9 {
-                        lanes[q][i] = if is_solid { 0.0 } else { n.f[q] };
-                    }
-                    rho_o[i] = if is_solid { ref_rho } else { n.rho };
-                    ux_o[i] = if is_solid { 0.0 } else { n.u[0] };
-                    uy_o[i] = if is_solid { 0.0 } else { n.u[1] };
-                }
+                let inp = RowIn {
+                    src,
+                    own,
+                    mask,
+                    wall,
+                    me,
+                    ref_rho,
+                };
+                row_kernel::<SWE, TRT, SMAG, MOVING>(&inp, out, wp, rho_o, ux_o, uy_o, k);
             });
     }
 
@@ -983,5 +957,140 @@ impl LbmSolver {
             + self.rho.iter().filter(|v| !v.is_finite()).count()
             + self.ux.iter().filter(|v| !v.is_finite()).count()
             + self.uy.iter().filter(|v| !v.is_finite()).count()
+    }
+}
+
+/// Nodes per chunk of the row kernel.
+const L: usize = 8;
+
+/// The input slices of one output row (all `width` long, already shifted so
+/// that index `i` is node `x = i + 1`'s source for each link).
+struct RowIn<'a> {
+    src: [&'a [f32]; 9],
+    own: [&'a [f32]; 9],
+    mask: [&'a [u8]; 9],
+    wall: [(&'a [f32], &'a [f32]); 9],
+    me: &'a [u8],
+    ref_rho: f32,
+}
+
+/// True when the CPU runs the AVX2 build of the row kernel (same results:
+/// no FMA contraction either way).
+fn avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        static HAS: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+        *HAS.get_or_init(|| std::is_x86_feature_detected!("avx2"))
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    false
+}
+
+/// One output row: pull with bounce-back, collide, store. Nodes go in
+/// chunks of `L` through fixed-size local arrays, so the compiler vectorises
+/// across nodes; the last chunk is moved back to end at the row's end (it
+/// recomputes a few nodes, with identical results).
+#[allow(clippy::too_many_arguments)]
+fn row_kernel<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: bool>(
+    inp: &RowIn,
+    out: &mut [f32],
+    wp: usize,
+    rho: &mut [f32],
+    ux: &mut [f32],
+    uy: &mut [f32],
+    k: &Collide,
+) {
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::too_many_arguments)]
+    fn wide<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: bool>(
+        inp: &RowIn,
+        out: &mut [f32],
+        wp: usize,
+        rho: &mut [f32],
+        ux: &mut [f32],
+        uy: &mut [f32],
+        k: &Collide,
+    ) {
+        row_body::<SWE, TRT, SMAG, MOVING>(inp, out, wp, rho, ux, uy, k)
+    }
+    #[cfg(target_arch = "x86_64")]
+    if avx2() {
+        // SAFETY: the CPU supports AVX2 (checked at run time).
+        return unsafe { wide::<SWE, TRT, SMAG, MOVING>(inp, out, wp, rho, ux, uy, k) };
+    }
+    row_body::<SWE, TRT, SMAG, MOVING>(inp, out, wp, rho, ux, uy, k)
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn row_body<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: bool>(
+    inp: &RowIn,
+    out: &mut [f32],
+    wp: usize,
+    rho: &mut [f32],
+    ux: &mut [f32],
+    uy: &mut [f32],
+    k: &Collide,
+) {
+    let w = inp.me.len();
+    let mut i0 = 0;
+    while i0 < w {
+        // Chunk start; narrow rows (w < L) take the clamped scalar path.
+        let base = if w >= L { i0.min(w - L) } else { i0 };
+        let n = if w >= L { L } else { w };
+        let mut fin = [[0.0f32; L]; 9];
+        let mut r_own = [inp.ref_rho; L];
+        if MOVING {
+            for q in 0..9 {
+                for l in 0..n {
+                    r_own[l] += inp.own[q][base + l];
+                }
+            }
+        }
+        for q in 0..9 {
+            let o = OPP[q];
+            let (cx, cy) = cxy(q);
+            for l in 0..n {
+                let i = base + l;
+                // Half-way bounce-back: the population that left this node
+                // towards the wall comes back reversed (+ the wall's momentum).
+                let mut bb = inp.own[o][i];
+                if MOVING {
+                    bb += 6.0 * W[q] * r_own[l] * (cx * inp.wall[q].0[i] + cy * inp.wall[q].1[i]);
+                }
+                fin[q][l] = if inp.mask[q][i] != 0 {
+                    bb
+                } else {
+                    inp.src[q][i]
+                };
+            }
+        }
+        let mut fo = [[0.0f32; L]; 9];
+        let (mut ro, mut uxo, mut uyo) = ([0.0f32; L], [0.0f32; L], [0.0f32; L]);
+        for l in 0..L {
+            let mut f = [0.0f32; 9];
+            for q in 0..9 {
+                f[q] = fin[q][l];
+            }
+            let c = collide::<SWE, TRT, SMAG>(f, k);
+            for q in 0..9 {
+                fo[q][l] = c.f[q];
+            }
+            ro[l] = c.rho;
+            uxo[l] = c.u[0];
+            uyo[l] = c.u[1];
+        }
+        for l in 0..n {
+            let i = base + l;
+            let s = inp.me[i] != 0;
+            for q in 0..9 {
+                out[q * wp + 1 + i] = if s { 0.0 } else { fo[q][l] };
+            }
+            rho[1 + i] = if s { inp.ref_rho } else { ro[l] };
+            ux[1 + i] = if s { 0.0 } else { uxo[l] };
+            uy[1 + i] = if s { 0.0 } else { uyo[l] };
+        }
+        i0 = base + n;
     }
 }

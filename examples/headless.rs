@@ -96,23 +96,48 @@ fn main() {
     }
     let world = app.world();
     let updates = world.resource::<FluidClock>().updates.max(1);
-    let Some(fluid) = world.get_resource::<SphFluid>() else {
+    // What the active solver holds, whichever it is.
+    struct Summary {
+        elements: usize,
+        unit: &'static str,
+        memory: usize,
+        nonfinite: u64,
+        forces: Vec<[f32; 2]>,
+        stage_names: Vec<&'static str>,
+    }
+    let summary = if let Some(f) = world.get_resource::<SphFluid>() {
+        let s = &f.solver;
+        Summary {
+            elements: s.particles.len(),
+            unit: "particles",
+            memory: s.memory_bytes(),
+            nonfinite: s.particles.nonfinite() as u64 + s.stats.nonfinite_removed,
+            forces: Vec::new(),
+            stage_names: bevy_fluid::diagnostics::sph::stages().collect(),
+        }
+    } else if let Some(f) = world.get_resource::<LbmFluid>() {
+        let s = &f.solver;
+        let (w, h) = s.size();
+        Summary {
+            elements: w * h,
+            unit: "lattice nodes",
+            memory: s.memory_bytes(),
+            nonfinite: s.nonfinite() as u64,
+            forces: s.collider_forces().iter().map(|v| [v.x, v.y]).collect(),
+            stage_names: bevy_fluid::diagnostics::lbm::stages().collect(),
+        }
+    } else {
         eprintln!("error: the scene produced no solver (see the log above)");
         std::process::exit(1);
     };
-    let s = &fluid.solver;
     let threads = rayon::current_num_threads();
     println!(
-        "scene {:?}: {} updates, {} substeps, {} particles, {} threads",
-        scene.name,
-        updates,
-        substeps,
-        s.particles.len(),
-        threads
+        "scene {:?}: {} updates, {} solver steps, {} {}, {} threads",
+        scene.name, updates, substeps, summary.elements, summary.unit, threads
     );
     println!("{:<12} {:>10} {:>7}", "stage", "ms/update", "share");
     let total: f64 = stage_sum.values().map(|v| v.0).sum::<f64>().max(1e-12);
-    for name in bevy_fluid::diagnostics::sph::stages() {
+    for &name in &summary.stage_names {
         if let Some((ms, ran)) = stage_sum.get(name) {
             if *ran {
                 println!(
@@ -141,7 +166,7 @@ fn main() {
     for (k, v) in &diag {
         println!("  {k} = {v}");
     }
-    let nonfinite = s.particles.nonfinite() as u64 + s.stats.nonfinite_removed;
+    let nonfinite = summary.nonfinite;
     if let Some(path) = &args.json {
         let stages: BTreeMap<_, _> = stage_sum
             .iter()
@@ -157,30 +182,46 @@ fn main() {
             "file": args.scene,
             "steps": updates,
             "threads": threads,
-            "elements": s.particles.len(),
+            "elements": summary.elements,
+            "element_kind": summary.unit,
             "ms_per_step": ms_per_step,
             "substeps": substeps,
             "ms_per_update": ms_per_update,
             "stages": stages,
             "skipped": stage_sum.iter().filter(|(_, v)| !v.1).map(|(k, _)| k.clone()).collect::<Vec<_>>(),
             "nonfinite": nonfinite,
-            "memory_bytes": s.memory_bytes(),
-            "bytes_per_element": s.memory_bytes() as f64 / s.particles.len().max(1) as f64,
+            "memory_bytes": summary.memory,
+            "bytes_per_element": summary.memory as f64 / summary.elements.max(1) as f64,
+            "collider_forces": summary.forces,
             "diagnostics": diag,
         });
         std::fs::write(path, serde_json::to_string_pretty(&j).unwrap()).expect("write json");
     }
     if let Some(path) = &args.dump {
         let mut f = std::io::BufWriter::new(std::fs::File::create(path).expect("create csv"));
-        writeln!(f, "id,x,y,vx,vy").unwrap();
-        let p = &s.particles;
-        for i in 0..p.len() {
-            writeln!(
-                f,
-                "{},{},{},{},{}",
-                p.id[i], p.pos[i].x, p.pos[i].y, p.vel[i].x, p.vel[i].y
-            )
-            .unwrap();
+        if let Some(fluid) = world.get_resource::<SphFluid>() {
+            writeln!(f, "id,x,y,vx,vy").unwrap();
+            let p = &fluid.solver.particles;
+            for i in 0..p.len() {
+                writeln!(
+                    f,
+                    "{},{},{},{},{}",
+                    p.id[i], p.pos[i].x, p.pos[i].y, p.vel[i].x, p.vel[i].y
+                )
+                .unwrap();
+            }
+        } else if let Some(fluid) = world.get_resource::<LbmFluid>() {
+            // Node centres (m); density (NS, lattice units) or depth (m); velocity (m/s).
+            let s = &fluid.solver;
+            let (w, h) = s.size();
+            writeln!(f, "x,y,value,u,v,solid").unwrap();
+            for y in 0..h {
+                for x in 0..w {
+                    let p = s.node_pos(x, y);
+                    let (r, u, solid) = s.node(x, y);
+                    writeln!(f, "{},{},{},{},{},{}", p.x, p.y, r, u.x, u.y, solid as u8).unwrap();
+                }
+            }
         }
     }
     if nonfinite > 0 {

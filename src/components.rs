@@ -3,6 +3,7 @@
 
 use crate::core::boundary::{Contact, EdgeKind};
 use crate::core::error::{ParamError, check_min, check_range};
+use crate::core::lbm::LbmParams;
 use crate::core::sph::SphParams;
 use bevy::prelude::*;
 use parry2d::shape::SharedShape;
@@ -13,6 +14,9 @@ use serde::{Deserialize, Serialize};
 pub enum SolverKind {
     /// Smoothed particle hydrodynamics.
     Sph(SphParams),
+    /// D2Q9 lattice Boltzmann (Navier–Stokes or shallow water); the lattice's
+    /// lower-left corner sits at the domain's `min`.
+    Lbm(LbmParams),
 }
 
 impl Default for SolverKind {
@@ -57,6 +61,37 @@ impl FluidDomain {
         }
     }
 
+    /// An LBM lattice with its lower-left corner at `origin`; the domain's box
+    /// is the lattice's extent.
+    pub fn lbm(origin: Vec2, params: LbmParams) -> Self {
+        let size = Vec2::new(params.width as f32, params.height as f32) * params.spacing;
+        Self {
+            min: origin,
+            max: origin + size,
+            edges: [EdgeKind::Wall; 4],
+            restitution: 0.0,
+            friction: 0.0,
+            initial_relaxation: 0,
+            solver: SolverKind::Lbm(params),
+        }
+    }
+
+    /// LBM parameters, when the domain runs LBM.
+    pub fn lbm_params(&self) -> Option<&LbmParams> {
+        match &self.solver {
+            SolverKind::Lbm(p) => Some(p),
+            _ => None,
+        }
+    }
+
+    /// Mutable LBM parameters.
+    pub fn lbm_params_mut(&mut self) -> Option<&mut LbmParams> {
+        match &mut self.solver {
+            SolverKind::Lbm(p) => Some(p),
+            _ => None,
+        }
+    }
+
     /// Sets the edge kinds (left, right, bottom, top).
     pub fn with_edges(mut self, edges: [EdgeKind; 4]) -> Self {
         self.edges = edges;
@@ -67,6 +102,7 @@ impl FluidDomain {
     pub fn sph_params(&self) -> Option<&SphParams> {
         match &self.solver {
             SolverKind::Sph(p) => Some(p),
+            _ => None,
         }
     }
 
@@ -74,6 +110,7 @@ impl FluidDomain {
     pub fn sph_params_mut(&mut self) -> Option<&mut SphParams> {
         match &mut self.solver {
             SolverKind::Sph(p) => Some(p),
+            _ => None,
         }
     }
 
@@ -103,6 +140,7 @@ impl FluidDomain {
         check_range("friction", self.friction, 0.0, 1.0)?;
         match &self.solver {
             SolverKind::Sph(p) => p.validate().map_err(|e| e.within("sph")),
+            SolverKind::Lbm(p) => p.validate().map_err(|e| e.within("lbm")),
         }
     }
 }

@@ -62,6 +62,55 @@ pub mod sph {
     }
 }
 
+/// Paths of the LBM diagnostics.
+pub mod lbm {
+    use super::DiagnosticPath;
+    /// Stage timers (ms per update, summed over lattice steps).
+    pub fn stages() -> impl Iterator<Item = &'static str> {
+        crate::core::lbm::STAGES.into_iter()
+    }
+    /// Whole update (ms).
+    pub const STEP: DiagnosticPath = DiagnosticPath::const_new("fluid/lbm/step");
+    /// Fluid nodes.
+    pub const NODES: DiagnosticPath = DiagnosticPath::const_new("fluid/lbm/nodes");
+    /// Lattice steps in the last update.
+    pub const STEPS: DiagnosticPath = DiagnosticPath::const_new("fluid/lbm/steps");
+    /// Million lattice updates per second of the solver stages.
+    pub const MLUPS: DiagnosticPath = DiagnosticPath::const_new("fluid/lbm/mlups");
+    /// Mass drift since creation (%).
+    pub const MASS_DRIFT: DiagnosticPath = DiagnosticPath::const_new("fluid/lbm/mass_drift");
+    /// Largest Mach (NS) or Froude (shallow water) number.
+    pub const MAX_NUMBER: DiagnosticPath = DiagnosticPath::const_new("fluid/lbm/max_number");
+    /// Largest speed (m/s).
+    pub const MAX_SPEED: DiagnosticPath = DiagnosticPath::const_new("fluid/lbm/max_speed");
+    /// Bytes held by the lattice.
+    pub const MEMORY: DiagnosticPath = DiagnosticPath::const_new("fluid/lbm/memory_bytes");
+    /// Drag (x force) on the first wall (N; NS per metre of depth).
+    pub const FORCE_X: DiagnosticPath = DiagnosticPath::const_new("fluid/lbm/force_x");
+    /// Lift (y force) on the first wall.
+    pub const FORCE_Y: DiagnosticPath = DiagnosticPath::const_new("fluid/lbm/force_y");
+
+    /// Path of a stage timer.
+    pub fn stage(name: &str) -> DiagnosticPath {
+        DiagnosticPath::new(format!("fluid/lbm/{name}"))
+    }
+
+    /// Every counter path with its suffix.
+    pub fn counters() -> [(DiagnosticPath, &'static str); 9] {
+        [
+            (NODES, ""),
+            (STEPS, ""),
+            (MLUPS, ""),
+            (MASS_DRIFT, "%"),
+            (MAX_NUMBER, ""),
+            (MAX_SPEED, " m/s"),
+            (MEMORY, " B"),
+            (FORCE_X, " N"),
+            (FORCE_Y, " N"),
+        ]
+    }
+}
+
 /// One stage as the profiler shows it.
 #[derive(Debug, Clone, Reflect)]
 pub struct StageReport {
@@ -79,7 +128,7 @@ pub struct StageReport {
 #[derive(Resource, Debug, Clone, Default, Reflect)]
 #[reflect(Resource)]
 pub struct FluidProfile {
-    /// Solver name (`"sph"`).
+    /// Solver name (`"sph"`, `"lbm (…)"`).
     pub solver: &'static str,
     /// Stages in run order.
     pub stages: Vec<StageReport>,
@@ -112,7 +161,19 @@ impl Plugin for FluidDiagnosticsPlugin {
                 .with_suffix("ms")
                 .with_max_history_length(HISTORY),
         );
-        for (path, suffix) in sph::counters() {
+        for name in lbm::stages() {
+            app.register_diagnostic(
+                Diagnostic::new(lbm::stage(name))
+                    .with_suffix("ms")
+                    .with_max_history_length(HISTORY),
+            );
+        }
+        app.register_diagnostic(
+            Diagnostic::new(lbm::STEP)
+                .with_suffix("ms")
+                .with_max_history_length(HISTORY),
+        );
+        for (path, suffix) in sph::counters().into_iter().chain(lbm::counters()) {
             app.register_diagnostic(
                 Diagnostic::new(path)
                     .with_suffix(suffix)

@@ -1,8 +1,8 @@
 //! # bevy_fluid
 //!
-//! Real-time 2D fluid simulation for Bevy: SPH today (Clavet double-density
-//! relaxation and incompressible IISPH), with FLIP and LBM planned on the same
-//! foundation. A game adds [`FluidPlugins`], spawns a [`FluidDomain`], walls
+//! Real-time 2D fluid simulation for Bevy: SPH (Clavet double-density
+//! relaxation and incompressible IISPH) and D2Q9 lattice Boltzmann
+//! (Navier–Stokes and shallow water), with FLIP planned on the same foundation. A game adds [`FluidPlugins`], spawns a [`FluidDomain`], walls
 //! ([`FluidWall`]: a parry2d shape + `Transform`) and emitters, and gets the
 //! simulation, per-stage diagnostics in Bevy's `DiagnosticsStore`, particle
 //! rendering and an optional egui profiling overlay.
@@ -36,6 +36,7 @@
 //! | [`FluidCollidersPlugin`] | turns [`FluidWall`] components into parry2d colliders and tracks their motion |
 //! | [`FluidDiagnosticsPlugin`] | registers every stage timer and counter in `DiagnosticsStore` |
 //! | [`SphPlugin`] | the SPH solver: allocates only when a domain asks for SPH |
+//! | [`LbmPlugin`] | the D2Q9 lattice Boltzmann solver (Navier–Stokes, shallow water): allocates only when a domain asks for LBM |
 //! | [`FluidScenePlugin`] | loads RON scenes from `assets/scenes` and spawns them |
 //! | `FluidRenderPlugin` (feature `render`) | one dynamic mesh for all particles, wall meshes, wall dragging |
 //! | `FluidOverlayPlugin` (feature `egui`) | the egui profiling overlay with controls |
@@ -53,6 +54,7 @@ pub mod colliders;
 pub mod components;
 pub mod core;
 pub mod diagnostics;
+pub mod lbm;
 #[cfg(feature = "render")]
 pub mod render;
 pub mod scene;
@@ -70,6 +72,7 @@ pub use components::{
     FluidBlock, FluidDomain, FluidEmitter, FluidSink, FluidWall, SolverKind, WallShape,
 };
 pub use diagnostics::FluidDiagnosticsPlugin;
+pub use lbm::LbmPlugin;
 pub use scene::FluidScenePlugin;
 pub use schedule::{FluidClock, FluidSchedulePlugin, FluidSystems};
 pub use sph::SphPlugin;
@@ -113,6 +116,7 @@ impl PluginGroup for FluidPlugins {
             .add(FluidCollidersPlugin)
             .add(FluidDiagnosticsPlugin)
             .add(SphPlugin::new(self.schedule))
+            .add(LbmPlugin::new(self.schedule))
             .add(FluidScenePlugin);
         if self.headless {
             return b;
@@ -128,7 +132,11 @@ impl PluginGroup for FluidPlugins {
 /// The user-facing items.
 pub mod prelude {
     pub use crate::core::boundary::EdgeKind;
+    pub use crate::core::lbm::{
+        Collision, LbmEdge, LbmModel, LbmParams, Limiter, Profile, ShallowWater,
+    };
     pub use crate::core::sph::{PressureSolver, SphParams};
+    pub use crate::lbm::LbmFluid;
     pub use crate::scene::{FluidScene, SceneError};
     pub use crate::sph::SphFluid;
     pub use crate::{

@@ -65,7 +65,9 @@ fn default_dt() -> f32 {
 pub struct DomainDesc {
     /// Lower-left corner (m).
     pub min: Vec2,
-    /// Upper-right corner (m).
+    /// Upper-right corner (m). LBM scenes may leave it out: the lattice's
+    /// width × height × spacing defines the box.
+    #[serde(default)]
     pub max: Vec2,
     /// Left, right, bottom, top.
     #[serde(default = "closed")]
@@ -261,6 +263,9 @@ impl FluidScene {
     /// The domain as a component.
     pub fn domain_component(&self) -> FluidDomain {
         let d = &self.domain;
+        if let SolverKind::Lbm(p) = &self.solver {
+            return FluidDomain::lbm(d.min, *p);
+        }
         FluidDomain {
             min: d.min,
             max: d.max,

@@ -4,9 +4,16 @@
 //!   particle), rewritten every frame from the solver's arrays and coloured by
 //!   [`ParticleColoring`].
 //! * Walls get a mesh of their outline; the domain box is drawn with gizmos.
+//! * An LBM lattice is one texture ([`LbmView`]: speed, vorticity, density or
+//!   depth, mask; nearest or bilinear); the pointer paints (left) and erases
+//!   (right) solid clusters.
 //! * Walls can be dragged with the left mouse button and rotated with the
 //!   wheel or `Q`/`E` while held; [`PointerCaptured`] (set by the overlay)
 //!   keeps UI clicks from grabbing walls.
+
+mod lbm;
+
+pub use lbm::{LbmField, LbmView};
 
 use crate::colliders::{ColliderShape, pose_of};
 use crate::components::{FluidDomain, FluidEmitter, FluidWall};
@@ -77,6 +84,7 @@ impl Plugin for FluidRenderPlugin {
                 (drag_walls, wall_visuals, emitter_visuals, draw_domain),
             )
             .add_systems(PostUpdate, update_particle_mesh);
+        lbm::plugin(app);
     }
 }
 
@@ -139,7 +147,7 @@ fn setup_assets(
     commands.insert_resource(ParticleAssets { mesh });
 }
 
-fn ramp(t: f32, stops: &[[f32; 3]]) -> [f32; 3] {
+pub(crate) fn ramp(t: f32, stops: &[[f32; 3]]) -> [f32; 3] {
     let t = t.clamp(0.0, 1.0) * (stops.len() - 1) as f32;
     let i = (t as usize).min(stops.len() - 2);
     let f = t - i as f32;
@@ -289,7 +297,7 @@ fn draw_domain(mut gizmos: Gizmos, domains: Query<&FluidDomain>) {
 
 /// Drags walls with the left button; wheel or Q/E rotate the held wall.
 #[allow(clippy::too_many_arguments)]
-fn drag_walls(
+pub(crate) fn drag_walls(
     buttons: Res<ButtonInput<MouseButton>>,
     keys: Res<ButtonInput<KeyCode>>,
     mut wheel: MessageReader<MouseWheel>,

@@ -113,7 +113,9 @@ fn create_sph(
         }
         return;
     };
-    let SolverKind::Sph(params) = domain.solver;
+    let SolverKind::Sph(params) = domain.solver else {
+        return;
+    };
     let fresh = fluid.as_ref().is_none_or(|f| f.domain != entity) || domain.is_added();
     if fresh {
         if let Err(e) = domain.validate() {

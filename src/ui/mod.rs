@@ -9,13 +9,16 @@
 
 use crate::FluidDomain;
 use crate::components::FluidEmitter;
+use crate::core::lbm::{Collision, LbmEdge};
 use crate::core::sph::PressureSolver;
+use crate::diagnostics::lbm as lbm_paths;
 use crate::diagnostics::{FluidProfile, HISTORY, sph as paths};
-use crate::render::{ParticleColoring, PointerCaptured};
+use crate::lbm::LbmFluid;
+use crate::render::{LbmField, LbmView, ParticleColoring, PointerCaptured};
 use crate::scene::SceneLibrary;
 use crate::schedule::FluidClock;
 use crate::sph::SphFluid;
-use bevy::diagnostic::{DiagnosticsStore, FrameTimeDiagnosticsPlugin};
+use bevy::diagnostic::{DiagnosticPath, DiagnosticsStore, FrameTimeDiagnosticsPlugin};
 use bevy::prelude::*;
 use bevy_egui::{EguiContexts, EguiPlugin, EguiPrimaryContextPass, egui};
 use egui_plot::{Legend, Line, Plot, PlotPoints};
@@ -86,6 +89,8 @@ fn overlay(
     store: Res<DiagnosticsStore>,
     profile: Res<FluidProfile>,
     fluid: Option<Res<SphFluid>>,
+    lbm: Option<Res<LbmFluid>>,
+    mut view: ResMut<LbmView>,
     mut clock: ResMut<FluidClock>,
     mut library: Option<ResMut<SceneLibrary>>,
     mut domains: Query<&mut FluidDomain>,
@@ -100,8 +105,12 @@ fn overlay(
     }
     let value =
         |p: &bevy::diagnostic::DiagnosticPath| store.get(p).and_then(|d| d.value()).unwrap_or(0.0);
+    // Top right by default, so the scene's left side (where the coursework
+    // scenes put their taps and obstacles) stays visible.
+    let right = ctx.content_rect().right();
     egui::Window::new("Fluid profiler")
         .default_width(360.0)
+        .default_pos(egui::pos2(right - 420.0, 10.0))
         .show(ctx, |ui| {
             let fps = store
                 .get(&FrameTimeDiagnosticsPlugin::FPS)
@@ -125,7 +134,7 @@ fn overlay(
                 for s in &profile.stages {
                     ui.label(s.name);
                     if s.ran {
-                        let d = store.get(&paths::stage(s.name));
+                        let d = store.get(&DiagnosticPath::new(s.path.clone()));
                         let mean = d.and_then(|d| d.average()).unwrap_or(0.0);
                         let max = d
                             .map(|d| d.values().cloned().fold(0.0, f64::max))
@@ -161,20 +170,49 @@ fn overlay(
                     }
                 });
             ui.separator();
-            ui.label(format!(
-                "particles {:.0}   neighbours {:.1}   memory {:.2} MB",
-                value(&paths::PARTICLES),
-                value(&paths::MEAN_NEIGHBOURS),
-                value(&paths::MEMORY) / 1e6
-            ));
-            ui.label(format!(
-            "density error mean {:.3}% max {:.2}%   CFL {:.2}   v_max {:.2} m/s   iterations {:.0}",
-            value(&paths::DENSITY_ERROR_MEAN),
-            value(&paths::DENSITY_ERROR_MAX),
-            value(&paths::MAX_CFL),
-            value(&paths::MAX_SPEED),
-            value(&paths::PRESSURE_ITERATIONS)
-        ));
+            if let Some(l) = lbm.as_ref() {
+                ui.label(format!(
+                    "{} nodes   {:.1} MLUPS   memory {:.2} MB",
+                    value(&lbm_paths::NODES),
+                    value(&lbm_paths::MLUPS),
+                    value(&lbm_paths::MEMORY) / 1e6
+                ));
+                ui.label(format!(
+                    "mass drift {:+.4}%   max {} {:.3}   v_max {:.3} m/s",
+                    value(&lbm_paths::MASS_DRIFT),
+                    if profile.solver.contains("shallow") {
+                        "Froude"
+                    } else {
+                        "Mach"
+                    },
+                    value(&lbm_paths::MAX_NUMBER),
+                    value(&lbm_paths::MAX_SPEED)
+                ));
+                for (i, f) in l.solver.collider_forces().iter().enumerate() {
+                    ui.label(format!(
+                        "wall {i}: drag {:.4} N, lift {:.4} N",
+                        f.x, f.y
+                    ));
+                }
+                if let Some(err) = l.last_error.clone() {
+                    ui.colored_label(egui::Color32::LIGHT_RED, err);
+                }
+            } else {
+                ui.label(format!(
+                    "particles {:.0}   neighbours {:.1}   memory {:.2} MB",
+                    value(&paths::PARTICLES),
+                    value(&paths::MEAN_NEIGHBOURS),
+                    value(&paths::MEMORY) / 1e6
+                ));
+                ui.label(format!(
+                    "density error mean {:.3}% max {:.2}%   CFL {:.2}   v_max {:.2} m/s   iterations {:.0}",
+                    value(&paths::DENSITY_ERROR_MEAN),
+                    value(&paths::DENSITY_ERROR_MAX),
+                    value(&paths::MAX_CFL),
+                    value(&paths::MAX_SPEED),
+                    value(&paths::PRESSURE_ITERATIONS)
+                ));
+            }
             if let Some(err) = fluid.as_ref().and_then(|f| f.last_error.clone()) {
                 ui.colored_label(egui::Color32::LIGHT_RED, err);
             }
@@ -211,12 +249,52 @@ fn overlay(
                     lib.select(current);
                 }
             }
-            ui.horizontal(|ui| {
-                ui.label("colour");
-                ui.radio_value(&mut *coloring, ParticleColoring::Speed, "speed");
-                ui.radio_value(&mut *coloring, ParticleColoring::Density, "density");
-                ui.radio_value(&mut *coloring, ParticleColoring::Water, "water");
-            });
+            if lbm.is_some() {
+                ui.horizontal(|ui| {
+                    ui.label("view");
+                    ui.radio_value(&mut view.field, LbmField::Speed, "speed");
+                    ui.radio_value(&mut view.field, LbmField::Vorticity, "vorticity");
+                    ui.radio_value(&mut view.field, LbmField::Density, "density/depth");
+                    ui.radio_value(&mut view.field, LbmField::Mask, "mask");
+                    ui.checkbox(&mut view.bilinear, "bilinear");
+                });
+                ui.add(egui::Slider::new(&mut view.brush, 0.005..=0.5).logarithmic(true).text("brush (m)"));
+            } else {
+                ui.horizontal(|ui| {
+                    ui.label("colour");
+                    ui.radio_value(&mut *coloring, ParticleColoring::Speed, "speed");
+                    ui.radio_value(&mut *coloring, ParticleColoring::Density, "density");
+                    ui.radio_value(&mut *coloring, ParticleColoring::Water, "water");
+                });
+            }
+            for mut d in &mut domains {
+                let Some(p0) = d.lbm_params().copied() else {
+                    continue;
+                };
+                let mut p = p0;
+                ui.horizontal(|ui| {
+                    ui.label("collision");
+                    let trt = matches!(p.collision, Collision::Trt { .. });
+                    if ui.radio(!trt, "BGK").clicked() {
+                        p.collision = Collision::Bgk;
+                    }
+                    if ui.radio(trt, "TRT (Λ = 3/16)").clicked() && !trt {
+                        p.collision = Collision::TRT;
+                    }
+                });
+                ui.add(egui::Slider::new(&mut p.tau, 0.5001..=2.0).logarithmic(true).text("τ"));
+                ui.label(format!("ν = {:.3e} m²/s", p.viscosity()));
+                ui.add(egui::Slider::new(&mut p.smagorinsky, 0.0..=0.5).text("Smagorinsky C_s"));
+                let e = p.lattice_speed();
+                if let LbmEdge::Velocity { speed, .. } = &mut p.edges[0] {
+                    ui.add(egui::Slider::new(speed, 0.0..=0.3 * e).text("inlet speed (m/s)"));
+                }
+                if p != p0
+                    && let Some(dst) = d.lbm_params_mut()
+                {
+                    *dst = p;
+                }
+            }
             for mut d in &mut domains {
                 let Some(p0) = d.sph_params().copied() else {
                     continue;

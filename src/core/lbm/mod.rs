@@ -35,6 +35,9 @@ const COLLIDE_STREAM: usize = 1;
 const MACROSCOPIC: usize = 2;
 const FORCES: usize = 3;
 
+/// Fastest collider surface speed passed to bounce-back, in lattice units.
+pub const MAX_WALL_SPEED: f32 = 0.3;
+
 /// Owner tag of a node: what made it solid.
 const FLUID: u16 = 0;
 const PAINTED: u16 = 1;
@@ -109,6 +112,8 @@ pub struct LbmSolver {
     wall_ux: Vec<f32>,
     wall_uy: Vec<f32>,
     moving: bool,
+    /// Collider nodes whose speed was clamped to `MAX_WALL_SPEED` (cumulative).
+    clamped_walls: u64,
     links: Vec<Link>,
     forces: Vec<Vec2>,
     initial_mass: f64,
@@ -144,6 +149,7 @@ impl LbmSolver {
             wall_ux: vec![0.0; n],
             wall_uy: vec![0.0; n],
             moving: false,
+            clamped_walls: 0,
             links: Vec::new(),
             forces: Vec::new(),
             initial_mass: 0.0,
@@ -288,7 +294,7 @@ impl LbmSolver {
         let set = |s: &mut Self, p: usize, edge: LbmEdge, y: usize| {
             let (solid, v) = match edge {
                 LbmEdge::Wall { velocity } => (true, velocity / e),
-                LbmEdge::Velocity { speed, profile } => {
+                LbmEdge::Velocity { speed, profile, .. } => {
                     let h = s.params.height as f32;
                     let t = ((y as f32 - 0.5) / h).clamp(0.0, 1.0);
                     let k = match profile {
@@ -457,8 +463,16 @@ impl LbmSolver {
                         } else {
                             Vec2::ZERO
                         };
-                        self.wall_ux[p] = v.x / e;
-                        self.wall_uy[p] = v.y / e;
+                        // Bounce-back stays positive only for walls well below the
+                        // lattice speed: faster walls (a teleport, a fling) are
+                        // clamped to MAX_WALL_SPEED and counted.
+                        let mut v = v / e;
+                        if v.length() > MAX_WALL_SPEED {
+                            v = v.clamp_length_max(MAX_WALL_SPEED);
+                            self.clamped_walls += 1;
+                        }
+                        self.wall_ux[p] = v.x;
+                        self.wall_uy[p] = v.y;
                     }
                 }
             }
@@ -706,16 +720,18 @@ impl LbmSolver {
                         let f = &mut fin;
                         let (side_sum, tang) = (f[0] + f[2] + f[4], 0.5 * (f[2] - f[4]));
                         match (side, edge) {
-                            (0, LbmEdge::Velocity { .. }) => {
+                            (0, LbmEdge::Velocity { value, .. }) => {
                                 let u = self.wall_ux[y * wp];
-                                let r = (side_sum + 2.0 * (f[3] + f[6] + f[7])) / (1.0 - u);
+                                let r = value
+                                    .unwrap_or((side_sum + 2.0 * (f[3] + f[6] + f[7])) / (1.0 - u));
                                 f[1] = f[3] + 2.0 / 3.0 * r * u;
                                 f[5] = f[7] - tang + r * u / 6.0;
                                 f[8] = f[6] + tang + r * u / 6.0;
                             }
-                            (1, LbmEdge::Velocity { .. }) => {
+                            (1, LbmEdge::Velocity { value, .. }) => {
                                 let u = self.wall_ux[y * wp + wp - 1];
-                                let r = (side_sum + 2.0 * (f[1] + f[5] + f[8])) / (1.0 + u);
+                                let r = value
+                                    .unwrap_or((side_sum + 2.0 * (f[1] + f[5] + f[8])) / (1.0 + u));
                                 f[3] = f[1] - 2.0 / 3.0 * r * u;
                                 f[7] = f[5] + tang - r * u / 6.0;
                                 f[6] = f[8] - tang - r * u / 6.0;
@@ -739,7 +755,16 @@ impl LbmSolver {
                         for q in 0..9 {
                             fin[q] -= rest[q];
                         }
-                        let n = collide::<SWE, TRT, SMAG>(fin, k);
+                        let mut n = collide::<SWE, TRT, SMAG>(fin, k);
+                        if let LbmEdge::Velocity { value: Some(v), .. } = edge {
+                            // Over-specified inlet: leave at the equilibrium of the
+                            // prescribed depth/density and velocity.
+                            let u = self.wall_ux[y * wp + if side == 0 { 0 } else { wp - 1 }];
+                            let r0 = self.params.initial_value;
+                            n.f = equilibrium_shifted::<SWE>(v, v - r0, u, 0.0, k.g_eq);
+                            n.rho = v;
+                            n.u = [u, 0.0];
+                        }
                         for q in 0..9 {
                             self.g[at(wp, y, q, x)] = n.f[q];
                         }
@@ -784,6 +809,12 @@ impl LbmSolver {
             // c_q̄ = −c_q.
             self.forces[l.owner as usize] -= Vec2::new(cx, cy) * (m * scale);
         }
+    }
+
+    /// Collider nodes whose surface speed exceeded `MAX_WALL_SPEED` lattice
+    /// units and was clamped, since creation.
+    pub fn clamped_wall_nodes(&self) -> u64 {
+        self.clamped_walls
     }
 
     /// Per-collider force (N; NS: per metre of depth, with ρ = 1000 kg/m³ at

@@ -83,6 +83,12 @@ pub enum LbmEdge {
         /// Uniform or parabolic.
         #[serde(default)]
         profile: Profile,
+        /// Also fix the density (NS) or depth (SWE, m) on the inlet instead of
+        /// letting it follow from the populations: the coursework's
+        /// over-specified inlet, which keeps the discharge `h·u` fixed when the
+        /// flow accelerates downstream (a free depth there draws down to zero).
+        #[serde(default)]
+        value: Option<f32>,
     },
     /// Zou–He pressure outlet (left or right edge): density (NS, 1 = rest) or
     /// depth (shallow water, m) is prescribed, the normal velocity follows.
@@ -240,7 +246,10 @@ impl LbmParams {
                         ));
                     }
                 }
-                LbmEdge::Velocity { speed, .. } => {
+                LbmEdge::Velocity { speed, value, .. } => {
+                    if let Some(v) = value {
+                        check_min(&format!("{name}.value"), v, 0.0, false)?;
+                    }
                     if k > 1 {
                         return Err(ParamError::new(name, edge, "Velocity only on left/right"));
                     }

@@ -276,6 +276,11 @@ impl FluidWall {
         Self::new(WallShape::Cuboid { half_extents: half })
     }
 
+    /// A round wall (an LBM obstacle, a ball) of radius `radius`.
+    pub fn ball(radius: f32) -> Self {
+        Self::new(WallShape::Ball { radius })
+    }
+
     /// A wall of any shape.
     pub fn new(shape: WallShape) -> Self {
         Self {

@@ -41,6 +41,10 @@ fn plugins_step_and_publish_stage_timings() {
     for _ in 0..20 {
         app.update();
     }
+    assert!(
+        app.world().get_resource::<LbmFluid>().is_none(),
+        "an SPH scene allocates no lattice"
+    );
     let fluid = app.world().resource::<SphFluid>();
     assert!(fluid.len() > 200, "block filled: {}", fluid.len());
     let store = app.world().resource::<DiagnosticsStore>();
@@ -201,4 +205,81 @@ fn shipped_scenes_load() {
             FluidScene::load(&path).unwrap_or_else(|e| panic!("{e}"));
         }
     }
+}
+
+#[test]
+fn lbm_domain_runs_alone_and_publishes_its_diagnostics() {
+    use bevy_fluid::diagnostics::lbm;
+    let mut app = app();
+    app.insert_resource(TimeUpdateStrategy::FixedTimesteps(1));
+    // 60 Hz updates, lattice Δt = 1/240 s: four lattice steps per update.
+    let params = LbmParams {
+        width: 64,
+        height: 32,
+        spacing: 0.01,
+        time_step: 1.0 / 240.0,
+        edges: [
+            LbmEdge::Velocity {
+                speed: 0.2,
+                profile: Profile::Parabolic,
+                value: None,
+            },
+            LbmEdge::Pressure { value: 1.0 },
+            LbmEdge::WALL,
+            LbmEdge::WALL,
+        ],
+        ..Default::default()
+    };
+    let world = app.world_mut();
+    world.spawn(FluidDomain::lbm(Vec2::ZERO, params));
+    let wall = world
+        .spawn((FluidWall::ball(0.04), Transform::from_xyz(0.2, 0.16, 0.0)))
+        .id();
+    for _ in 0..30 {
+        app.update();
+    }
+    assert!(
+        app.world().get_resource::<SphFluid>().is_none(),
+        "no SPH allocated"
+    );
+    let fluid = app.world().resource::<LbmFluid>();
+    assert_eq!(fluid.steps_last_update, 4);
+    let drag = fluid.force_on(wall).expect("the wall touches the fluid");
+    assert!(drag.x > 0.0, "flow pushes the cylinder downstream: {drag}");
+    let store = app.world().resource::<DiagnosticsStore>();
+    for name in ["boundaries", "collide_stream", "macroscopic", "forces"] {
+        let v = store
+            .get(&lbm::stage(name))
+            .and_then(|d| d.value())
+            .unwrap_or_else(|| panic!("{name} measured"));
+        assert!(v > 0.0 && v.is_finite(), "{name} = {v} ms");
+    }
+    let nodes = store.get(&lbm::NODES).and_then(|d| d.value()).unwrap();
+    assert!(nodes > 1900.0 && nodes < 2048.0, "fluid nodes {nodes}");
+    assert!(store.get(&lbm::MLUPS).and_then(|d| d.value()).unwrap() > 0.0);
+    let profile = app.world().resource::<FluidProfile>();
+    assert!(profile.solver.starts_with("lbm"));
+    assert_eq!(profile.stages.len(), 4);
+    // Despawning the domain frees the lattice.
+    let domain = fluid.domain;
+    app.world_mut().despawn(domain);
+    app.update();
+    assert!(app.world().get_resource::<LbmFluid>().is_none());
+}
+
+#[test]
+fn invalid_lbm_domain_is_rejected_with_the_field() {
+    let p = LbmParams {
+        tau: 0.5,
+        ..Default::default()
+    };
+    let e = FluidDomain::lbm(Vec2::ZERO, p).validate().unwrap_err();
+    assert_eq!(e.field, "lbm.tau");
+    let mut app = app();
+    app.insert_resource(TimeUpdateStrategy::FixedTimesteps(1));
+    app.world_mut().spawn(FluidDomain::lbm(Vec2::ZERO, p));
+    for _ in 0..3 {
+        app.update();
+    }
+    assert!(app.world().get_resource::<LbmFluid>().is_none());
 }

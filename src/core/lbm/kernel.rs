@@ -13,6 +13,16 @@
 //! flow than storing `f` itself (mass and velocity sums lose no precision to
 //! the large rest part).
 
+/// `for_links!(q in [0, 1, …] => { … })`: the loop over links written out,
+/// so `q` is a constant in each copy (the lattice constants fold, zero
+/// components vanish, and the lane loops inside vectorise).
+macro_rules! for_links {
+    ($q:ident in [$($v:literal),*] => $body:block) => {
+        $( { #[allow(non_upper_case_globals)] const $q: usize = $v; $body } )*
+    };
+}
+pub(crate) use for_links;
+
 /// Lattice velocities: rest, E, N, W, S, NE, NW, SW, SE.
 pub const C: [(i32, i32); 9] = [
     (0, 0),
@@ -203,6 +213,124 @@ pub fn collide<const SWE: bool, const TRT: bool, const SMAG: bool>(
     }
 }
 
+/// [`collide`] over `N` nodes at once, every statement a loop over lanes (so
+/// it vectorises), with the same operations in the same order: bit-identical
+/// to calling [`collide`] per node.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub fn collide_lanes<const SWE: bool, const TRT: bool, const SMAG: bool, const N: usize>(
+    f: &[[f32; N]; 9],
+    k: &Collide,
+    out: &mut [[f32; N]; 9],
+    rho: &mut [f32; N],
+    ux: &mut [f32; N],
+    uy: &mut [f32; N],
+) {
+    let (mut drho, mut jx, mut jy) = ([0.0f32; N], [0.0f32; N], [0.0f32; N]);
+    for_links!(q in [0, 1, 2, 3, 4, 5, 6, 7, 8] => {
+        for l in 0..N {
+            drho[l] += f[q][l];
+            jx[l] += CX[q] * f[q][l];
+            jy[l] += CY[q] * f[q][l];
+        }
+    });
+    let (mut inv, mut fx, mut fy) = ([0.0f32; N], [0.0f32; N], [0.0f32; N]);
+    for l in 0..N {
+        rho[l] = k.rho_ref + drho[l];
+        inv[l] = 1.0 / rho[l];
+        fx[l] = rho[l] * k.accel[0];
+        fy[l] = rho[l] * k.accel[1];
+    }
+    if SWE {
+        for l in 0..N {
+            fx[l] -= rho[l] * k.slope[0];
+            fy[l] -= rho[l] * k.slope[1];
+        }
+        if k.manning > 0.0 {
+            for l in 0..N {
+                let (ux0, uy0) = (jx[l] * inv[l], jy[l] * inv[l]);
+                let cf = k.manning * inv_cbrt(rho[l].max(1e-6));
+                let s = (ux0 * ux0 + uy0 * uy0).sqrt();
+                fx[l] -= cf * ux0 * s;
+                fy[l] -= cf * uy0 * s;
+            }
+        }
+    }
+    for l in 0..N {
+        ux[l] = (jx[l] + 0.5 * fx[l]) * inv[l];
+        uy[l] = (jy[l] + 0.5 * fy[l]) * inv[l];
+    }
+    if let Some(lim) = k.limit {
+        for l in 0..N {
+            let c = if SWE {
+                (k.g_eq * rho[l]).max(0.0).sqrt()
+            } else {
+                1.0 / 3f32.sqrt()
+            };
+            let s2 = ux[l] * ux[l] + uy[l] * uy[l];
+            let m = lim * c;
+            let sc = if s2 > m * m { m / s2.sqrt() } else { 1.0 };
+            ux[l] *= sc;
+            uy[l] *= sc;
+        }
+    }
+    // Shifted equilibrium (as `equilibrium_shifted`).
+    let mut feq = [[0.0f32; N]; 9];
+    for l in 0..N {
+        let usq = 1.5 * (ux[l] * ux[l] + uy[l] * uy[l]);
+        let (dp, dp0) = if SWE {
+            let r0 = rho[l] - drho[l];
+            let dp = 1.5 * k.g_eq * drho[l] * (rho[l] + r0);
+            (dp, 0.25 * (9.0 * drho[l] - 5.0 * dp))
+        } else {
+            (drho[l], drho[l])
+        };
+        feq[0][l] = W[0] * (dp0 - rho[l] * usq);
+        for_links!(q in [1, 2, 3, 4, 5, 6, 7, 8] => {
+            let cu = CX[q] * ux[l] + CY[q] * uy[l];
+            feq[q][l] = W[q] * (dp + rho[l] * (3.0 * cu + 4.5 * cu * cu - usq));
+        });
+    }
+    let mut tau = [k.tau; N];
+    if SMAG {
+        for l in 0..N {
+            let (mut pxx, mut pyy, mut pxy) = (0.0f32, 0.0f32, 0.0f32);
+            for_links!(q in [1, 2, 3, 4, 5, 6, 7, 8] => {
+                let d = f[q][l] - feq[q][l];
+                pxx += CX[q] * CX[q] * d;
+                pyy += CY[q] * CY[q] * d;
+                pxy += CX[q] * CY[q] * d;
+            });
+            let pi = (pxx * pxx + pyy * pyy + 2.0 * pxy * pxy).sqrt();
+            tau[l] = 0.5 * (tau[l] + (tau[l] * tau[l] + k.smag * pi * inv[l]).sqrt());
+        }
+    }
+    for l in 0..N {
+        let wp = 1.0 / tau[l];
+        let wm = if TRT {
+            1.0 / (0.5 + k.magic / (tau[l] - 0.5))
+        } else {
+            wp
+        };
+        let uf = ux[l] * fx[l] + uy[l] * fy[l];
+        out[0][l] =
+            f[0][l] - wp * (f[0][l] - feq[0][l]) + (1.0 - 0.5 * wp) * W[0] * (-3.0 * uf);
+        for_links!(q in [1, 2, 5, 6] => {
+            let o = OPP[q];
+            let (sp, sm) = (0.5 * (f[q][l] + f[o][l]), 0.5 * (f[q][l] - f[o][l]));
+            let (ep, em) = (0.5 * (feq[q][l] + feq[o][l]), 0.5 * (feq[q][l] - feq[o][l]));
+            let cu = CX[q] * ux[l] + CY[q] * uy[l];
+            let cf = CX[q] * fx[l] + CY[q] * fy[l];
+            let s_plus = W[q] * (9.0 * cu * cf - 3.0 * uf);
+            let s_minus = W[q] * 3.0 * cf;
+            let relax_p = -wp * (sp - ep) + (1.0 - 0.5 * wp) * s_plus;
+            let relax_m = -wm * (sm - em) + (1.0 - 0.5 * wm) * s_minus;
+            out[q][l] = f[q][l] + relax_p + relax_m;
+            out[o][l] = f[o][l] + relax_p - relax_m;
+        });
+    }
+}
+
 /// Lattice direction components as floats.
 #[inline(always)]
 pub fn cxy(q: usize) -> (f32, f32) {
@@ -223,6 +351,39 @@ pub fn inv_cbrt(x: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn lane_collision_is_bit_identical_to_the_scalar_one() {
+        let k = Collide {
+            tau: 0.52,
+            magic: 3.0 / 16.0,
+            smag: 18.0 * 2f32.sqrt() * 0.18 * 0.18,
+            accel: [1e-5, -2e-6],
+            g_eq: 0.03,
+            slope: [-1e-4, 0.0],
+            manning: 0.002,
+            limit: Some(0.9),
+            rho_ref: 0.1,
+        };
+        let mut f = [[0.0f32; 8]; 9];
+        let mut s = 1u32;
+        for q in 0..9 {
+            for l in 0..8 {
+                s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                f[q][l] = ((s >> 8) as f32 / (1 << 24) as f32 - 0.5) * 0.01;
+            }
+        }
+        let (mut out, mut r, mut ux, mut uy) = ([[0.0; 8]; 9], [0.0; 8], [0.0; 8], [0.0; 8]);
+        collide_lanes::<true, true, true, 8>(&f, &k, &mut out, &mut r, &mut ux, &mut uy);
+        for l in 0..8 {
+            let n = collide::<true, true, true>(std::array::from_fn(|q| f[q][l]), &k);
+            assert_eq!(n.rho.to_bits(), r[l].to_bits());
+            assert_eq!(n.u[0].to_bits(), ux[l].to_bits());
+            for q in 0..9 {
+                assert_eq!(n.f[q].to_bits(), out[q][l].to_bits(), "lane {l} link {q}");
+            }
+        }
+    }
 
     #[test]
     fn inv_cbrt_is_accurate() {

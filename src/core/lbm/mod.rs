@@ -25,7 +25,7 @@ use crate::core::boundary::Collider;
 use crate::core::error::ParamError;
 use crate::core::timing::StageTimes;
 use glam::Vec2;
-use kernel::{C, Collide, OPP, W, collide, cxy, equilibrium, equilibrium_shifted};
+use kernel::{C, Collide, OPP, W, collide, cxy, equilibrium, equilibrium_shifted, for_links};
 use rayon::prelude::*;
 
 /// Stage names, in run order (diagnostics `fluid/lbm/<stage>`).
@@ -550,17 +550,24 @@ impl LbmSolver {
         let trt = matches!(self.params.collision, Collision::Trt { .. });
         let smag = self.params.smagorinsky > 0.0;
         let t = std::time::Instant::now();
+        let fixed = [0, 1].map(|i| {
+            matches!(
+                self.params.edges[i],
+                LbmEdge::Velocity { .. } | LbmEdge::Pressure { .. } | LbmEdge::ZeroGradient
+            )
+        });
         macro_rules! run {
             ($swe:literal, $trt:literal, $smag:literal) => {{
-                if self.moving {
-                    self.stream_collide::<$swe, $trt, $smag, true>(&k)
+                let rows = if self.moving {
+                    self.stream_collide::<$swe, $trt, $smag, true>(&k, fixed)
                 } else {
-                    self.stream_collide::<$swe, $trt, $smag, false>(&k)
-                }
-                self.edge_fixups::<$swe, $trt, $smag>(&k)
+                    self.stream_collide::<$swe, $trt, $smag, false>(&k, fixed)
+                };
+                self.edge_fixups::<$swe, $trt, $smag>(&k);
+                rows
             }};
         }
-        match (swe, trt, smag) {
+        let rows = match (swe, trt, smag) {
             (false, false, false) => run!(false, false, false),
             (false, false, true) => run!(false, false, true),
             (false, true, false) => run!(false, true, false),
@@ -569,7 +576,7 @@ impl LbmSolver {
             (true, false, true) => run!(true, false, true),
             (true, true, false) => run!(true, true, false),
             (true, true, true) => run!(true, true, true),
-        }
+        };
         self.timers.add(COLLIDE_STREAM, t.elapsed());
         if !self.links.is_empty() {
             // Reads the pre-step populations (A).
@@ -578,7 +585,7 @@ impl LbmSolver {
             self.timers.add(FORCES, t.elapsed());
         }
         let t = std::time::Instant::now();
-        let st = self.measure();
+        let st = self.measure(&rows, fixed);
         self.timers.add(MACROSCOPIC, t.elapsed());
         let steps = self.stats.steps + 1;
         if st.nonfinite > 0 || st.min_value <= 0.0 {
@@ -603,7 +610,8 @@ impl LbmSolver {
     fn stream_collide<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: bool>(
         &mut self,
         k: &Collide,
-    ) {
+        fixed: [bool; 2],
+    ) -> Vec<NodeStats> {
         let (wp, w, h) = (self.wp, self.params.width, self.params.height);
         let f = &self.f;
         let solid = &self.solid;
@@ -617,7 +625,7 @@ impl LbmSolver {
             .par_chunks_mut(9 * wp)
             .zip(rho.zip(ux).zip(uy))
             .enumerate()
-            .for_each(|(r, (out, ((rho_o, ux_o), uy_o)))| {
+            .map(|(r, (out, ((rho_o, ux_o), uy_o)))| {
                 let y = r + 1;
                 // Source slices: lane q of node x pulls from (x − cx, y − cy).
                 let src: [&[f32]; 9] = std::array::from_fn(|q| {
@@ -648,9 +656,11 @@ impl LbmSolver {
                     wall,
                     me,
                     ref_rho,
+                    fixed,
                 };
-                row_kernel::<SWE, TRT, SMAG, MOVING>(&inp, out, wp, rho_o, ux_o, uy_o, k);
-            });
+                row_kernel::<SWE, TRT, SMAG, MOVING>(&inp, out, wp, rho_o, ux_o, uy_o, k)
+            })
+            .collect()
     }
 
     /// The rest equilibrium that the stored populations are shifted by.
@@ -824,54 +834,45 @@ impl LbmSolver {
     }
 
     /// Measures the freshly written lattice (B's macroscopic fields).
-    fn measure(&self) -> LbmStats {
+    /// Statistics of the new lattice: the kernel's per-row sums (in row
+    /// order), then the edge columns the fix-ups rewrote (in row order).
+    fn measure(&self, rows: &[NodeStats], fixed: [bool; 2]) -> LbmStats {
         let (wp, w, h) = (self.wp, self.params.width, self.params.height);
         let swe = self.is_swe();
         let g_eq = self.collide_consts().g_eq;
-        let e = self.params.lattice_speed();
-        let cs = 1.0 / 3f32.sqrt();
-        let rows: Vec<(f64, f32, f32, f32, usize, usize)> = (1..=h)
-            .into_par_iter()
-            .map(|y| {
-                let (mut m, mut mn, mut mx, mut sp, mut nf, mut fl) =
-                    (0.0f64, f32::INFINITY, 0.0f32, 0.0f32, 0usize, 0usize);
-                for x in 1..=w {
-                    let p = y * wp + x;
-                    if self.solid[p] != 0 {
-                        continue;
-                    }
-                    fl += 1;
-                    let (r, u, v) = (self.rho[p], self.ux[p], self.uy[p]);
-                    if !(r.is_finite() && u.is_finite() && v.is_finite()) {
-                        nf += 1;
-                        continue;
-                    }
-                    m += r as f64;
-                    mn = mn.min(r);
-                    let s = (u * u + v * v).sqrt();
-                    sp = sp.max(s);
-                    let c = if swe { (g_eq * r.max(0.0)).sqrt() } else { cs };
-                    mx = mx.max(if c > 0.0 { s / c } else { f32::INFINITY });
+        let mut acc = NodeStats::default();
+        for r in rows {
+            acc.merge(r);
+        }
+        for (side, &on) in fixed.iter().enumerate() {
+            if !on {
+                continue;
+            }
+            let x = if side == 0 { 1 } else { w };
+            if side == 1 && w == 1 && fixed[0] {
+                break;
+            }
+            for y in 1..=h {
+                let p = y * wp + x;
+                if self.solid[p] == 0 {
+                    acc.add(self.rho[p], self.ux[p], self.uy[p], swe, g_eq);
                 }
-                (m, mn, mx, sp, nf, fl)
-            })
-            .collect();
+            }
+        }
+        let e = self.params.lattice_speed();
         let mut st = LbmStats {
-            min_value: f32::INFINITY,
+            mass: acc.mass,
+            min_value: if acc.fluid > 0 {
+                acc.min
+            } else {
+                self.params.initial_value
+            },
+            max_number: acc.max_num2.sqrt(),
+            max_speed: acc.max_speed2.sqrt() * e,
+            fluid_nodes: acc.fluid as usize,
+            nonfinite: acc.nonfinite as usize,
             ..Default::default()
         };
-        for (m, mn, mx, sp, nf, fl) in rows {
-            st.mass += m;
-            st.min_value = st.min_value.min(mn);
-            st.max_number = st.max_number.max(mx);
-            st.max_speed = st.max_speed.max(sp * e);
-            st.nonfinite += nf;
-            st.fluid_nodes += fl;
-        }
-        if st.fluid_nodes == 0 {
-            st.min_value = 0.0;
-            st.min_value = self.params.initial_value;
-        }
         st.mass_drift = if self.initial_mass > 0.0 {
             (st.mass - self.initial_mass) / self.initial_mass
         } else {
@@ -1003,6 +1004,119 @@ struct RowIn<'a> {
     wall: [(&'a [f32], &'a [f32]); 9],
     me: &'a [u8],
     ref_rho: f32,
+    /// Edge columns (left, right) that a fix-up rewrites: left out of the stats.
+    fixed: [bool; 2],
+}
+
+/// Running statistics of fluid nodes, added in a fixed order.
+#[derive(Debug, Clone, Copy)]
+struct NodeStats {
+    mass: f64,
+    min: f32,
+    max_num2: f32,
+    max_speed2: f32,
+    nonfinite: u32,
+    fluid: u32,
+}
+
+impl Default for NodeStats {
+    fn default() -> Self {
+        Self {
+            mass: 0.0,
+            min: f32::INFINITY,
+            max_num2: 0.0,
+            max_speed2: 0.0,
+            nonfinite: 0,
+            fluid: 0,
+        }
+    }
+}
+
+/// [`NodeStats`] per lane: branch-free accumulation in the row kernel,
+/// folded into one [`NodeStats`] in lane order at the row's end.
+#[derive(Debug, Clone, Copy)]
+struct LaneStats<const N: usize> {
+    mass: [f64; N],
+    min: [f32; N],
+    max_num2: [f32; N],
+    max_speed2: [f32; N],
+    nonfinite: [u32; N],
+    fluid: [u32; N],
+}
+
+impl<const N: usize> LaneStats<N> {
+    fn new() -> Self {
+        Self {
+            mass: [0.0; N],
+            min: [f32::INFINITY; N],
+            max_num2: [0.0; N],
+            max_speed2: [0.0; N],
+            nonfinite: [0; N],
+            fluid: [0; N],
+        }
+    }
+
+    /// Adds lane `l` when `counted` (as [`NodeStats::add`], without branches).
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn add(&mut self, l: usize, counted: bool, r: f32, u: f32, v: f32, swe: bool, g_eq: f32) {
+        let finite = r.is_finite() & u.is_finite() & v.is_finite();
+        let ok = counted & finite;
+        self.fluid[l] += counted as u32;
+        self.nonfinite[l] += (counted & !finite) as u32;
+        self.mass[l] += if ok { r as f64 } else { 0.0 };
+        self.min[l] = self.min[l].min(if ok { r } else { f32::INFINITY });
+        let s2 = u * u + v * v;
+        let n2 = if swe {
+            if r > 0.0 { s2 / (g_eq * r) } else { f32::INFINITY }
+        } else {
+            3.0 * s2
+        };
+        self.max_speed2[l] = self.max_speed2[l].max(if ok { s2 } else { 0.0 });
+        self.max_num2[l] = self.max_num2[l].max(if ok { n2 } else { 0.0 });
+    }
+
+    fn fold(&self, into: &mut NodeStats) {
+        for l in 0..N {
+            into.mass += self.mass[l];
+            into.min = into.min.min(self.min[l]);
+            into.max_num2 = into.max_num2.max(self.max_num2[l]);
+            into.max_speed2 = into.max_speed2.max(self.max_speed2[l]);
+            into.nonfinite += self.nonfinite[l];
+            into.fluid += self.fluid[l];
+        }
+    }
+}
+
+impl NodeStats {
+    #[inline(always)]
+    fn add(&mut self, r: f32, u: f32, v: f32, swe: bool, g_eq: f32) {
+        self.fluid += 1;
+        if !(r.is_finite() && u.is_finite() && v.is_finite()) {
+            self.nonfinite += 1;
+            return;
+        }
+        self.mass += r as f64;
+        self.min = self.min.min(r);
+        let s2 = u * u + v * v;
+        self.max_speed2 = self.max_speed2.max(s2);
+        // (|u| / c)²: c² = 1/3 (NS) or g'h (shallow water).
+        let n2 = if swe {
+            if r > 0.0 { s2 / (g_eq * r) } else { f32::INFINITY }
+        } else {
+            3.0 * s2
+        };
+        self.max_num2 = self.max_num2.max(n2);
+    }
+
+    fn merge(&mut self, o: &NodeStats) {
+        self.mass += o.mass;
+        self.min = self.min.min(o.min);
+        self.max_num2 = self.max_num2.max(o.max_num2);
+        self.max_speed2 = self.max_speed2.max(o.max_speed2);
+        self.nonfinite += o.nonfinite;
+        self.fluid += o.fluid;
+    }
 }
 
 /// True when the CPU runs the AVX2 build of the row kernel (same results:
@@ -1030,7 +1144,7 @@ fn row_kernel<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: 
     ux: &mut [f32],
     uy: &mut [f32],
     k: &Collide,
-) {
+) -> NodeStats {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     #[allow(clippy::too_many_arguments)]
@@ -1042,7 +1156,7 @@ fn row_kernel<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: 
         ux: &mut [f32],
         uy: &mut [f32],
         k: &Collide,
-    ) {
+    ) -> NodeStats {
         row_body::<SWE, TRT, SMAG, MOVING>(inp, out, wp, rho, ux, uy, k)
     }
     #[cfg(target_arch = "x86_64")]
@@ -1063,65 +1177,103 @@ fn row_body<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: bo
     ux: &mut [f32],
     uy: &mut [f32],
     k: &Collide,
-) {
+) -> NodeStats {
     let w = inp.me.len();
+    let mut st = NodeStats::default();
+    if w < L {
+        let mut lanes = LaneStats::<1>::new();
+        for i in 0..w {
+            chunk::<SWE, TRT, SMAG, MOVING, 1>(inp, out, wp, rho, ux, uy, k, i, i, &mut lanes);
+        }
+        lanes.fold(&mut st);
+        return st;
+    }
+    let mut lanes = LaneStats::<L>::new();
     let mut i0 = 0;
     while i0 < w {
-        // Chunk start; narrow rows (w < L) take the clamped scalar path.
-        let base = if w >= L { i0.min(w - L) } else { i0 };
-        let n = if w >= L { L } else { w };
-        let mut fin = [[0.0f32; L]; 9];
-        let mut r_own = [inp.ref_rho; L];
-        if MOVING {
-            for q in 0..9 {
-                for l in 0..n {
-                    r_own[l] += inp.own[q][base + l];
-                }
+        let base = i0.min(w - L);
+        chunk::<SWE, TRT, SMAG, MOVING, L>(inp, out, wp, rho, ux, uy, k, base, i0, &mut lanes);
+        i0 = base + L;
+    }
+    lanes.fold(&mut st);
+    st
+}
+
+/// Nodes `base..base + N` of a row, through fixed-size arrays (no bounds
+/// checks inside, so the lane loops vectorise).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn chunk<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: bool, const N: usize>(
+    inp: &RowIn,
+    out: &mut [f32],
+    wp: usize,
+    rho: &mut [f32],
+    ux: &mut [f32],
+    uy: &mut [f32],
+    k: &Collide,
+    base: usize,
+    from: usize,
+    st: &mut LaneStats<N>,
+) {
+    let arr = |s: &[f32]| -> [f32; N] { s[base..base + N].try_into().unwrap() };
+    let own: [[f32; N]; 9] = std::array::from_fn(|q| arr(inp.own[q]));
+    let mut r_own = [inp.ref_rho; N];
+    if MOVING {
+        for_links!(q in [0, 1, 2, 3, 4, 5, 6, 7, 8] => {
+            for l in 0..N {
+                r_own[l] += own[q][l];
             }
+        });
+    }
+    let mut fin = [[0.0f32; N]; 9];
+    for_links!(q in [0, 1, 2, 3, 4, 5, 6, 7, 8] => {
+        let o = OPP[q];
+        let (cx, cy) = cxy(q);
+        let src = arr(inp.src[q]);
+        let mask: &[u8; N] = inp.mask[q][base..base + N].try_into().unwrap();
+        let (wx, wy) = if MOVING {
+            (arr(inp.wall[q].0), arr(inp.wall[q].1))
+        } else {
+            ([0.0; N], [0.0; N])
+        };
+        for l in 0..N {
+            // Half-way bounce-back: the population that left this node
+            // towards the wall comes back reversed (+ the wall's momentum).
+            let mut bb = own[o][l];
+            if MOVING {
+                bb += 6.0 * W[q] * r_own[l] * (cx * wx[l] + cy * wy[l]);
+            }
+            fin[q][l] = if mask[l] != 0 { bb } else { src[l] };
         }
-        for q in 0..9 {
-            let o = OPP[q];
-            let (cx, cy) = cxy(q);
-            for l in 0..n {
-                let i = base + l;
-                // Half-way bounce-back: the population that left this node
-                // towards the wall comes back reversed (+ the wall's momentum).
-                let mut bb = inp.own[o][i];
-                if MOVING {
-                    bb += 6.0 * W[q] * r_own[l] * (cx * inp.wall[q].0[i] + cy * inp.wall[q].1[i]);
-                }
-                fin[q][l] = if inp.mask[q][i] != 0 {
-                    bb
-                } else {
-                    inp.src[q][i]
-                };
-            }
+    });
+    let mut fo = [[0.0f32; N]; 9];
+    let (mut ro, mut uxo, mut uyo) = ([0.0f32; N], [0.0f32; N], [0.0f32; N]);
+    kernel::collide_lanes::<SWE, TRT, SMAG, N>(&fin, k, &mut fo, &mut ro, &mut uxo, &mut uyo);
+    let me: &[u8; N] = inp.me[base..base + N].try_into().unwrap();
+    for q in 0..9 {
+        let dst: &mut [f32; N] = (&mut out[q * wp + 1 + base..q * wp + 1 + base + N])
+            .try_into()
+            .unwrap();
+        for l in 0..N {
+            dst[l] = if me[l] != 0 { 0.0 } else { fo[q][l] };
         }
-        let mut fo = [[0.0f32; L]; 9];
-        let (mut ro, mut uxo, mut uyo) = ([0.0f32; L], [0.0f32; L], [0.0f32; L]);
-        for l in 0..L {
-            let mut f = [0.0f32; 9];
-            for q in 0..9 {
-                f[q] = fin[q][l];
-            }
-            let c = collide::<SWE, TRT, SMAG>(f, k);
-            for q in 0..9 {
-                fo[q][l] = c.f[q];
-            }
-            ro[l] = c.rho;
-            uxo[l] = c.u[0];
-            uyo[l] = c.u[1];
+    }
+    let put = |d: &mut [f32], v: &[f32; N], solid: f32| {
+        let d: &mut [f32; N] = (&mut d[1 + base..1 + base + N]).try_into().unwrap();
+        for l in 0..N {
+            d[l] = if me[l] != 0 { solid } else { v[l] };
         }
-        for l in 0..n {
-            let i = base + l;
-            let s = inp.me[i] != 0;
-            for q in 0..9 {
-                out[q * wp + 1 + i] = if s { 0.0 } else { fo[q][l] };
-            }
-            rho[1 + i] = if s { inp.ref_rho } else { ro[l] };
-            ux[1 + i] = if s { 0.0 } else { uxo[l] };
-            uy[1 + i] = if s { 0.0 } else { uyo[l] };
-        }
-        i0 = base + n;
+    };
+    put(rho, &ro, inp.ref_rho);
+    put(ux, &uxo, 0.0);
+    put(uy, &uyo, 0.0);
+    // Statistics of the lanes this chunk owns (a moved-back last chunk
+    // recomputes nodes the previous one counted).
+    let w = inp.me.len();
+    for l in 0..N {
+        let i = base + l;
+        let edge = (inp.fixed[0] & (i == 0)) | (inp.fixed[1] & (i + 1 == w));
+        let counted = (i >= from) & (me[l] == 0) & !edge;
+        st.add(l, counted, ro[l], uxo[l], uyo[l], SWE, k.g_eq);
     }
 }

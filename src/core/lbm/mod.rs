@@ -1243,25 +1243,29 @@ fn chunk<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: bool,
             if MOVING {
                 bb += 6.0 * W[q] * r_own[l] * (cx * wx[l] + cy * wy[l]);
             }
-            fin[q][l] = if mask[l] != 0 { bb } else { src[l] };
+            // Bitwise select (vectorises; the flags are 0 or 1).
+            let m = (mask[l] as u32).wrapping_neg();
+            fin[q][l] = f32::from_bits((bb.to_bits() & m) | (src[l].to_bits() & !m));
         }
     });
     let mut fo = [[0.0f32; N]; 9];
     let (mut ro, mut uxo, mut uyo) = ([0.0f32; N], [0.0f32; N], [0.0f32; N]);
     kernel::collide_lanes::<SWE, TRT, SMAG, N>(&fin, k, &mut fo, &mut ro, &mut uxo, &mut uyo);
     let me: &[u8; N] = inp.me[base..base + N].try_into().unwrap();
-    for q in 0..9 {
+    // All-ones for fluid lanes, zero for solid ones (bitwise selects below).
+    let keep: [u32; N] = std::array::from_fn(|l| (me[l] == 0) as u32).map(u32::wrapping_neg);
+    for_links!(q in [0, 1, 2, 3, 4, 5, 6, 7, 8] => {
         let dst: &mut [f32; N] = (&mut out[q * wp + 1 + base..q * wp + 1 + base + N])
             .try_into()
             .unwrap();
         for l in 0..N {
-            dst[l] = if me[l] != 0 { 0.0 } else { fo[q][l] };
+            dst[l] = f32::from_bits(fo[q][l].to_bits() & keep[l]);
         }
-    }
+    });
     let put = |d: &mut [f32], v: &[f32; N], solid: f32| {
         let d: &mut [f32; N] = (&mut d[1 + base..1 + base + N]).try_into().unwrap();
         for l in 0..N {
-            d[l] = if me[l] != 0 { solid } else { v[l] };
+            d[l] = f32::from_bits((v[l].to_bits() & keep[l]) | (solid.to_bits() & !keep[l]));
         }
     };
     put(rho, &ro, inp.ref_rho);

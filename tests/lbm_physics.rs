@@ -256,7 +256,7 @@ fn lid_driven_cavity_re100_is_steady_and_matches_ghia() {
 
 /// 1D dam break on a flat frictionless bed: 400 nodes over 10 m, dam at 5 m,
 /// h_l = 0.005 m; returns the L1 depth error at t = 6 s relative to Σh.
-fn dam_break(h_r: f32, tau: f32, exact: impl Fn(f32) -> f32) -> f32 {
+fn dam_break(h_r: f32, tau: f32, dry: f32, exact: impl Fn(f32) -> f32) -> f32 {
     let n = 400;
     let p = LbmParams {
         width: n,
@@ -266,7 +266,10 @@ fn dam_break(h_r: f32, tau: f32, exact: impl Fn(f32) -> f32) -> f32 {
         tau,
         smagorinsky: 0.3,
         collision: Collision::TRT,
-        model: LbmModel::ShallowWater(ShallowWater::default()),
+        model: LbmModel::ShallowWater(ShallowWater {
+            dry_depth: dry,
+            ..Default::default()
+        }),
         initial_value: 0.005,
         edges: [
             LbmEdge::WALL,
@@ -323,16 +326,19 @@ fn dam_break_matches_stoker() {
             0.5 * hl
         }
     };
-    let e = dam_break(0.5 * hl, 0.5 + 1e-3, stoker);
+    let e = dam_break(0.5 * hl, 0.5 + 1e-3, 0.0, stoker);
     println!("Stoker L1 depth error {:.2} %", 100.0 * e);
     assert!(e <= 0.05, "Stoker L1 {e}");
 }
 
-/// Known failure: a dry (or 1e-3 h_l film) bed drives the populations
-/// negative at the front within ~20 steps (the solver rejects the step, no
-/// NaN is written). Needs a wet/dry treatment.
+/// Known failure: without a wet/dry threshold a dry (10⁻³ h_l film) bed
+/// drives the populations negative at the front within ~20 steps (the step
+/// is rejected, no NaN is written). With the threshold `dry_depth` (nodes
+/// below it relax to rest) it runs, but the frozen front lags: L1 = 7.1 % at
+/// 3 % of h_l (8.7 % at 5 %; below 3 % the front still goes negative),
+/// against the 5 % asked. Needs a proper wet/dry scheme.
 #[test]
-#[ignore = "dry-bed front: depth goes negative (no wet/dry treatment yet)"]
+#[ignore = "dry-bed front: L1 7.1 % with the simple wet/dry threshold (limit 5 %)"]
 fn dam_break_matches_ritter() {
     let (g, hl, x0, t) = (G, HL, X0, T);
     let c0 = (g * hl).sqrt();
@@ -347,7 +353,8 @@ fn dam_break_matches_ritter() {
             0.0
         }
     };
-    let e = dam_break(1e-3 * hl, 0.6, ritter);
+    // A 10⁻³ h_l film; nodes below 3 % of h_l are dry (relax to rest).
+    let e = dam_break(1e-3 * hl, 0.501, 3e-2 * hl, ritter);
     println!("Ritter L1 depth error {:.2} %", 100.0 * e);
     assert!(e <= 0.05, "Ritter L1 {e}");
 }
@@ -457,6 +464,7 @@ fn coursework(tau: f32) -> LbmParams {
             gravity: g,
             bed_slope: Vec2::new(-0.005, 0.0),
             manning: 0.025,
+            dry_depth: 0.0,
         }),
         initial_value: 0.1,
         initial_velocity: Vec2::new(u_in, 0.0),
@@ -531,18 +539,20 @@ fn coursework_scene_survives_100k_steps_with_painting_and_moving_walls() {
     assert_eq!(free.nonfinite(), 0, "a rejected step must leave no NaN");
 }
 
-/// Known failure: the same dragged wall with the coursework's Froude limiter
-/// (0.75) still dries its wake (rejected steps after ~50 steps from the
-/// 100k-step state; ~3,000 at limit 1). Needs a wet/dry treatment.
+/// The same dragged wall runs 20,000 steps (every step accepted, no NaN) with
+/// the coursework's Froude limiter (0.75) and a 5 mm wet/dry threshold, the
+/// two opt-in safeguards; either one alone still lets the wake dry out.
 #[test]
-#[ignore = "a wall dragged through 10 cm of water dries its wake"]
-fn coursework_scene_with_a_dragged_wall_and_limiter() {
+fn coursework_scene_with_a_dragged_wall_runs_with_limiter_and_wet_dry() {
     use bevy_fluid::core::boundary::{Collider, Contact};
     use bevy_fluid::core::lbm::Limiter;
     use parry2d::math::Pose;
     use parry2d::shape::SharedShape;
     let mut p = coursework(0.5001);
     p.limiter = Some(Limiter { max_number: 0.75 });
+    if let LbmModel::ShallowWater(s) = &mut p.model {
+        s.dry_depth = 0.005;
+    }
     let dt = p.time_step;
     let mut s = LbmSolver::new(p, Vec2::ZERO).unwrap();
     let mut c = Collider::new(
@@ -556,6 +566,8 @@ fn coursework_scene_with_a_dragged_wall_and_limiter() {
         s.set_colliders(std::slice::from_ref(&c), dt);
         s.step().unwrap_or_else(|e| panic!("step {i}: {e}"));
     }
+    assert_eq!(s.nonfinite(), 0);
+    println!("dragged wall: max Froude {}", s.stats().max_number);
 }
 
 #[test]

@@ -73,6 +73,9 @@ pub struct Collide {
     pub limit: Option<f32>,
     /// Reference density/depth of the shift.
     pub rho_ref: f32,
+    /// Shallow water: nodes shallower than this are "dry" and relax to rest
+    /// (u = 0, no force); 0 turns it off.
+    pub dry: f32,
 }
 
 /// Equilibrium populations.
@@ -155,6 +158,9 @@ pub fn collide<const SWE: bool, const TRT: bool, const SMAG: bool>(
     }
     let mut ux = (jx + 0.5 * fx) * inv;
     let mut uy = (jy + 0.5 * fy) * inv;
+    if SWE && rho < k.dry {
+        (ux, uy, fx, fy) = (0.0, 0.0, 0.0, 0.0);
+    }
     if let Some(lim) = k.limit {
         let c = if SWE {
             (k.g_eq * rho).max(0.0).sqrt()
@@ -183,8 +189,12 @@ pub fn collide<const SWE: bool, const TRT: bool, const SMAG: bool>(
         let pi = (pxx * pxx + pyy * pyy + 2.0 * pxy * pxy).sqrt();
         tau = 0.5 * (tau + (tau * tau + k.smag * pi * inv).sqrt());
     }
+    if SWE && rho < k.dry {
+        // Dry nodes relax fully to rest: their populations stay positive.
+        tau = 1.0;
+    }
     let wp = 1.0 / tau;
-    let wm = if TRT {
+    let wm = if TRT && tau != 1.0 {
         1.0 / (0.5 + k.magic / (tau - 0.5))
     } else {
         wp
@@ -260,6 +270,15 @@ pub fn collide_lanes<const SWE: bool, const TRT: bool, const SMAG: bool, const N
         ux[l] = (jx[l] + 0.5 * fx[l]) * inv[l];
         uy[l] = (jy[l] + 0.5 * fy[l]) * inv[l];
     }
+    if SWE && k.dry > 0.0 {
+        for l in 0..N {
+            let wet = rho[l] >= k.dry;
+            ux[l] = if wet { ux[l] } else { 0.0 };
+            uy[l] = if wet { uy[l] } else { 0.0 };
+            fx[l] = if wet { fx[l] } else { 0.0 };
+            fy[l] = if wet { fy[l] } else { 0.0 };
+        }
+    }
     if let Some(lim) = k.limit {
         for l in 0..N {
             let c = if SWE {
@@ -305,16 +324,20 @@ pub fn collide_lanes<const SWE: bool, const TRT: bool, const SMAG: bool, const N
             tau[l] = 0.5 * (tau[l] + (tau[l] * tau[l] + k.smag * pi * inv[l]).sqrt());
         }
     }
+    if SWE && k.dry > 0.0 {
+        for l in 0..N {
+            tau[l] = if rho[l] < k.dry { 1.0 } else { tau[l] };
+        }
+    }
     for l in 0..N {
         let wp = 1.0 / tau[l];
-        let wm = if TRT {
+        let wm = if TRT && tau[l] != 1.0 {
             1.0 / (0.5 + k.magic / (tau[l] - 0.5))
         } else {
             wp
         };
         let uf = ux[l] * fx[l] + uy[l] * fy[l];
-        out[0][l] =
-            f[0][l] - wp * (f[0][l] - feq[0][l]) + (1.0 - 0.5 * wp) * W[0] * (-3.0 * uf);
+        out[0][l] = f[0][l] - wp * (f[0][l] - feq[0][l]) + (1.0 - 0.5 * wp) * W[0] * (-3.0 * uf);
         for_links!(q in [1, 2, 5, 6] => {
             let o = OPP[q];
             let (sp, sm) = (0.5 * (f[q][l] + f[o][l]), 0.5 * (f[q][l] - f[o][l]));
@@ -364,6 +387,7 @@ mod tests {
             manning: 0.002,
             limit: Some(0.9),
             rho_ref: 0.1,
+            dry: 0.0999,
         };
         let mut f = [[0.0f32; 8]; 9];
         let mut s = 1u32;

@@ -283,6 +283,10 @@ impl LbmSolver {
             manning,
             limit: p.limiter.map(|l| l.max_number),
             rho_ref: p.initial_value,
+            dry: match p.model {
+                LbmModel::ShallowWater(s) => s.dry_depth,
+                LbmModel::NavierStokes => 0.0,
+            },
         }
     }
 
@@ -1068,7 +1072,11 @@ impl<const N: usize> LaneStats<N> {
         self.min[l] = self.min[l].min(if ok { r } else { f32::INFINITY });
         let s2 = u * u + v * v;
         let n2 = if swe {
-            if r > 0.0 { s2 / (g_eq * r) } else { f32::INFINITY }
+            if r > 0.0 {
+                s2 / (g_eq * r)
+            } else {
+                f32::INFINITY
+            }
         } else {
             3.0 * s2
         };
@@ -1102,7 +1110,11 @@ impl NodeStats {
         self.max_speed2 = self.max_speed2.max(s2);
         // (|u| / c)²: c² = 1/3 (NS) or g'h (shallow water).
         let n2 = if swe {
-            if r > 0.0 { s2 / (g_eq * r) } else { f32::INFINITY }
+            if r > 0.0 {
+                s2 / (g_eq * r)
+            } else {
+                f32::INFINITY
+            }
         } else {
             3.0 * s2
         };

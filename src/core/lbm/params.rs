@@ -23,6 +23,10 @@ pub struct ShallowWater {
     pub bed_slope: Vec2,
     /// Manning roughness n (s/m^⅓); bed shear `−g n² u|u| / h^⅓`. 0 = frictionless.
     pub manning: f32,
+    /// Wet/dry threshold (m): shallower nodes relax to rest (u = 0, no
+    /// force), which keeps a drying front's populations positive. Mass is
+    /// still conserved; 0 turns it off.
+    pub dry_depth: f32,
 }
 
 impl Default for ShallowWater {
@@ -31,6 +35,7 @@ impl Default for ShallowWater {
             gravity: 9.81,
             bed_slope: Vec2::ZERO,
             manning: 0.0,
+            dry_depth: 0.0,
         }
     }
 }
@@ -214,6 +219,7 @@ impl LbmParams {
             check_min("model.gravity", s.gravity, 0.0, false)?;
             check_finite_vec("model.bed_slope", s.bed_slope)?;
             check_min("model.manning", s.manning, 0.0, true)?;
+            check_min("model.dry_depth", s.dry_depth, 0.0, true)?;
             // The rest population h − (5/6) g h²/e² must stay positive.
             let hmax = 1.2 * e * e / s.gravity;
             if self.initial_value >= hmax {

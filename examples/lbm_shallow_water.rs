@@ -9,6 +9,8 @@
 //!
 //! `-- --screenshot out.png --frames 180` saves a screenshot after N frames and exits (CI).
 
+#[path = "common/app.rs"]
+mod app;
 #[path = "common/lbm.rs"]
 mod lbm_common;
 

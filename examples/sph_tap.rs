@@ -8,31 +8,17 @@
 
 use bevy::camera::ScalingMode;
 use bevy::prelude::*;
-use bevy::render::view::screenshot::{Screenshot, save_to_disk};
 use bevy_fluid::prelude::*;
 use bevy_fluid::render::ParticleColoring;
 use bevy_fluid::scene::{SceneLibrary, scenes_dir};
 
-#[derive(Resource, Default)]
-struct Shot {
-    path: Option<String>,
-    frames: u32,
-    frame: u32,
-}
+#[path = "common/app.rs"]
+mod app;
+
+use app::{Shot, fit_camera, screenshot};
 
 fn main() {
-    let mut shot = Shot {
-        frames: 180,
-        ..default()
-    };
-    let mut it = std::env::args().skip(1);
-    while let Some(a) = it.next() {
-        match a.as_str() {
-            "--screenshot" => shot.path = it.next(),
-            "--frames" => shot.frames = it.next().and_then(|v| v.parse().ok()).unwrap_or(180),
-            _ => {}
-        }
-    }
+    let shot = Shot::from_args();
     let scenes: Vec<FluidScene> = ["sph_bath", "sph_jet", "sph_slides", "sph_fountain"]
         .iter()
         .map(|n| {
@@ -72,25 +58,6 @@ fn camera(mut commands: Commands) {
     ));
 }
 
-fn fit_camera(
-    domains: Query<&FluidDomain, Changed<FluidDomain>>,
-    mut cams: Query<(&mut Transform, &mut Projection), With<Camera2d>>,
-) {
-    for d in &domains {
-        for (mut t, mut p) in &mut cams {
-            let c = (d.min + d.max) * 0.5;
-            t.translation = c.extend(10.0);
-            if let Projection::Orthographic(o) = &mut *p {
-                let size = d.max - d.min;
-                o.scaling_mode = ScalingMode::AutoMin {
-                    min_width: size.x * 1.02,
-                    min_height: size.y * 1.02,
-                };
-            }
-        }
-    }
-}
-
 fn keys(
     input: Res<ButtonInput<KeyCode>>,
     mut lib: ResMut<SceneLibrary>,
@@ -122,20 +89,5 @@ fn keys(
             ParticleColoring::Density => ParticleColoring::Water,
             ParticleColoring::Water => ParticleColoring::Speed,
         };
-    }
-}
-
-fn screenshot(mut commands: Commands, mut shot: ResMut<Shot>, mut exit: MessageWriter<AppExit>) {
-    let Some(path) = shot.path.clone() else {
-        return;
-    };
-    shot.frame += 1;
-    if shot.frame == shot.frames {
-        commands
-            .spawn(Screenshot::primary_window())
-            .observe(save_to_disk(path));
-    }
-    if shot.frame == shot.frames + 30 {
-        exit.write(AppExit::Success);
     }
 }

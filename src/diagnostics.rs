@@ -138,6 +138,33 @@ pub struct FluidProfile {
     pub substeps: u32,
 }
 
+/// Reports of a solver's stage timers, under `fluid/<solver>/<stage>`.
+pub fn stage_reports(solver: &str, stages: &[crate::core::timing::StageTime]) -> Vec<StageReport> {
+    stages
+        .iter()
+        .map(|st| StageReport {
+            path: format!("fluid/{solver}/{}", st.name),
+            name: st.name,
+            ms: st.time.as_secs_f64() * 1e3,
+            ran: st.ran,
+        })
+        .collect()
+}
+
+/// Writes the stages that ran into `DiagnosticsStore` (registered paths only).
+pub fn publish_stages(
+    stages: &[StageReport],
+    diagnostics: &mut bevy::diagnostic::Diagnostics,
+    store: &DiagnosticsStore,
+) {
+    for st in stages.iter().filter(|st| st.ran) {
+        let p = DiagnosticPath::new(st.path.clone());
+        if store.get(&p).is_some() {
+            diagnostics.add_measurement(&p, || st.ms);
+        }
+    }
+}
+
 /// Registers all fluid diagnostics in `DiagnosticsStore`.
 pub struct FluidDiagnosticsPlugin;
 

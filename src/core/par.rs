@@ -68,3 +68,16 @@ pub fn count(n: usize, f: impl Fn(usize) -> bool + Sync + Send) -> usize {
         .filter(|&i| f(i))
         .count()
 }
+
+/// True when the CPU runs the AVX2 builds of the hot kernels (checked once).
+/// The portable build is SSE2; both give identical results (no FMA
+/// contraction either way, the same lane order).
+pub fn avx2() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        static HAS: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+        *HAS.get_or_init(|| std::is_x86_feature_detected!("avx2"))
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    false
+}

@@ -13,7 +13,7 @@ use crate::colliders::{WallQuery, gather_colliders};
 use crate::components::{FluidDomain, SolverKind};
 use crate::core::boundary::Collider;
 use crate::core::lbm::{LbmModel, LbmSolver};
-use crate::diagnostics::{FluidProfile, StageReport, lbm as paths};
+use crate::diagnostics::{FluidProfile, lbm as paths};
 use crate::schedule::{FluidClock, FluidSystems};
 use bevy::diagnostic::{Diagnostics, DiagnosticsStore};
 use bevy::ecs::schedule::InternedScheduleLabel;
@@ -196,25 +196,8 @@ fn write_lbm_diagnostics(
     }
     let s = &fluid.solver;
     let ms = |d: Duration| d.as_secs_f64() * 1e3;
-    let stages: Vec<StageReport> = s
-        .timers()
-        .stages()
-        .iter()
-        .map(|st| StageReport {
-            path: format!("fluid/lbm/{}", st.name),
-            name: st.name,
-            ms: ms(st.time),
-            ran: st.ran,
-        })
-        .collect();
-    for st in &stages {
-        if st.ran {
-            let p = paths::stage(st.name);
-            if store.get(&p).is_some() {
-                diagnostics.add_measurement(&p, || st.ms);
-            }
-        }
-    }
+    let stages = crate::diagnostics::stage_reports("lbm", s.timers().stages());
+    crate::diagnostics::publish_stages(&stages, &mut diagnostics, &store);
     let stats = s.stats();
     let (w, h) = s.size();
     let nodes = (w * h) as f64;

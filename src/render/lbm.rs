@@ -221,13 +221,7 @@ fn paint_lbm(
     if !paint && !erase {
         return;
     }
-    let Some(cursor) = windows.iter().find_map(|w| w.cursor_position()) else {
-        return;
-    };
-    let Some(world) = cameras
-        .iter()
-        .find_map(|(c, t)| c.viewport_to_world_2d(t, cursor).ok())
-    else {
+    let Some(world) = super::cursor_world(&windows, &cameras) else {
         return;
     };
     fluid.paint(world, view.brush, paint);

@@ -297,6 +297,18 @@ fn draw_domain(mut gizmos: Gizmos, domains: Query<&FluidDomain>) {
 
 /// Drags walls with the left button; wheel or Q/E rotate the held wall.
 #[allow(clippy::too_many_arguments)]
+/// The pointer's position in world space, if it is over a window.
+pub(crate) fn cursor_world(
+    windows: &Query<&Window>,
+    cameras: &Query<(&Camera, &GlobalTransform)>,
+) -> Option<Vec2> {
+    let cursor = windows.iter().find_map(|w| w.cursor_position())?;
+    cameras
+        .iter()
+        .find_map(|(c, t)| c.viewport_to_world_2d(t, cursor).ok())
+}
+
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn drag_walls(
     buttons: Res<ButtonInput<MouseButton>>,
     keys: Res<ButtonInput<KeyCode>>,
@@ -309,13 +321,7 @@ pub(crate) fn drag_walls(
     time: Res<Time>,
 ) {
     let scroll: f32 = wheel.read().map(|w| w.y).sum();
-    let Some(cursor) = windows.iter().find_map(|w| w.cursor_position()) else {
-        return;
-    };
-    let Some(world) = cameras
-        .iter()
-        .find_map(|(c, t)| c.viewport_to_world_2d(t, cursor).ok())
-    else {
+    let Some(world) = cursor_world(&windows, &cameras) else {
         return;
     };
     if buttons.just_pressed(MouseButton::Left) && !captured.0 {

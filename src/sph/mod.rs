@@ -287,22 +287,8 @@ fn write_sph_diagnostics(
         ms: ms(fluid.emit_time),
         ran: fluid.emitted,
     });
-    for st in s.timers.stages() {
-        stages.push(StageReport {
-            path: format!("fluid/sph/{}", st.name),
-            name: st.name,
-            ms: ms(st.time),
-            ran: st.ran,
-        });
-    }
-    for st in &stages {
-        if st.ran {
-            let p = paths::stage(st.name);
-            if store.get(&p).is_some() {
-                diagnostics.add_measurement(&p, || st.ms);
-            }
-        }
-    }
+    stages.extend(crate::diagnostics::stage_reports("sph", s.timers.stages()));
+    crate::diagnostics::publish_stages(&stages, &mut diagnostics, &store);
     let stats = &s.stats;
     diagnostics.add_measurement(&paths::STEP, || ms(fluid.update_time));
     diagnostics.add_measurement(&paths::PARTICLES, || s.particles.len() as f64);

@@ -1131,18 +1131,6 @@ impl NodeStats {
     }
 }
 
-/// True when the CPU runs the AVX2 build of the row kernel (same results:
-/// no FMA contraction either way).
-fn avx2() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        static HAS: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-        *HAS.get_or_init(|| std::is_x86_feature_detected!("avx2"))
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    false
-}
-
 /// One output row: pull with bounce-back, collide, store. Nodes go in
 /// chunks of `L` through fixed-size local arrays, so the compiler vectorises
 /// across nodes; the last chunk is moved back to end at the row's end (it
@@ -1172,7 +1160,7 @@ fn row_kernel<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: 
         row_body::<SWE, TRT, SMAG, MOVING>(inp, out, wp, rho, ux, uy, k)
     }
     #[cfg(target_arch = "x86_64")]
-    if avx2() {
+    if crate::core::par::avx2() {
         // SAFETY: the CPU supports AVX2 (checked at run time).
         return unsafe { wide::<SWE, TRT, SMAG, MOVING>(inp, out, wp, rho, ux, uy, k) };
     }

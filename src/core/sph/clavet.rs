@@ -209,19 +209,6 @@ struct Pass1 {
     ay: [f32; L],
 }
 
-/// True when the CPU runs the 8-wide AVX2 build of the lane kernels (checked
-/// once; the portable build is the SSE2 one). Both give identical sums: no FMA
-/// contraction either way, and the same lane order.
-fn avx2() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        static HAS: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-        *HAS.get_or_init(|| std::is_x86_feature_detected!("avx2"))
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    false
-}
-
 impl Pass1 {
     /// All candidates of particle `xi`.
     #[allow(clippy::too_many_arguments)]
@@ -268,7 +255,7 @@ impl Pass1 {
             body(g, pos, vel, xi, vi, visc, c)
         }
         #[cfg(target_arch = "x86_64")]
-        if avx2() {
+        if crate::core::par::avx2() {
             // SAFETY: the CPU supports AVX2 (checked at run time).
             return unsafe { wide(grid, pos, vel, xi, vi, viscous, c) };
         }
@@ -391,7 +378,7 @@ impl Pass2 {
             body(g, pos, press, near, xi, pi, pni, c)
         }
         #[cfg(target_arch = "x86_64")]
-        if avx2() {
+        if crate::core::par::avx2() {
             // SAFETY: the CPU supports AVX2 (checked at run time).
             return unsafe { wide(grid, pos, press, near, xi, pi, pni, c) };
         }

@@ -427,12 +427,11 @@ fn cylinder_drag(n: usize) -> f32 {
     2.0 * (sum / count as f64) as f32 / (1000.0 * umean * umean * 0.1)
 }
 
-/// Known failure: C_D = 5.80 / 5.76 / 5.70 at D = 8 / 16 / 32 nodes (within
-/// 4 % of 5.58), but the differences (0.036, then 0.061) do not shrink:
-/// staircase bounce-back on a rasterised circle converges irregularly. Needs
-/// interpolated (Bouzidi) bounce-back on colliders.
+/// With interpolated bounce-back on the collider: C_D = 5.700 / 5.646 /
+/// 5.645 at D = 8 / 16 / 32 nodes (differences 0.054 then 0.0008). Plain
+/// half-way bounce-back on the rasterised staircase gave 5.80 / 5.76 / 5.70,
+/// whose differences (0.036, then 0.061) did not shrink.
 #[test]
-#[ignore = "staircase bounce-back: drag differences do not shrink monotonically"]
 fn cylinder_drag_converges_with_resolution() {
     let cd: Vec<f32> = [8, 16, 32].iter().map(|&n| cylinder_drag(n)).collect();
     println!("cylinder C_D at D = 8/16/32 nodes: {cd:?} (Schäfer–Turek full channel: 5.58)");

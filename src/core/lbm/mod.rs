@@ -5,7 +5,7 @@
 //! | `boundaries` | re-rasterise moving colliders, refill uncovered nodes, periodic ghosts |
 //! | `collide_stream` | the fused pull-stream + collide kernel (half-way bounce-back, moving walls, Guo forcing, BGK/TRT, Smagorinsky) and the Zou–He / zero-gradient edge fix-ups |
 //! | `macroscopic` | mass, extreme density/depth, Mach/Froude and finiteness checks |
-//! | `forces` | momentum exchange on every collider (drag and lift) |
+//! | `forces` | interpolated (Bouzidi) bounce-back on collider links and the momentum exchange on every collider (drag and lift) |
 //!
 //! Layout: the lattice has a one-node ghost frame; populations are stored per
 //! row as nine contiguous lanes (`[row][q][x]`), so one row of the output is
@@ -90,6 +90,9 @@ struct Link {
     node: u32,
     q: u8,
     owner: u16,
+    /// Where the wall cuts the link, as a fraction of it from the fluid node
+    /// (½ is plain half-way bounce-back).
+    qw: f32,
 }
 
 /// The lattice solver.
@@ -115,6 +118,11 @@ pub struct LbmSolver {
     /// Collider nodes whose speed was clamped to `MAX_WALL_SPEED` (cumulative).
     clamped_walls: u64,
     links: Vec<Link>,
+    /// Shapes and poses of the last rasterised colliders (for link cuts).
+    shapes: Vec<(parry2d::shape::SharedShape, parry2d::math::Pose)>,
+    /// 1 on fluid nodes with an interpolated collider link (the kernel leaves
+    /// their statistics to the fix-up).
+    link_node: Vec<u8>,
     forces: Vec<Vec2>,
     initial_mass: f64,
     stats: LbmStats,
@@ -151,6 +159,8 @@ impl LbmSolver {
             moving: false,
             clamped_walls: 0,
             links: Vec::new(),
+            shapes: Vec::new(),
+            link_node: vec![0; n],
             forces: Vec::new(),
             initial_mass: 0.0,
             stats: LbmStats::default(),
@@ -442,6 +452,7 @@ impl LbmSolver {
             }
         }
         if let Some((cs, dt)) = colliders {
+            self.shapes = cs.iter().map(|c| (c.shape.clone(), c.pose)).collect();
             let s = self.params.spacing;
             for (k, c) in cs.iter().enumerate() {
                 let bb = c.shape.compute_aabb(&c.pose);
@@ -532,13 +543,30 @@ impl LbmSolver {
                     let src = (y as i32 - cy) as usize * wp + (x as i32 - cx) as usize;
                     let o = self.owner[src];
                     if o >= FIRST_COLLIDER {
+                        let owner = o - FIRST_COLLIDER;
+                        // Cast from the node towards the solid node (along −c_q).
+                        let qw = self.shapes.get(owner as usize).map_or(0.5, |(sh, pose)| {
+                            let at = self.node_pos(x - 1, y - 1);
+                            let dir = Vec2::new(-cx as f32, -cy as f32) * self.params.spacing;
+                            let ray = parry2d::query::Ray::new(at, dir);
+                            sh.cast_ray(pose, &ray, 1.0, true)
+                                .unwrap_or(0.5)
+                                .clamp(1e-3, 1.0)
+                        });
                         self.links.push(Link {
                             node: p as u32,
                             q: q as u8,
-                            owner: o - FIRST_COLLIDER,
+                            owner,
+                            qw,
                         });
                     }
                 }
+            }
+        }
+        self.link_node.fill(0);
+        if self.params.interpolated_walls {
+            for l in &self.links {
+                self.link_node[l.node as usize] = 1;
             }
         }
     }
@@ -568,10 +596,16 @@ impl LbmSolver {
                     self.stream_collide::<$swe, $trt, $smag, false>(&k, fixed)
                 };
                 self.edge_fixups::<$swe, $trt, $smag>(&k);
-                rows
+                let tw = std::time::Instant::now();
+                let walls = if self.params.interpolated_walls && !self.links.is_empty() {
+                    self.wall_fixups::<$swe, $trt, $smag>(&k, fixed)
+                } else {
+                    NodeStats::default()
+                };
+                (rows, walls, tw.elapsed())
             }};
         }
-        let rows = match (swe, trt, smag) {
+        let (mut rows, walls, t_walls) = match (swe, trt, smag) {
             (false, false, false) => run!(false, false, false),
             (false, false, true) => run!(false, false, true),
             (false, true, false) => run!(false, true, false),
@@ -581,8 +615,14 @@ impl LbmSolver {
             (true, true, false) => run!(true, true, false),
             (true, true, true) => run!(true, true, true),
         };
-        self.timers.add(COLLIDE_STREAM, t.elapsed());
-        if !self.links.is_empty() {
+        rows.push(walls);
+        // The interpolated wall links (and their forces) count as `forces`.
+        self.timers
+            .add(COLLIDE_STREAM, t.elapsed().saturating_sub(t_walls));
+        if self.params.interpolated_walls && !self.links.is_empty() {
+            self.timers.add(FORCES, t_walls);
+        }
+        if !self.links.is_empty() && !self.params.interpolated_walls {
             // Reads the pre-step populations (A).
             let t = std::time::Instant::now();
             self.momentum_exchange();
@@ -619,6 +659,7 @@ impl LbmSolver {
         let (wp, w, h) = (self.wp, self.params.width, self.params.height);
         let f = &self.f;
         let solid = &self.solid;
+        let link_node = &self.link_node;
         let (wux, wuy) = (&self.wall_ux, &self.wall_uy);
         let ref_rho = self.params.initial_value;
         let g_rows = &mut self.g[9 * wp..9 * wp * (h + 1)];
@@ -653,12 +694,14 @@ impl LbmSolver {
                     (&wux[o..o + w], &wuy[o..o + w])
                 });
                 let me = &solid[y * wp + 1..y * wp + 1 + w];
+                let linked = &link_node[y * wp + 1..y * wp + 1 + w];
                 let inp = RowIn {
                     src,
                     own,
                     mask,
                     wall,
                     me,
+                    linked,
                     ref_rho,
                     fixed,
                 };
@@ -790,6 +833,100 @@ impl LbmSolver {
                 _ => {}
             }
         }
+    }
+
+    /// Interpolated bounce-back on collider links (Bouzidi, Firdaouss and
+    /// Lallemand 2001, linear): each node next to a collider is redone with
+    /// its wall-facing populations interpolated to where the shape cuts the
+    /// link, then collided; the momentum exchange of those links gives the
+    /// collider forces. Returns the statistics of the redone nodes.
+    fn wall_fixups<const SWE: bool, const TRT: bool, const SMAG: bool>(
+        &mut self,
+        k: &Collide,
+        fixed: [bool; 2],
+    ) -> NodeStats {
+        let (wp, w) = (self.wp, self.params.width);
+        let rest = self.rest();
+        let r0 = self.params.initial_value;
+        let p = &self.params;
+        let scale = 1000.0 * p.spacing * p.spacing * p.spacing / (p.time_step * p.time_step);
+        for f in &mut self.forces {
+            *f = Vec2::ZERO;
+        }
+        let mut st = NodeStats::default();
+        let f = &self.f;
+        let mut i = 0;
+        while i < self.links.len() {
+            let node = self.links[i].node;
+            let mut j = i;
+            while j < self.links.len() && self.links[j].node == node {
+                j += 1;
+            }
+            let pn = node as usize;
+            let (y, x) = (pn / wp, pn % wp);
+            if (fixed[0] && x == 1) || (fixed[1] && x == w) {
+                // An inlet/outlet node keeps its edge condition.
+                i = j;
+                continue;
+            }
+            let at_ = |yy: usize, q: usize, xx: usize| f[at(wp, yy, q, xx)];
+            let mut r_own = r0;
+            for q in 0..9 {
+                r_own += at_(y, q, x);
+            }
+            let moving = |q: usize, s: usize| {
+                let (cx, cy) = cxy(q);
+                6.0 * W[q] * r_own * (cx * self.wall_ux[s] + cy * self.wall_uy[s])
+            };
+            let src = |q: usize| {
+                let (cx, cy) = C[q];
+                ((y as i32 - cy) as usize, (x as i32 - cx) as usize)
+            };
+            let mut fin = [0.0f32; 9];
+            for q in 0..9 {
+                let (sy, sx) = src(q);
+                let s = sy * wp + sx;
+                fin[q] = if self.solid[s] != 0 {
+                    at_(y, OPP[q], x) + moving(q, s)
+                } else {
+                    at_(sy, q, sx)
+                };
+            }
+            for l in &self.links[i..j] {
+                let q = l.q as usize;
+                let o = OPP[q];
+                let (sy, sx) = src(q);
+                let mv = moving(q, sy * wp + sx);
+                let a = at_(y, o, x);
+                let qw = l.qw;
+                let value = if qw < 0.5 {
+                    // Second point: the fluid neighbour away from the wall.
+                    let (ny, nx) = ((y as i32 + C[q].1) as usize, (x as i32 + C[q].0) as usize);
+                    if self.solid[ny * wp + nx] != 0 {
+                        a + mv
+                    } else {
+                        2.0 * qw * a + (1.0 - 2.0 * qw) * at_(ny, o, nx) + mv
+                    }
+                } else {
+                    (a + (2.0 * qw - 1.0) * at_(y, q, x) + mv) / (2.0 * qw)
+                };
+                fin[q] = value;
+                // Momentum handed to the wall over this link (full populations).
+                let (cx, cy) = cxy(q);
+                let m = (a + rest[o]) + (value + rest[q]);
+                self.forces[l.owner as usize] -= Vec2::new(cx, cy) * (m * scale);
+            }
+            let n = collide::<SWE, TRT, SMAG>(fin, k);
+            for q in 0..9 {
+                self.g[at(wp, y, q, x)] = n.f[q];
+            }
+            self.rho[pn] = n.rho;
+            self.ux[pn] = n.u[0];
+            self.uy[pn] = n.u[1];
+            st.add(n.rho, n.u[0], n.u[1], SWE, k.g_eq);
+            i = j;
+        }
+        st
     }
 
     /// Drag and lift on every collider by momentum exchange over its boundary
@@ -1007,6 +1144,8 @@ struct RowIn<'a> {
     mask: [&'a [u8]; 9],
     wall: [(&'a [f32], &'a [f32]); 9],
     me: &'a [u8],
+    /// Nodes re-done by the interpolated-wall fix-up (left out of the stats).
+    linked: &'a [u8],
     ref_rho: f32,
     /// Edge columns (left, right) that a fix-up rewrites: left out of the stats.
     fixed: [bool; 2],
@@ -1277,7 +1416,7 @@ fn chunk<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: bool,
     for l in 0..N {
         let i = base + l;
         let edge = (inp.fixed[0] & (i == 0)) | (inp.fixed[1] & (i + 1 == w));
-        let counted = (i >= from) & (me[l] == 0) & !edge;
+        let counted = (i >= from) & (me[l] == 0) & (inp.linked[i] == 0) & !edge;
         st.add(l, counted, ro[l], uxo[l], uyo[l], SWE, k.g_eq);
     }
 }

@@ -153,6 +153,10 @@ pub struct LbmParams {
     pub max_number: f32,
     /// Optional velocity limiter.
     pub limiter: Option<Limiter>,
+    /// Colliders use interpolated bounce-back (Bouzidi et al. 2001: the wall
+    /// sits where the shape cuts each link, not half-way), so a cylinder is
+    /// round rather than a staircase; painted and edge walls stay half-way.
+    pub interpolated_walls: bool,
 }
 
 impl Default for LbmParams {
@@ -172,6 +176,7 @@ impl Default for LbmParams {
             initial_velocity: Vec2::ZERO,
             max_number: 0.7,
             limiter: None,
+            interpolated_walls: true,
         }
     }
 }

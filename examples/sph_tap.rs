@@ -4,7 +4,8 @@
 //! `C` colouring (speed / density / water), `F1` profiler overlay.
 //! Drag walls with the left mouse button; rotate the held wall with the wheel or `Q`/`E`.
 //!
-//! `-- --screenshot out.png --frames 180` saves a screenshot after N frames and exits (CI).
+//! `-- --screenshot out.png --frames 180` saves a screenshot after N frames and exits (CI);
+//! `-- --water` starts with the water look, `-- --scene N` with scene N.
 
 use bevy::camera::ScalingMode;
 use bevy::prelude::*;
@@ -19,6 +20,12 @@ use app::{Shot, fit_camera, screenshot};
 
 fn main() {
     let shot = Shot::from_args();
+    // `--water`: start with the water look (threshold + foam) instead of speed colours.
+    let coloring = if std::env::args().any(|a| a == "--water") {
+        ParticleColoring::Water
+    } else {
+        ParticleColoring::Speed
+    };
     let scenes: Vec<FluidScene> = ["sph_bath", "sph_jet", "sph_slides", "sph_fountain"]
         .iter()
         .map(|n| {
@@ -37,8 +44,19 @@ fn main() {
         }))
         .add_plugins(FluidPlugins::default())
         .insert_resource(ClearColor(Color::srgb(0.06, 0.07, 0.09)))
-        .insert_resource(SceneLibrary::new(scenes))
+        .insert_resource({
+            // `--scene N` (1–4) picks the first scene.
+            let mut lib = SceneLibrary::new(scenes);
+            let args: Vec<String> = std::env::args().collect();
+            if let Some(i) = args.iter().position(|a| a == "--scene")
+                && let Some(n) = args.get(i + 1).and_then(|v| v.parse::<usize>().ok())
+            {
+                lib.select(n.saturating_sub(1));
+            }
+            lib
+        })
         .insert_resource(shot)
+        .insert_resource(coloring)
         .add_systems(Startup, camera)
         .add_systems(Update, (keys, fit_camera, screenshot))
         .run();

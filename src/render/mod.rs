@@ -12,8 +12,10 @@
 //!   keeps UI clicks from grabbing walls.
 
 mod lbm;
+mod water;
 
 pub use lbm::{LbmField, LbmView};
+pub use water::WaterMaterial;
 
 use crate::colliders::{ColliderShape, pose_of};
 use crate::components::{FluidDomain, FluidEmitter, FluidWall};
@@ -34,7 +36,8 @@ pub enum ParticleColoring {
     Speed,
     /// Blue (under-dense) to red (compressed).
     Density,
-    /// Overlapping soft blobs in one water colour, like the coursework's look.
+    /// A water surface: soft blobs drawn offscreen, thresholded into one
+    /// body with a foam band along its surface (the coursework's look).
     Water,
 }
 
@@ -85,6 +88,7 @@ impl Plugin for FluidRenderPlugin {
             )
             .add_systems(PostUpdate, update_particle_mesh);
         lbm::plugin(app);
+        water::plugin(app);
     }
 }
 

@@ -283,3 +283,51 @@ fn invalid_lbm_domain_is_rejected_with_the_field() {
     }
     assert!(app.world().get_resource::<LbmFluid>().is_none());
 }
+
+#[test]
+fn switching_the_lbm_model_rebuilds_the_lattice() {
+    let mut app = app();
+    app.insert_resource(TimeUpdateStrategy::FixedTimesteps(1));
+    let params = LbmParams {
+        width: 32,
+        height: 16,
+        spacing: 0.05,
+        time_step: 1.0 / 60.0,
+        ..Default::default()
+    };
+    let domain = app
+        .world_mut()
+        .spawn(FluidDomain::lbm(Vec2::ZERO, params))
+        .id();
+    for _ in 0..5 {
+        app.update();
+    }
+    assert!(
+        app.world()
+            .resource::<FluidProfile>()
+            .solver
+            .contains("Navier")
+    );
+    {
+        let mut d = app.world_mut().get_mut::<FluidDomain>(domain).unwrap();
+        let p = d.lbm_params_mut().unwrap();
+        p.model = LbmModel::ShallowWater(ShallowWater::default());
+        p.initial_value = 0.1;
+    }
+    for _ in 0..5 {
+        app.update();
+    }
+    let fluid = app.world().resource::<LbmFluid>();
+    assert!(matches!(
+        fluid.solver.params().model,
+        LbmModel::ShallowWater(_)
+    ));
+    let (depth, _, _) = fluid.solver.node(10, 8);
+    assert!((depth - 0.1).abs() < 1e-6, "fresh lake at 0.1 m: {depth}");
+    assert!(
+        app.world()
+            .resource::<FluidProfile>()
+            .solver
+            .contains("shallow")
+    );
+}

@@ -104,7 +104,16 @@ fn create_lbm(
     let SolverKind::Lbm(params) = domain.solver else {
         return;
     };
-    let fresh = fluid.as_ref().is_none_or(|f| f.domain != entity) || domain.is_added();
+    // A new domain, or a change the lattice cannot take in place (size,
+    // model: densities and depths are different populations), builds anew.
+    let rebuild = fluid.as_ref().is_some_and(|f| {
+        let old = f.solver.params();
+        old.width != params.width
+            || old.height != params.height
+            || std::mem::discriminant(&old.model) != std::mem::discriminant(&params.model)
+            || old.initial_value != params.initial_value
+    });
+    let fresh = fluid.as_ref().is_none_or(|f| f.domain != entity) || domain.is_added() || rebuild;
     if fresh {
         match LbmSolver::new(params, domain.min) {
             Ok(solver) => commands.insert_resource(LbmFluid {

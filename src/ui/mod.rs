@@ -9,7 +9,7 @@
 
 use crate::FluidDomain;
 use crate::components::FluidEmitter;
-use crate::core::lbm::{Collision, LbmEdge};
+use crate::core::lbm::{Collision, LbmEdge, LbmModel};
 use crate::core::sph::PressureSolver;
 use crate::diagnostics::lbm as lbm_paths;
 use crate::diagnostics::{FluidProfile, HISTORY, sph as paths};
@@ -272,6 +272,31 @@ fn overlay(
                     continue;
                 };
                 let mut p = p0;
+                ui.horizontal(|ui| {
+                    // Switching the model rebuilds the lattice at rest-like
+                    // defaults: density 1 (NS) or 0.1 m of water (SWE).
+                    ui.label("model");
+                    let swe = matches!(p.model, LbmModel::ShallowWater(_));
+                    let value = |v: f32| {
+                        move |e: LbmEdge| match e {
+                            LbmEdge::Pressure { .. } => LbmEdge::Pressure { value: v },
+                            LbmEdge::Velocity { speed, profile, value: Some(_) } => {
+                                LbmEdge::Velocity { speed, profile, value: Some(v) }
+                            }
+                            other => other,
+                        }
+                    };
+                    if ui.radio(!swe, "Navier–Stokes").clicked() && swe {
+                        p.model = LbmModel::NavierStokes;
+                        p.initial_value = 1.0;
+                        p.edges = p.edges.map(value(1.0));
+                    }
+                    if ui.radio(swe, "shallow water").clicked() && !swe {
+                        p.model = LbmModel::ShallowWater(Default::default());
+                        p.initial_value = 0.1;
+                        p.edges = p.edges.map(value(0.1));
+                    }
+                });
                 ui.horizontal(|ui| {
                     ui.label("collision");
                     let trt = matches!(p.collision, Collision::Trt { .. });

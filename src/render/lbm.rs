@@ -72,6 +72,7 @@ fn update_lbm_texture(
     view: Res<LbmView>,
     mut images: ResMut<Assets<Image>>,
     mut sprites: Query<(Entity, &mut LbmSprite, &mut Sprite, &mut Transform)>,
+    mut samples: Local<Vec<f32>>,
 ) {
     let Some(fluid) = fluid else {
         for (e, ..) in &sprites {
@@ -152,7 +153,9 @@ fn update_lbm_texture(
     // Auto scale: the 99th percentile of |value| over fluid nodes (the max
     // sits in one corner or wall node and would wash the field out).
     let scale = view.scale.unwrap_or_else(|| {
-        let mut v: Vec<f32> = Vec::with_capacity(w * h);
+        // Reused between frames: no allocation per frame.
+        let v = &mut *samples;
+        v.clear();
         for y in (0..h).step_by(2) {
             for x in (0..w).step_by(2) {
                 if !s.node(x, y).2 {

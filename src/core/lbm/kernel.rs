@@ -133,99 +133,20 @@ pub fn collide<const SWE: bool, const TRT: bool, const SMAG: bool>(
     f: [f32; 9],
     k: &Collide,
 ) -> NodeOut {
-    let mut drho = 0.0;
-    let (mut jx, mut jy) = (0.0, 0.0);
-    for q in 0..9 {
-        drho += f[q];
-        jx += CX[q] * f[q];
-        jy += CY[q] * f[q];
-    }
-    let rho = k.rho_ref + drho;
-    let inv = 1.0 / rho;
-    let mut fx = rho * k.accel[0];
-    let mut fy = rho * k.accel[1];
-    if SWE {
-        // Bed slope −g h ∇z_b and Manning shear −g n² u|u| / h^⅓ (explicit in u).
-        fx -= rho * k.slope[0];
-        fy -= rho * k.slope[1];
-        if k.manning > 0.0 {
-            let (ux0, uy0) = (jx * inv, jy * inv);
-            let cf = k.manning * inv_cbrt(rho.max(1e-6));
-            let s = (ux0 * ux0 + uy0 * uy0).sqrt();
-            fx -= cf * ux0 * s;
-            fy -= cf * uy0 * s;
-        }
-    }
-    let mut ux = (jx + 0.5 * fx) * inv;
-    let mut uy = (jy + 0.5 * fy) * inv;
-    if SWE && rho < k.dry {
-        (ux, uy, fx, fy) = (0.0, 0.0, 0.0, 0.0);
-    }
-    if let Some(lim) = k.limit {
-        let c = if SWE {
-            (k.g_eq * rho).max(0.0).sqrt()
-        } else {
-            1.0 / 3f32.sqrt()
-        };
-        let s2 = ux * ux + uy * uy;
-        let m = lim * c;
-        if s2 > m * m {
-            let sc = m / s2.sqrt();
-            ux *= sc;
-            uy *= sc;
-        }
-    }
-    // Shifted like f, so f − f^eq = f̃ − f̃^eq.
-    let feq = equilibrium_shifted::<SWE>(rho, drho, ux, uy, k.g_eq);
-    let mut tau = k.tau;
-    if SMAG {
-        let (mut pxx, mut pyy, mut pxy) = (0.0, 0.0, 0.0);
-        for q in 1..9 {
-            let d = f[q] - feq[q];
-            pxx += CX[q] * CX[q] * d;
-            pyy += CY[q] * CY[q] * d;
-            pxy += CX[q] * CY[q] * d;
-        }
-        let pi = (pxx * pxx + pyy * pyy + 2.0 * pxy * pxy).sqrt();
-        tau = 0.5 * (tau + (tau * tau + k.smag * pi * inv).sqrt());
-    }
-    if SWE && rho < k.dry {
-        // Dry nodes relax fully to rest: their populations stay positive.
-        tau = 1.0;
-    }
-    let wp = 1.0 / tau;
-    let wm = if TRT && tau != 1.0 {
-        1.0 / (0.5 + k.magic / (tau - 0.5))
-    } else {
-        wp
-    };
-    // Guo source, split: S⁺ = w(9(c·u)(c·F) − 3u·F), S⁻ = w·3 c·F.
-    let uf = ux * fx + uy * fy;
-    let mut out = [0.0; 9];
-    out[0] = f[0] - wp * (f[0] - feq[0]) + (1.0 - 0.5 * wp) * W[0] * (-3.0 * uf);
-    for q in [1usize, 2, 5, 6] {
-        let o = OPP[q];
-        let (sp, sm) = (0.5 * (f[q] + f[o]), 0.5 * (f[q] - f[o]));
-        let (ep, em) = (0.5 * (feq[q] + feq[o]), 0.5 * (feq[q] - feq[o]));
-        let cu = CX[q] * ux + CY[q] * uy;
-        let cf = CX[q] * fx + CY[q] * fy;
-        let s_plus = W[q] * (9.0 * cu * cf - 3.0 * uf);
-        let s_minus = W[q] * 3.0 * cf;
-        let relax_p = -wp * (sp - ep) + (1.0 - 0.5 * wp) * s_plus;
-        let relax_m = -wm * (sm - em) + (1.0 - 0.5 * wm) * s_minus;
-        out[q] = f[q] + relax_p + relax_m;
-        out[o] = f[o] + relax_p - relax_m;
-    }
+    // One node is one lane of the lane kernel: a single implementation.
+    let fl: [[f32; 1]; 9] = f.map(|v| [v]);
+    let (mut out, mut rho, mut ux, mut uy) = ([[0.0; 1]; 9], [0.0; 1], [0.0; 1], [0.0; 1]);
+    collide_lanes::<SWE, TRT, SMAG, 1>(&fl, k, &mut out, &mut rho, &mut ux, &mut uy);
     NodeOut {
-        f: out,
-        rho,
-        u: [ux, uy],
+        f: out.map(|v| v[0]),
+        rho: rho[0],
+        u: [ux[0], uy[0]],
     }
 }
 
-/// [`collide`] over `N` nodes at once, every statement a loop over lanes (so
-/// it vectorises), with the same operations in the same order: bit-identical
-/// to calling [`collide`] per node.
+/// Moments, forcing and TRT/BGK collision over `N` nodes at once, every
+/// statement a loop over lanes (so it vectorises); [`collide`] is its
+/// one-lane case, so lanes and single nodes agree bit for bit.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub fn collide_lanes<const SWE: bool, const TRT: bool, const SMAG: bool, const N: usize>(
@@ -293,7 +214,8 @@ pub fn collide_lanes<const SWE: bool, const TRT: bool, const SMAG: bool, const N
             uy[l] *= sc;
         }
     }
-    // Shifted equilibrium (as `equilibrium_shifted`).
+    // `equilibrium_shifted`, written lane-wise: per-lane calls returning
+    // [f32; 9] would transpose through the stack (measured ~5 % slower).
     let mut feq = [[0.0f32; N]; 9];
     for l in 0..N {
         let usq = 1.5 * (ux[l] * ux[l] + uy[l] * uy[l]);

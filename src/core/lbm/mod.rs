@@ -110,6 +110,8 @@ pub struct LbmSolver {
     uy: Vec<f32>,
     owner: Vec<u16>,
     solid: Vec<u8>,
+    /// Scratch: the solid mask before the last re-rasterisation.
+    prev_solid: Vec<u8>,
     painted: Vec<u8>,
     /// Solid-node wall velocity (lattice units).
     wall_ux: Vec<f32>,
@@ -153,6 +155,7 @@ impl LbmSolver {
             uy: vec![0.0; n],
             owner: vec![FLUID; n],
             solid: vec![0; n],
+            prev_solid: Vec::with_capacity(n),
             painted: vec![0; n],
             wall_ux: vec![0.0; n],
             wall_uy: vec![0.0; n],
@@ -437,7 +440,10 @@ impl LbmSolver {
     fn apply_masks(&mut self, colliders: Option<(&[Collider], f32)>) {
         let (wp, w, h) = (self.wp, self.params.width, self.params.height);
         let e = self.params.lattice_speed();
-        let old_solid: Vec<u8> = self.solid.clone();
+        // The previous mask, in a buffer kept between updates (no allocation).
+        let mut old_solid = std::mem::take(&mut self.prev_solid);
+        old_solid.clear();
+        old_solid.extend_from_slice(&self.solid);
         let keep_colliders = colliders.is_none();
         for y in 1..=h {
             for x in 1..=w {
@@ -524,6 +530,7 @@ impl LbmSolver {
                 self.set_node(p, r, u.x, u.y, g_eq, swe);
             }
         }
+        self.prev_solid = old_solid;
         self.refresh_moving();
         self.sync_ghosts();
         self.rebuild_links();
@@ -634,7 +641,7 @@ impl LbmSolver {
         let steps = self.stats.steps + 1;
         if st.nonfinite > 0 || st.min_value <= 0.0 {
             // Keep A (the last good state) and rebuild its macroscopic fields.
-            self.macroscopic_from(false);
+            self.restore_macroscopic();
             self.stats.steps = steps;
             self.stats.nonfinite = st.nonfinite;
             return Err(LbmUnstable {
@@ -710,6 +717,47 @@ impl LbmSolver {
             .collect()
     }
 
+    /// Lattice momentum per step → N (NS: per metre of depth, with
+    /// ρ = 1000 kg/m³ at lattice density 1; SWE: water of 1000 kg/m³).
+    fn force_scale(&self) -> f32 {
+        let p = &self.params;
+        1000.0 * p.spacing * p.spacing * p.spacing / (p.time_step * p.time_step)
+    }
+
+    /// Density/depth of node `(y, x)` (padded) in the pre-step lattice.
+    fn own_density(&self, y: usize, x: usize) -> f32 {
+        let mut r = self.params.initial_value;
+        for q in 0..9 {
+            r += self.f[at(self.wp, y, q, x)];
+        }
+        r
+    }
+
+    /// Momentum a moving solid node `s` adds to link `q` bounced back into a
+    /// node of density `r`: `6 w_q ρ c_q·u_w`.
+    fn wall_term(&self, q: usize, s: usize, r: f32) -> f32 {
+        let (cx, cy) = cxy(q);
+        6.0 * W[q] * r * (cx * self.wall_ux[s] + cy * self.wall_uy[s])
+    }
+
+    /// Post-streaming (shifted) populations of node `(y, x)`: the scalar form
+    /// of the kernel's pull, with half-way bounce-back (and the wall's
+    /// momentum) where the source node is solid.
+    fn pull(&self, y: usize, x: usize) -> [f32; 9] {
+        let wp = self.wp;
+        let r = self.own_density(y, x);
+        std::array::from_fn(|q| {
+            let (cx, cy) = C[q];
+            let (sy, sx) = ((y as i32 - cy) as usize, (x as i32 - cx) as usize);
+            let s = sy * wp + sx;
+            if self.solid[s] != 0 {
+                self.f[at(wp, y, OPP[q], x)] + self.wall_term(q, s, r)
+            } else {
+                self.f[at(wp, sy, q, sx)]
+            }
+        })
+    }
+
     /// The rest equilibrium that the stored populations are shifted by.
     fn rest(&self) -> [f32; 9] {
         let g_eq = self.collide_consts().g_eq;
@@ -724,6 +772,7 @@ impl LbmSolver {
     /// right columns, after the main kernel (they overwrite those nodes).
     fn edge_fixups<const SWE: bool, const TRT: bool, const SMAG: bool>(&mut self, k: &Collide) {
         let (wp, w, h) = (self.wp, self.params.width, self.params.height);
+        let rest = self.rest();
         let walls_y = self.params.edges[2] != LbmEdge::Periodic;
         for side in 0..2 {
             let edge = self.params.edges[side];
@@ -760,17 +809,7 @@ impl LbmSolver {
                             continue;
                         }
                         // Known populations pulled from the interior.
-                        let mut fin = [0.0f32; 9];
-                        for (q, &(cx, cy)) in C.iter().enumerate() {
-                            let s = (y as i32 - cy) as usize * wp + (x as i32 - cx) as usize;
-                            fin[q] = if self.solid[s] != 0 {
-                                self.f[at(wp, y, OPP[q], x)]
-                            } else {
-                                self.f
-                                    [at(wp, (y as i32 - cy) as usize, q, (x as i32 - cx) as usize)]
-                            };
-                        }
-                        let rest = self.rest();
+                        let mut fin = self.pull(y, x);
                         for q in 0..9 {
                             fin[q] += rest[q];
                         }
@@ -847,14 +886,11 @@ impl LbmSolver {
     ) -> NodeStats {
         let (wp, w) = (self.wp, self.params.width);
         let rest = self.rest();
-        let r0 = self.params.initial_value;
-        let p = &self.params;
-        let scale = 1000.0 * p.spacing * p.spacing * p.spacing / (p.time_step * p.time_step);
-        for f in &mut self.forces {
-            *f = Vec2::ZERO;
-        }
+        let scale = self.force_scale();
+        // Taken out while the links are read (no allocation per step).
+        let mut forces = std::mem::take(&mut self.forces);
+        forces.fill(Vec2::ZERO);
         let mut st = NodeStats::default();
-        let f = &self.f;
         let mut i = 0;
         while i < self.links.len() {
             let node = self.links[i].node;
@@ -869,34 +905,15 @@ impl LbmSolver {
                 i = j;
                 continue;
             }
-            let at_ = |yy: usize, q: usize, xx: usize| f[at(wp, yy, q, xx)];
-            let mut r_own = r0;
-            for q in 0..9 {
-                r_own += at_(y, q, x);
-            }
-            let moving = |q: usize, s: usize| {
-                let (cx, cy) = cxy(q);
-                6.0 * W[q] * r_own * (cx * self.wall_ux[s] + cy * self.wall_uy[s])
-            };
-            let src = |q: usize| {
-                let (cx, cy) = C[q];
-                ((y as i32 - cy) as usize, (x as i32 - cx) as usize)
-            };
-            let mut fin = [0.0f32; 9];
-            for q in 0..9 {
-                let (sy, sx) = src(q);
-                let s = sy * wp + sx;
-                fin[q] = if self.solid[s] != 0 {
-                    at_(y, OPP[q], x) + moving(q, s)
-                } else {
-                    at_(sy, q, sx)
-                };
-            }
+            let at_ = |yy: usize, q: usize, xx: usize| self.f[at(wp, yy, q, xx)];
+            let r_own = self.own_density(y, x);
+            let mut fin = self.pull(y, x);
             for l in &self.links[i..j] {
                 let q = l.q as usize;
                 let o = OPP[q];
-                let (sy, sx) = src(q);
-                let mv = moving(q, sy * wp + sx);
+                let (cx, cy) = C[q];
+                let s_node = (y as i32 - cy) as usize * wp + (x as i32 - cx) as usize;
+                let mv = self.wall_term(q, s_node, r_own);
                 let a = at_(y, o, x);
                 let qw = l.qw;
                 let value = if qw < 0.5 {
@@ -914,7 +931,7 @@ impl LbmSolver {
                 // Momentum handed to the wall over this link (full populations).
                 let (cx, cy) = cxy(q);
                 let m = (a + rest[o]) + (value + rest[q]);
-                self.forces[l.owner as usize] -= Vec2::new(cx, cy) * (m * scale);
+                forces[l.owner as usize] -= Vec2::new(cx, cy) * (m * scale);
             }
             let n = collide::<SWE, TRT, SMAG>(fin, k);
             for q in 0..9 {
@@ -926,6 +943,7 @@ impl LbmSolver {
             st.add(n.rho, n.u[0], n.u[1], SWE, k.g_eq);
             i = j;
         }
+        self.forces = forces;
         st
     }
 
@@ -934,32 +952,24 @@ impl LbmSolver {
     /// `c_q̄ (2 f*_q̄ + 6 w ρ c_q·u_w)` per step (lattice units).
     fn momentum_exchange(&mut self) {
         let wp = self.wp;
-        let p = &self.params;
-        let (dx, dt) = (p.spacing, p.time_step);
-        // Lattice momentum per step → N (per metre of depth for NS; SWE: N).
-        let scale = 1000.0 * dx * dx * dx / (dt * dt);
-        for f in &mut self.forces {
-            *f = Vec2::ZERO;
-        }
+        let scale = self.force_scale();
         let rest = self.rest();
-        let r0 = self.params.initial_value;
+        // Taken out while the links are read (no allocation per step).
+        let mut forces = std::mem::take(&mut self.forces);
+        forces.fill(Vec2::ZERO);
         for l in &self.links {
             let node = l.node as usize;
             let (y, x) = (node / wp, node % wp);
             let q = l.q as usize;
             let o = OPP[q];
-            let (cx, cy) = cxy(q);
             let src = (y as i32 - C[q].1) as usize * wp + (x as i32 - C[q].0) as usize;
-            let mut r = r0;
-            for k in 0..9 {
-                r += self.f[at(wp, y, k, x)];
-            }
             let fo = self.f[at(wp, y, o, x)] + rest[o];
-            let moving = 6.0 * W[q] * r * (cx * self.wall_ux[src] + cy * self.wall_uy[src]);
-            let m = 2.0 * fo + moving;
+            let m = 2.0 * fo + self.wall_term(q, src, self.own_density(y, x));
             // c_q̄ = −c_q.
-            self.forces[l.owner as usize] -= Vec2::new(cx, cy) * (m * scale);
+            let (cx, cy) = cxy(q);
+            forces[l.owner as usize] -= Vec2::new(cx, cy) * (m * scale);
         }
+        self.forces = forces;
     }
 
     /// Collider nodes whose surface speed exceeded `MAX_WALL_SPEED` lattice
@@ -1045,10 +1055,10 @@ impl LbmSolver {
         rows.iter().sum()
     }
 
-    /// Rebuilds ρ and u from populations (`from_g`: the new lattice).
-    fn macroscopic_from(&mut self, from_g: bool) {
+    /// Rebuilds ρ and u of the kept (pre-step) lattice after a rejected step.
+    fn restore_macroscopic(&mut self) {
         let (wp, w, h) = (self.wp, self.params.width, self.params.height);
-        let src = if from_g { &self.g } else { &self.f };
+        let src = &self.f;
         for y in 1..=h {
             for x in 1..=w {
                 let p = y * wp + x;
@@ -1120,6 +1130,8 @@ impl LbmSolver {
             + (self.wall_ux.capacity() + self.wall_uy.capacity()) * 4
             + self.owner.capacity() * 2
             + self.solid.capacity()
+            + self.prev_solid.capacity()
+            + self.link_node.capacity()
             + self.painted.capacity()
             + self.links.capacity() * std::mem::size_of::<Link>()
     }

@@ -122,6 +122,8 @@ pub struct LbmSolver {
     links: Vec<Link>,
     /// Shapes and poses of the last rasterised colliders (for link cuts).
     shapes: Vec<(parry2d::shape::SharedShape, parry2d::math::Pose)>,
+    /// The last rasterised colliders were all at rest (zero wall velocity).
+    shapes_at_rest: bool,
     /// 1 on fluid nodes with an interpolated collider link (the kernel leaves
     /// their statistics to the fix-up).
     link_node: Vec<u8>,
@@ -163,6 +165,7 @@ impl LbmSolver {
             clamped_walls: 0,
             links: Vec::new(),
             shapes: Vec::new(),
+            shapes_at_rest: false,
             link_node: vec![0; n],
             forces: Vec::new(),
             initial_mass: 0.0,
@@ -426,7 +429,22 @@ impl LbmSolver {
     /// nodes whose centre lies inside become solid with the wall's velocity.
     pub fn set_colliders(&mut self, colliders: &[Collider], dt: f32) {
         let t = std::time::Instant::now();
-        self.apply_masks(Some((colliders, dt)));
+        // Resting colliders that were already rasterised at rest, at the same
+        // poses, need no new pass over the lattice.
+        let at_rest = colliders.iter().all(|c| c.prev == c.pose);
+        let unchanged = at_rest
+            && self.shapes_at_rest
+            && colliders.len() == self.shapes.len()
+            && colliders.iter().zip(&self.shapes).all(|(c, (sh, pose))| {
+                std::ptr::addr_eq(
+                    std::sync::Arc::as_ptr(&c.shape.0),
+                    std::sync::Arc::as_ptr(&sh.0),
+                ) && c.pose == *pose
+            });
+        if !unchanged {
+            self.apply_masks(Some((colliders, dt)));
+            self.shapes_at_rest = at_rest;
+        }
         self.forces.resize(colliders.len(), Vec2::ZERO);
         self.timers.add(BOUNDARIES, t.elapsed());
     }

@@ -130,6 +130,24 @@ impl Collider {
         self.aabb = (a.mins.min(b.mins), a.maxs.max(b.maxs));
     }
 
+    /// Poses at the start and end of the current substep.
+    pub fn substep_poses(&self) -> (Pose, Pose) {
+        (self.p0, self.p1)
+    }
+
+    /// World AABB (min, max) swept over the current substep.
+    pub fn swept_aabb(&self) -> (Vec2, Vec2) {
+        self.aabb
+    }
+
+    /// Velocity over the current substep (length `dt`) of the collider's
+    /// material point now at `x`.
+    #[inline]
+    pub fn velocity_at(&self, x: Vec2, dt: f32) -> Vec2 {
+        let local = self.p1.inverse_transform_point(x);
+        (x - self.p0.transform_point(local)) / dt
+    }
+
     /// `true` when `p` lies strictly inside the shape at its end pose.
     pub fn contains(&self, p: Vec2) -> bool {
         self.shape.contains_point(&self.pose, p)

@@ -17,11 +17,13 @@
 //! | [`emitter`] | exact-rate particle emitters |
 //! | [`timing`] | per-stage timers that the Bevy layer turns into diagnostics |
 //! | [`sph`] | the SPH solver: Clavet double-density relaxation and IISPH |
+//! | [`flip`] | the FLIP/PIC/APIC solver on a staggered grid with a free surface |
 //! | [`lbm`] | the D2Q9 lattice Boltzmann solver: Navier–Stokes and shallow water |
 
 pub mod boundary;
 pub mod emitter;
 pub mod error;
+pub mod flip;
 pub mod grid;
 pub mod kernel;
 pub mod lbm;

@@ -1,0 +1,1595 @@
+//! The FLIP solver: particles carry the fluid, a staggered (MAC) grid makes
+//! it incompressible.
+//!
+//! Each substep, in order (the [`STAGES`]):
+//!
+//! | stage | what it does |
+//! |---|---|
+//! | `sort` | counting sort of the particles by cell (cell ranges are contiguous) |
+//! | `classify` | cells become solid (box, container, colliders with their velocity), fluid (hold a particle) or air |
+//! | `p2g` | face velocities gathered from nearby particles (linear or quadratic B-spline; APIC adds the affine term), extrapolated two faces out, kept as the FLIP reference |
+//! | `forces` | gravity and the pointer push; solid faces take the solid's velocity |
+//! | `viscosity` | implicit diffusion (Jacobi), skipped when ν = 0 |
+//! | `projection` | pressure Poisson solve (Jacobi or MIC(0)-PCG), free surface `p = 0`, velocity update, divergence measured |
+//! | `g2p` | PIC/FLIP blend or APIC (velocity + affine matrix) |
+//! | `advection` | RK1/2/3 through the grid velocity, then continuous collision with the walls and the container |
+//! | `correction` | volume preservation: a second Poisson solve on the particle density pushes particles out of over-dense cells |
+//! | `reseed` | particles move from crowded cells into empty interior ones (count conserved) |
+//! | `measure` | once per update: fluid volume, kinetic energy, speeds |
+//!
+//! Every parallel loop is a gather over rows of faces or cells, or over
+//! particles, writing only its own element; reductions are fixed-chunk sums;
+//! the sort, the MIC(0) sweeps and the reseeding are serial. Results are
+//! bit-identical for any thread count.
+
+pub mod params;
+mod pressure;
+mod transfer;
+
+pub use params::{Advection, Container, FlipParams, FlipPressure, Transfer, TransferKernel};
+
+use crate::core::boundary::{Boundaries, EdgeKind};
+use crate::core::error::ParamError;
+use crate::core::par;
+use crate::core::particles::Particles;
+use crate::core::timing::StageTimes;
+use glam::Vec2;
+use pressure::{Poisson, PoissonScratch};
+use rayon::prelude::*;
+use std::time::Instant;
+use transfer::{Staggered, kernel, support};
+
+/// Stage names in run order.
+pub const STAGES: [&str; 11] = [
+    "sort",
+    "classify",
+    "p2g",
+    "forces",
+    "viscosity",
+    "projection",
+    "g2p",
+    "advection",
+    "correction",
+    "reseed",
+    "measure",
+];
+const SORT: usize = 0;
+const CLASSIFY: usize = 1;
+const P2G: usize = 2;
+const FORCES: usize = 3;
+const VISCOSITY: usize = 4;
+const PROJECTION: usize = 5;
+const G2P: usize = 6;
+const ADVECTION: usize = 7;
+const CORRECTION: usize = 8;
+const RESEED: usize = 9;
+const MEASURE: usize = 10;
+
+pub(crate) const SOLID: u8 = 0;
+pub(crate) const FLUID: u8 = 1;
+pub(crate) const AIR: u8 = 2;
+
+/// Largest grid the solver accepts.
+pub const MAX_CELLS: usize = 1 << 24;
+
+/// The pointer pushing the fluid: everything within the radius is
+/// accelerated along the pointer's motion.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pointer {
+    /// Position (m).
+    pub position: Vec2,
+    /// Velocity (m/s).
+    pub velocity: Vec2,
+}
+
+/// What the last update measured.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FlipStats {
+    /// Substeps of the last update.
+    pub substeps: u32,
+    /// Substeps since creation.
+    pub total_substeps: u64,
+    /// Length of the last substep (s).
+    pub last_dt: f32,
+    /// Largest `|v| dt / h` of the last update.
+    pub max_cfl: f32,
+    /// Largest particle speed (m/s).
+    pub max_speed: f32,
+    /// Pressure iterations of the last substep.
+    pub pressure_iterations: u32,
+    /// Pressure iterations summed over the last update.
+    pub pressure_iterations_total: u32,
+    /// Solver residual `‖b − Aφ‖/‖b‖` of the last projection.
+    pub residual: f64,
+    /// Relative L2 divergence of the fluid cells after the last projection,
+    /// measured on the updated face velocities.
+    pub divergence: f64,
+    /// Fluid cells at the last substep.
+    pub fluid_cells: usize,
+    /// Fluid volume (m² per metre of depth): the area covered by particles
+    /// at no more than their rest density.
+    pub volume: f64,
+    /// `volume / initial volume − 1`.
+    pub volume_drift: f64,
+    /// Kinetic energy (J per metre of depth).
+    pub kinetic_energy: f64,
+    /// Potential energy `Σ m (−g·x)` (J per metre of depth).
+    pub potential_energy: f64,
+    /// Particles moved by reseeding in the last update.
+    pub reseeded: u32,
+    /// `true` when `max_substeps` capped the last update (CFL not met).
+    pub substeps_capped: bool,
+    /// Particles removed because their state became non-finite.
+    pub nonfinite_removed: u64,
+}
+
+/// The FLIP solver.
+pub struct FlipSolver {
+    params: FlipParams,
+    origin: Vec2,
+    nx: usize,
+    ny: usize,
+    h: f32,
+    /// Particle state.
+    pub particles: Particles,
+    /// The domain box, colliders and sinks.
+    pub boundaries: Boundaries,
+    // APIC velocity gradients (rows for u and v), empty for PIC/FLIP.
+    cx: Vec<Vec2>,
+    cy: Vec<Vec2>,
+    // Sorting.
+    cell_of: Vec<u32>,
+    order: Vec<u32>,
+    cell_start: Vec<u32>,
+    sv: Vec<Vec2>,
+    su: Vec<u32>,
+    alive: usize,
+    // Grid.
+    kind: Vec<u8>,
+    static_solid: Vec<bool>,
+    solid_vel: Vec<Vec2>,
+    // Face velocities in f64: the projection's divergence is then measured
+    // to the solver's tolerance, not to f32 rounding.
+    u: Vec<f64>,
+    v: Vec<f64>,
+    u0: Vec<f64>,
+    v0: Vec<f64>,
+    uvalid: Vec<u8>,
+    vvalid: Vec<u8>,
+    tmp: Vec<f64>,
+    tmp_valid: Vec<u8>,
+    phi: Vec<f64>,
+    phi_dt: f32,
+    rhs: Vec<f64>,
+    psi: Vec<f64>,
+    weight: Vec<f32>,
+    scratch: PoissonScratch,
+    rest_weight: f32,
+    ghost_face: f32,
+    ghost_corner: f32,
+    pointer: Option<Pointer>,
+    initial_volume: Option<f64>,
+    /// Per-stage wall time of the last update.
+    pub timers: StageTimes,
+    /// Measurements of the last update.
+    pub stats: FlipStats,
+}
+
+impl FlipSolver {
+    /// A solver over `boundaries.domain` with no particles.
+    pub fn new(params: FlipParams, boundaries: Boundaries) -> Result<Self, ParamError> {
+        params.validate()?;
+        let d = boundaries.domain;
+        let h = params.cell_size;
+        let size = d.max - d.min;
+        if !(size.x > 0.0 && size.y > 0.0 && size.is_finite()) {
+            return Err(ParamError::new(
+                "domain.max",
+                d.max,
+                format!("greater than min {} on both axes", d.min),
+            ));
+        }
+        let nx = (size.x / h).round().max(1.0) as usize;
+        let ny = (size.y / h).round().max(1.0) as usize;
+        if nx < 3 || ny < 3 {
+            return Err(ParamError::new(
+                "cell_size",
+                h,
+                format!(
+                    "at most a third of the domain's smaller side ({} m)",
+                    size.min_element() / 3.0
+                ),
+            ));
+        }
+        if nx * ny > MAX_CELLS {
+            return Err(ParamError::new(
+                "cell_size",
+                h,
+                format!("a grid of at most {MAX_CELLS} cells (got {nx} × {ny})"),
+            ));
+        }
+        let cells = nx * ny;
+        let (rest_weight, ghost_face, ghost_corner) = seed_weights(params.seeds_per_axis());
+        let mut s = Self {
+            params,
+            origin: d.min,
+            nx,
+            ny,
+            h,
+            particles: Particles::default(),
+            boundaries,
+            cx: Vec::new(),
+            cy: Vec::new(),
+            cell_of: Vec::new(),
+            order: Vec::new(),
+            cell_start: vec![0; cells + 1],
+            sv: Vec::new(),
+            su: Vec::new(),
+            alive: 0,
+            kind: vec![AIR; cells],
+            static_solid: vec![false; cells],
+            solid_vel: vec![Vec2::ZERO; cells],
+            u: vec![0.0; (nx + 1) * ny],
+            v: vec![0.0; nx * (ny + 1)],
+            u0: vec![0.0; (nx + 1) * ny],
+            v0: vec![0.0; nx * (ny + 1)],
+            uvalid: vec![0; (nx + 1) * ny],
+            vvalid: vec![0; nx * (ny + 1)],
+            tmp: Vec::new(),
+            tmp_valid: Vec::new(),
+            phi: vec![0.0; cells],
+            phi_dt: 0.0,
+            rhs: vec![0.0; cells],
+            psi: vec![0.0; cells],
+            weight: vec![0.0; cells],
+            scratch: PoissonScratch::default(),
+            rest_weight,
+            ghost_face,
+            ghost_corner,
+            pointer: None,
+            initial_volume: None,
+            timers: StageTimes::new(&STAGES),
+            stats: FlipStats::default(),
+        };
+        s.build_static_solids();
+        Ok(s)
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &FlipParams {
+        &self.params
+    }
+
+    /// Applies new parameters; the grid (cell size, seeding, container) only
+    /// changes with a new solver.
+    pub fn set_params(&mut self, params: FlipParams) -> Result<(), ParamError> {
+        params.validate()?;
+        let o = &self.params;
+        if params.cell_size != o.cell_size
+            || params.particles_per_cell != o.particles_per_cell
+            || params.container != o.container
+        {
+            return Err(ParamError::new(
+                "cell_size",
+                params.cell_size,
+                "unchanged: cell size, particles per cell and container need a new solver",
+            ));
+        }
+        if params.transfer != Transfer::Apic {
+            self.cx = Vec::new();
+            self.cy = Vec::new();
+        } else if self.cx.len() != self.particles.len() {
+            self.cx = vec![Vec2::ZERO; self.particles.len()];
+            self.cy = vec![Vec2::ZERO; self.particles.len()];
+        }
+        self.params = params;
+        Ok(())
+    }
+
+    /// Grid size in cells.
+    pub fn grid_size(&self) -> (usize, usize) {
+        (self.nx, self.ny)
+    }
+
+    /// Sets (or clears) the pointer that pushes the fluid.
+    pub fn set_pointer(&mut self, pointer: Option<Pointer>) {
+        self.pointer = pointer;
+    }
+
+    /// Fluid mass of one particle per metre of depth (kg/m).
+    pub fn particle_mass(&self) -> f32 {
+        self.params.density * self.h * self.h / self.params.particles_per_cell as f32
+    }
+
+    /// Seeding spacing of particles (m).
+    pub fn particle_spacing(&self) -> f32 {
+        self.h / self.params.seeds_per_axis() as f32
+    }
+
+    /// Bytes held by the solver (particles, sort, grid, solver scratch).
+    pub fn memory_bytes(&self) -> usize {
+        self.particle_bytes() + self.grid_bytes()
+    }
+
+    /// Bytes held per particle (state, APIC, sort keys and permutation scratch).
+    pub fn particle_bytes(&self) -> usize {
+        self.particles.memory_bytes()
+            + (self.cx.capacity() + self.cy.capacity() + self.sv.capacity()) * 8
+            + (self.cell_of.capacity() + self.order.capacity() + self.su.capacity()) * 4
+    }
+
+    /// Bytes held by the grid and the Poisson solver.
+    pub fn grid_bytes(&self) -> usize {
+        let f64s = self.u.capacity()
+            + self.v.capacity()
+            + self.u0.capacity()
+            + self.v0.capacity()
+            + self.tmp.capacity();
+        let f32s = self.weight.capacity() + self.cell_start.capacity();
+        let bytes = self.kind.capacity()
+            + self.static_solid.capacity()
+            + self.uvalid.capacity()
+            + self.vvalid.capacity()
+            + self.tmp_valid.capacity();
+        f32s * 4
+            + f64s * 8
+            + bytes
+            + self.solid_vel.capacity() * 8
+            + (self.phi.capacity() + self.rhs.capacity() + self.psi.capacity()) * 8
+            + self.scratch.memory_bytes()
+    }
+
+    /// Cell kinds of the last substep (0 solid, 1 fluid, 2 air), row-major.
+    pub fn cell_kinds(&self) -> &[u8] {
+        &self.kind
+    }
+
+    /// Grid velocity at `p` (m/s), interpolated from the faces.
+    pub fn grid_velocity(&self, p: Vec2) -> Vec2 {
+        self.velocity_at(p)
+    }
+
+    fn outside(&self) -> [u8; 4] {
+        self.boundaries
+            .domain
+            .edges
+            .map(|e| if e == EdgeKind::Wall { SOLID } else { AIR })
+    }
+
+    fn cell_centre(&self, i: usize, j: usize) -> Vec2 {
+        self.origin + Vec2::new(i as f32 + 0.5, j as f32 + 0.5) * self.h
+    }
+
+    /// Solid cells of the container and of the box (cells past the domain's
+    /// edge when the grid overhangs it).
+    fn build_static_solids(&mut self) {
+        let d = self.boundaries.domain;
+        for j in 0..self.ny {
+            for i in 0..self.nx {
+                let c = self.cell_centre(i, j);
+                let outside_box = c.x > d.max.x || c.y > d.max.y;
+                let outside_container = match self.params.container {
+                    Container::Box => false,
+                    Container::Circle { centre, radius } => c.distance(centre) > radius,
+                };
+                self.static_solid[j * self.nx + i] = outside_box || outside_container;
+            }
+        }
+    }
+
+    /// `true` when `p` may hold fluid (inside the container, outside colliders).
+    fn free(&self, p: Vec2) -> bool {
+        let d = &self.boundaries.domain;
+        let inside_box = p.x > d.min.x && p.y > d.min.y && p.x < d.max.x && p.y < d.max.y;
+        let inside_container = match self.params.container {
+            Container::Box => true,
+            Container::Circle { centre, radius } => p.distance(centre) < radius - self.skin(),
+        };
+        inside_box && inside_container && self.boundaries.inside_count(p) == 0
+    }
+
+    fn skin(&self) -> f32 {
+        1e-3 * self.h
+    }
+
+    /// Adds one particle.
+    pub fn spawn(&mut self, pos: Vec2, vel: Vec2) {
+        self.particles.push(pos, vel);
+        if self.params.transfer == Transfer::Apic {
+            self.cx.push(Vec2::ZERO);
+            self.cy.push(Vec2::ZERO);
+        }
+        self.initial_volume = None;
+    }
+
+    /// Seeds `particles_per_cell` particles on a regular sub-lattice in every
+    /// free spot of the rectangle; returns how many were added.
+    pub fn fill_rect(&mut self, min: Vec2, max: Vec2, vel: Vec2) -> usize {
+        self.fill_where(min, max, vel, |_| true)
+    }
+
+    /// Like [`Self::fill_rect`], keeping only the spots where `keep` holds.
+    pub fn fill_where(
+        &mut self,
+        min: Vec2,
+        max: Vec2,
+        vel: Vec2,
+        keep: impl Fn(Vec2) -> bool,
+    ) -> usize {
+        let k = self.params.seeds_per_axis() as usize;
+        let sub = self.h / k as f32;
+        let lo = ((min - self.origin) / sub).floor().max(Vec2::ZERO);
+        let hi = ((max - self.origin) / sub).ceil();
+        let mut added = 0;
+        for y in lo.y as usize..(hi.y.max(0.0) as usize).min(self.ny * k) {
+            for x in lo.x as usize..(hi.x.max(0.0) as usize).min(self.nx * k) {
+                let p = self.origin + Vec2::new(x as f32 + 0.5, y as f32 + 0.5) * sub;
+                let cell = (y / k) * self.nx + x / k;
+                if p.cmpge(min).all()
+                    && p.cmplt(max).all()
+                    && !self.static_solid[cell]
+                    && self.free(p)
+                    && keep(p)
+                {
+                    self.spawn(p, vel);
+                    added += 1;
+                }
+            }
+        }
+        added
+    }
+
+    /// Advances by `dt` in as many substeps as the CFL bound needs.
+    /// Colliders move from their `prev` to their `pose` over the update.
+    pub fn step(&mut self, dt: f32) -> Result<(), ParamError> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(ParamError::new("dt", dt, "a finite time step > 0 s"));
+        }
+        self.timers.reset();
+        let p = self.params;
+        let wall = self.boundaries.max_wall_speed(dt);
+        let min_dt = dt / p.max_substeps as f32;
+        let mut t = 0.0f32;
+        let mut n = 0u32;
+        let mut max_cfl = 0.0f32;
+        let mut iters = 0;
+        self.stats.substeps_capped = false;
+        self.stats.reseeded = 0;
+        let mut vmax = self.max_particle_speed().max(wall);
+        while t < dt * (1.0 - 1e-6) {
+            let remaining = dt - t;
+            // Largest sub with (v + |g| sub) sub ≤ cfl h: gravity accelerates
+            // the fluid within the substep (from rest, v alone would allow any dt).
+            let g = p.gravity.length();
+            let reach = p.cfl * self.h;
+            let stable = if g > 0.0 {
+                (2.0 * reach) / (vmax + (vmax * vmax + 4.0 * g * reach).sqrt())
+            } else if vmax > 0.0 {
+                reach / vmax
+            } else {
+                f32::INFINITY
+            };
+            let mut sub = if stable >= remaining {
+                remaining
+            } else if stable * 2.0 >= remaining {
+                remaining * 0.5
+            } else {
+                stable
+            };
+            if sub < min_dt {
+                sub = min_dt.min(remaining);
+                self.stats.substeps_capped = true;
+            }
+            self.boundaries
+                .set_substep(t / dt, ((t + sub) / dt).min(1.0), sub);
+            self.substep(sub);
+            vmax = self.max_particle_speed().max(wall);
+            max_cfl = max_cfl.max(vmax * sub / self.h);
+            iters += self.stats.pressure_iterations;
+            t += sub;
+            n += 1;
+            self.stats.last_dt = sub;
+        }
+        for c in &mut self.boundaries.colliders {
+            c.prev = c.pose;
+        }
+        self.boundaries.set_substep(0.0, 1.0, 0.0);
+        let t0 = Instant::now();
+        self.measure();
+        self.timers.add(MEASURE, t0.elapsed());
+        self.stats.substeps = n;
+        self.stats.total_substeps += n as u64;
+        self.stats.max_cfl = max_cfl;
+        self.stats.pressure_iterations_total = iters;
+        Ok(())
+    }
+
+    /// One substep of length `dt`.
+    pub fn substep(&mut self, dt: f32) {
+        let p = self.params;
+        let t = Instant::now();
+        self.sort();
+        self.timers.add(SORT, t.elapsed());
+        let t = Instant::now();
+        self.classify(dt);
+        self.timers.add(CLASSIFY, t.elapsed());
+        let t = Instant::now();
+        self.p2g();
+        self.timers.add(P2G, t.elapsed());
+        let t = Instant::now();
+        self.forces(dt);
+        self.timers.add(FORCES, t.elapsed());
+        if p.viscosity > 0.0 {
+            let t = Instant::now();
+            self.viscosity(dt);
+            self.timers.add(VISCOSITY, t.elapsed());
+        }
+        let t = Instant::now();
+        self.project(dt);
+        self.timers.add(PROJECTION, t.elapsed());
+        let t = Instant::now();
+        self.g2p();
+        self.timers.add(G2P, t.elapsed());
+        let t = Instant::now();
+        self.advect(dt);
+        self.timers.add(ADVECTION, t.elapsed());
+        if p.density_correction || p.reseed {
+            let t = Instant::now();
+            self.sort();
+            self.timers.add(SORT, t.elapsed());
+        }
+        if p.density_correction {
+            let t = Instant::now();
+            self.correct(dt);
+            self.timers.add(CORRECTION, t.elapsed());
+        }
+        if p.reseed {
+            let t = Instant::now();
+            self.reseed();
+            self.timers.add(RESEED, t.elapsed());
+        }
+    }
+
+    fn max_particle_speed(&self) -> f32 {
+        let v = &self.particles.vel;
+        par::max(v.len(), |i| v[i].length())
+    }
+
+    // ---- sort -----------------------------------------------------------
+
+    /// Counting sort by cell; particles that left (open edge, sink) or hold a
+    /// non-finite value are dropped (the latter counted as an instability).
+    fn sort(&mut self) {
+        const DEAD: u32 = u32::MAX;
+        let n = self.particles.len();
+        let cells = self.nx * self.ny;
+        let (origin, inv, nx, ny) = (self.origin, 1.0 / self.h, self.nx, self.ny);
+        let pos = &self.particles.pos;
+        let vel = &self.particles.vel;
+        let b = &self.boundaries;
+        self.cell_of.resize(n, 0);
+        self.cell_of
+            .par_iter_mut()
+            .with_min_len(1024)
+            .enumerate()
+            .for_each(|(i, c)| {
+                let p = pos[i];
+                *c = if !p.is_finite() || !vel[i].is_finite() || b.is_dead(p) {
+                    DEAD
+                } else {
+                    let g = (p - origin) * inv;
+                    let x = (g.x.max(0.0) as usize).min(nx - 1);
+                    let y = (g.y.max(0.0) as usize).min(ny - 1);
+                    (y * nx + x) as u32
+                };
+            });
+        self.stats.nonfinite_removed +=
+            par::count(n, |i| !(pos[i].is_finite() && vel[i].is_finite())) as u64;
+        let start = &mut self.cell_start;
+        start.clear();
+        start.resize(cells + 2, 0);
+        for &c in &self.cell_of {
+            let k = if c == DEAD { cells } else { c as usize };
+            start[k + 1] += 1;
+        }
+        for k in 0..cells + 1 {
+            start[k + 1] += start[k];
+        }
+        self.alive = start[cells] as usize;
+        self.order.resize(n, 0);
+        let mut cursor: Vec<u32> = start[..cells + 1].to_vec();
+        for (i, &c) in self.cell_of.iter().enumerate() {
+            let k = if c == DEAD { cells } else { c as usize };
+            self.order[cursor[k] as usize] = i as u32;
+            cursor[k] += 1;
+        }
+        start.truncate(cells + 1);
+        let (order, alive) = (&self.order, self.alive);
+        permute(order, alive, &mut self.particles.pos, &mut self.sv);
+        permute(order, alive, &mut self.particles.vel, &mut self.sv);
+        permute(order, alive, &mut self.particles.id, &mut self.su);
+        if !self.cx.is_empty() {
+            permute(order, alive, &mut self.cx, &mut self.sv);
+            permute(order, alive, &mut self.cy, &mut self.sv);
+        }
+    }
+
+    // ---- classify -------------------------------------------------------
+
+    fn classify(&mut self, dt: f32) {
+        let (nx, h) = (self.nx, self.h);
+        let reach = 0.5 * h;
+        let colliders = &self.boundaries.colliders;
+        let start = &self.cell_start;
+        let stat = &self.static_solid;
+        let origin = self.origin;
+        self.kind
+            .par_chunks_mut(nx)
+            .zip(self.solid_vel.par_chunks_mut(nx))
+            .enumerate()
+            .for_each(|(j, (krow, vrow))| {
+                for i in 0..nx {
+                    let c = j * nx + i;
+                    let x = origin + Vec2::new(i as f32 + 0.5, j as f32 + 0.5) * h;
+                    let mut k = if stat[c] { SOLID } else { AIR };
+                    let mut vel = Vec2::ZERO;
+                    if k != SOLID {
+                        for col in colliders {
+                            let (lo, hi) = col.swept_aabb();
+                            if x.x < lo.x - reach
+                                || x.y < lo.y - reach
+                                || x.x > hi.x + reach
+                                || x.y > hi.y + reach
+                            {
+                                continue;
+                            }
+                            let (_, p1) = col.substep_poses();
+                            // Cells within half a cell of a wall are solid, so
+                            // walls thinner than a cell still block the grid flow.
+                            if col.shape.distance_to_point(&p1, x, true) <= reach {
+                                k = SOLID;
+                                vel = col.velocity_at(x, dt);
+                                break;
+                            }
+                        }
+                    }
+                    if k != SOLID && start[c + 1] > start[c] {
+                        k = FLUID;
+                    }
+                    krow[i] = k;
+                    vrow[i] = vel;
+                }
+            });
+        self.stats.fluid_cells = self.kind.iter().filter(|&&k| k == FLUID).count();
+    }
+
+    // ---- particle → grid ------------------------------------------------
+
+    fn u_grid(&self) -> Staggered {
+        Staggered {
+            nx: self.nx + 1,
+            ny: self.ny,
+            offset: Vec2::new(0.0, 0.5),
+        }
+    }
+
+    fn v_grid(&self) -> Staggered {
+        Staggered {
+            nx: self.nx,
+            ny: self.ny + 1,
+            offset: Vec2::new(0.5, 0.0),
+        }
+    }
+
+    fn p2g(&mut self) {
+        let ug = self.u_grid();
+        let vg = self.v_grid();
+        let mut u = std::mem::take(&mut self.u);
+        let mut v = std::mem::take(&mut self.v);
+        let mut uvalid = std::mem::take(&mut self.uvalid);
+        let mut vvalid = std::mem::take(&mut self.vvalid);
+        self.gather(0, ug, &mut u, &mut uvalid);
+        self.gather(1, vg, &mut v, &mut vvalid);
+        self.u = u;
+        self.v = v;
+        self.uvalid = uvalid;
+        self.vvalid = vvalid;
+        self.enforce_solids();
+        self.mark_solid_faces_valid();
+        self.extrapolate();
+        self.u0.copy_from_slice(&self.u);
+        self.v0.copy_from_slice(&self.v);
+    }
+
+    /// Face velocities of component `axis` as weighted averages of the
+    /// particles within the kernel's support (a gather per face).
+    fn gather(&self, axis: usize, g: Staggered, out: &mut [f64], valid: &mut [u8]) {
+        let kind_k = self.params.kernel;
+        let s = support(kind_k);
+        let (nx, ny, h) = (self.nx, self.ny, self.h);
+        let inv = 1.0 / h;
+        let pos = &self.particles.pos;
+        let vel = &self.particles.vel;
+        let aff: &[Vec2] = if axis == 0 { &self.cx } else { &self.cy };
+        let apic = !aff.is_empty();
+        let start = &self.cell_start;
+        let origin = self.origin;
+        out.par_chunks_mut(g.nx)
+            .zip(valid.par_chunks_mut(g.nx))
+            .enumerate()
+            .for_each(|(j, (row, vrow))| {
+                let fy = j as f32 + g.offset.y;
+                let y0 = ((fy - s).floor().max(0.0) as usize).min(ny - 1);
+                let y1 = ((fy + s).floor().max(0.0) as usize).min(ny - 1);
+                for i in 0..g.nx {
+                    let fx = i as f32 + g.offset.x;
+                    let x0 = ((fx - s).floor().max(0.0) as usize).min(nx - 1);
+                    let x1 = ((fx + s).floor().max(0.0) as usize).min(nx - 1);
+                    let face = origin + Vec2::new(fx, fy) * h;
+                    let mut sw = 0.0f32;
+                    let mut sm = 0.0f32;
+                    for cy in y0..=y1 {
+                        let a = start[cy * nx + x0] as usize;
+                        let b = start[cy * nx + x1 + 1] as usize;
+                        for k in a..b {
+                            let d = (pos[k] - face) * inv;
+                            let w = kernel(kind_k, d.x) * kernel(kind_k, d.y);
+                            let mut m = vel[k][axis];
+                            if apic {
+                                m += aff[k].dot(face - pos[k]);
+                            }
+                            sw += w;
+                            sm += w * m;
+                        }
+                    }
+                    if sw > 0.0 {
+                        row[i] = (sm / sw) as f64;
+                        vrow[i] = 1;
+                    } else {
+                        row[i] = 0.0;
+                        vrow[i] = 0;
+                    }
+                }
+            });
+    }
+
+    /// Faces touching a solid cell take the solid's normal velocity
+    /// (free slip, no penetration; moving walls push the fluid).
+    fn enforce_solids(&mut self) {
+        let (nx, ny) = (self.nx, self.ny);
+        let out = self.outside();
+        let kind = &self.kind;
+        let sv = &self.solid_vel;
+        let ks = |i: isize, j: isize| kind_at(kind, nx, ny, out, i, j);
+        let vel = |i: isize, j: isize| -> Vec2 {
+            if i < 0 || j < 0 || i >= nx as isize || j >= ny as isize {
+                Vec2::ZERO
+            } else {
+                sv[j as usize * nx + i as usize]
+            }
+        };
+        self.u
+            .par_chunks_mut(nx + 1)
+            .enumerate()
+            .for_each(|(j, row)| {
+                let j = j as isize;
+                for (i, u) in row.iter_mut().enumerate() {
+                    let i = i as isize;
+                    let (l, r) = (ks(i - 1, j) == SOLID, ks(i, j) == SOLID);
+                    if l && r {
+                        *u = 0.5 * (vel(i - 1, j).x + vel(i, j).x) as f64;
+                    } else if l {
+                        *u = vel(i - 1, j).x as f64;
+                    } else if r {
+                        *u = vel(i, j).x as f64;
+                    }
+                }
+            });
+        self.v.par_chunks_mut(nx).enumerate().for_each(|(j, row)| {
+            let j = j as isize;
+            for (i, v) in row.iter_mut().enumerate() {
+                let i = i as isize;
+                let (b, t) = (ks(i, j - 1) == SOLID, ks(i, j) == SOLID);
+                if b && t {
+                    *v = 0.5 * (vel(i, j - 1).y + vel(i, j).y) as f64;
+                } else if b {
+                    *v = vel(i, j - 1).y as f64;
+                } else if t {
+                    *v = vel(i, j).y as f64;
+                }
+            }
+        });
+    }
+
+    fn mark_solid_faces_valid(&mut self) {
+        let (nx, ny) = (self.nx, self.ny);
+        let out = self.outside();
+        let kind = &self.kind;
+        let ks = |i: isize, j: isize| kind_at(kind, nx, ny, out, i, j);
+        self.uvalid
+            .par_chunks_mut(nx + 1)
+            .enumerate()
+            .for_each(|(j, row)| {
+                let j = j as isize;
+                for (i, f) in row.iter_mut().enumerate() {
+                    let i = i as isize;
+                    if ks(i - 1, j) == SOLID || ks(i, j) == SOLID {
+                        *f = 1;
+                    }
+                }
+            });
+        self.vvalid
+            .par_chunks_mut(nx)
+            .enumerate()
+            .for_each(|(j, row)| {
+                let j = j as isize;
+                for (i, f) in row.iter_mut().enumerate() {
+                    let i = i as isize;
+                    if ks(i, j - 1) == SOLID || ks(i, j) == SOLID {
+                        *f = 1;
+                    }
+                }
+            });
+    }
+
+    /// Fills faces without a value from their valid neighbours, two layers
+    /// deep (three for the quadratic kernel), so particles near the surface
+    /// interpolate sensible velocities.
+    fn extrapolate(&mut self) {
+        let layers = match self.params.kernel {
+            TransferKernel::Linear => 2,
+            TransferKernel::Quadratic => 3,
+        };
+        let (nx, ny) = (self.nx, self.ny);
+        for _ in 0..layers {
+            extrapolate_layer(
+                &mut self.u,
+                &mut self.uvalid,
+                nx + 1,
+                ny,
+                &mut self.tmp,
+                &mut self.tmp_valid,
+            );
+            extrapolate_layer(
+                &mut self.v,
+                &mut self.vvalid,
+                nx,
+                ny + 1,
+                &mut self.tmp,
+                &mut self.tmp_valid,
+            );
+        }
+    }
+
+    // ---- forces ---------------------------------------------------------
+
+    fn forces(&mut self, dt: f32) {
+        let g = self.params.gravity;
+        let (nx, h, origin) = (self.nx, self.h, self.origin);
+        let push = self.pointer.map(|p| {
+            (
+                p.position,
+                p.velocity * self.params.pointer_strength,
+                self.params.pointer_radius,
+            )
+        });
+        // Smoothstep from 1 inside 0.9 r to 0 at r (the coursework's edge).
+        let falloff = |x: Vec2| -> f32 {
+            let Some((c, _, r)) = push else { return 0.0 };
+            let t = ((x.distance(c) / r - 0.9) / 0.1).clamp(0.0, 1.0);
+            1.0 - t * t * (3.0 - 2.0 * t)
+        };
+        let acc = push.map(|p| p.1).unwrap_or(Vec2::ZERO);
+        self.u
+            .par_chunks_mut(nx + 1)
+            .enumerate()
+            .for_each(|(j, row)| {
+                for (i, u) in row.iter_mut().enumerate() {
+                    let x = origin + Vec2::new(i as f32, j as f32 + 0.5) * h;
+                    *u += ((g.x + acc.x * falloff(x)) * dt) as f64;
+                }
+            });
+        self.v.par_chunks_mut(nx).enumerate().for_each(|(j, row)| {
+            for (i, v) in row.iter_mut().enumerate() {
+                let x = origin + Vec2::new(i as f32 + 0.5, j as f32) * h;
+                *v += ((g.y + acc.y * falloff(x)) * dt) as f64;
+            }
+        });
+        self.enforce_solids();
+    }
+
+    // ---- viscosity ------------------------------------------------------
+
+    /// Implicit diffusion `(1 − νΔt∇²) u = u*` by Jacobi sweeps on faces
+    /// next to fluid; a neighbour that is not such a face mirrors the centre
+    /// (zero gradient).
+    fn viscosity(&mut self, dt: f32) {
+        let a = (self.params.viscosity * dt / (self.h * self.h)) as f64;
+        let (nx, ny) = (self.nx, self.ny);
+        let out = self.outside();
+        for axis in 0..2 {
+            let (fx, fy) = if axis == 0 {
+                (nx + 1, ny)
+            } else {
+                (nx, ny + 1)
+            };
+            // Which faces diffuse: not solid, and next to a fluid cell.
+            let kind = &self.kind;
+            let active: Vec<bool> = (0..fx * fy)
+                .into_par_iter()
+                .with_min_len(1024)
+                .map(|f| {
+                    let (i, j) = ((f % fx) as isize, (f / fx) as isize);
+                    let (a, b) = if axis == 0 {
+                        (
+                            kind_at(kind, nx, ny, out, i - 1, j),
+                            kind_at(kind, nx, ny, out, i, j),
+                        )
+                    } else {
+                        (
+                            kind_at(kind, nx, ny, out, i, j - 1),
+                            kind_at(kind, nx, ny, out, i, j),
+                        )
+                    };
+                    a != SOLID && b != SOLID && (a == FLUID || b == FLUID)
+                })
+                .collect();
+            let field = if axis == 0 { &mut self.u } else { &mut self.v };
+            let old = field.clone();
+            let mut cur = field.clone();
+            let mut next = field.clone();
+            for _ in 0..self.params.viscosity_iterations {
+                next.par_chunks_mut(fx).enumerate().for_each(|(j, row)| {
+                    for (i, o) in row.iter_mut().enumerate() {
+                        let f = j * fx + i;
+                        if !active[f] {
+                            continue;
+                        }
+                        let mut sum = 0.0;
+                        let mut n = 0.0;
+                        let mut add = |g: usize| {
+                            if active[g] {
+                                sum += cur[g];
+                                n += 1.0;
+                            }
+                        };
+                        if i > 0 {
+                            add(f - 1);
+                        }
+                        if i + 1 < fx {
+                            add(f + 1);
+                        }
+                        if j > 0 {
+                            add(f - fx);
+                        }
+                        if j + 1 < fy {
+                            add(f + fx);
+                        }
+                        *o = (old[f] + a * sum) / (1.0 + a * n);
+                    }
+                });
+                std::mem::swap(&mut cur, &mut next);
+            }
+            *field = cur;
+        }
+    }
+
+    // ---- projection -----------------------------------------------------
+
+    fn divergence_into(&self, out: &mut [f64]) {
+        let nx = self.nx;
+        let (u, v, kind) = (&self.u, &self.v, &self.kind);
+        out.par_chunks_mut(nx).enumerate().for_each(|(j, row)| {
+            for (i, o) in row.iter_mut().enumerate() {
+                let c = j * nx + i;
+                *o = if kind[c] == FLUID {
+                    (u[j * (nx + 1) + i + 1] - u[j * (nx + 1) + i])
+                        + (v[(j + 1) * nx + i] - v[j * nx + i])
+                } else {
+                    0.0
+                };
+            }
+        });
+    }
+
+    fn project(&mut self, dt: f32) {
+        let mut rhs = std::mem::take(&mut self.rhs);
+        self.divergence_into(&mut rhs);
+        let before = par::sum(rhs.len(), |i| rhs[i] * rhs[i]).sqrt();
+        rhs.par_iter_mut().for_each(|b| *b = -*b);
+        // Warm start: φ scales with the substep length for the same pressure.
+        let scale = if self.phi_dt > 0.0 {
+            (dt / self.phi_dt) as f64
+        } else {
+            0.0
+        };
+        let kind = &self.kind;
+        self.phi
+            .par_iter_mut()
+            .zip(kind.par_iter())
+            .for_each(|(p, &k)| *p = if k == FLUID { *p * scale } else { 0.0 });
+        let op = Poisson {
+            kind: &self.kind,
+            nx: self.nx,
+            ny: self.ny,
+            outside: self.outside(),
+        };
+        let report = match self.params.pressure {
+            FlipPressure::Jacobi => op.jacobi(
+                &rhs,
+                &mut self.phi,
+                self.params.jacobi_iterations,
+                &mut self.scratch,
+            ),
+            FlipPressure::Pcg => op.pcg(
+                &rhs,
+                &mut self.phi,
+                self.params.tolerance as f64,
+                self.params.max_iterations,
+                &mut self.scratch,
+            ),
+        };
+        self.phi_dt = dt;
+        self.stats.pressure_iterations = report.iterations;
+        self.stats.residual = report.residual;
+        let (mut u, mut v) = (std::mem::take(&mut self.u), std::mem::take(&mut self.v));
+        self.gradient_into(&self.phi, &mut u, &mut v, true);
+        self.u = u;
+        self.v = v;
+        self.divergence_into(&mut rhs);
+        let after = par::sum(rhs.len(), |i| rhs[i] * rhs[i]).sqrt();
+        self.stats.divergence = if before > 0.0 { after / before } else { 0.0 };
+        self.rhs = rhs;
+        // Valid after the projection: solid faces and faces next to fluid.
+        let (nx, ny) = (self.nx, self.ny);
+        let out = self.outside();
+        let kind = &self.kind;
+        let mark = |valid: &mut [u8], fx: usize, axis: usize| {
+            valid.par_chunks_mut(fx).enumerate().for_each(|(j, row)| {
+                let j = j as isize;
+                for (i, f) in row.iter_mut().enumerate() {
+                    let i = i as isize;
+                    let (a, b) = if axis == 0 {
+                        (
+                            kind_at(kind, nx, ny, out, i - 1, j),
+                            kind_at(kind, nx, ny, out, i, j),
+                        )
+                    } else {
+                        (
+                            kind_at(kind, nx, ny, out, i, j - 1),
+                            kind_at(kind, nx, ny, out, i, j),
+                        )
+                    };
+                    *f = (a == SOLID || b == SOLID || a == FLUID || b == FLUID) as u8;
+                }
+            });
+        };
+        mark(&mut self.uvalid, nx + 1, 0);
+        mark(&mut self.vvalid, nx, 1);
+        self.extrapolate();
+    }
+
+    /// `u -= ∂φ` on faces between two non-solid cells with fluid on one side
+    /// (`φ = 0` in air). With `velocity = false` the gradient is written to
+    /// the faces instead (the correction's displacement field).
+    fn gradient_into(&self, phi: &[f64], u: &mut [f64], v: &mut [f64], velocity: bool) {
+        let (nx, ny) = (self.nx, self.ny);
+        let out = self.outside();
+        let kind = &self.kind;
+        let ks = |i: isize, j: isize| kind_at(kind, nx, ny, out, i, j);
+        let ph = |i: isize, j: isize| -> f64 {
+            if i < 0 || j < 0 || i >= nx as isize || j >= ny as isize {
+                0.0
+            } else {
+                phi[j as usize * nx + i as usize]
+            }
+        };
+        let face = |a: u8, b: u8| a != SOLID && b != SOLID && (a == FLUID || b == FLUID);
+        u.par_chunks_mut(nx + 1).enumerate().for_each(|(j, row)| {
+            let j = j as isize;
+            for (i, u) in row.iter_mut().enumerate() {
+                let i = i as isize;
+                let active = face(ks(i - 1, j), ks(i, j));
+                let g = if active { ph(i, j) - ph(i - 1, j) } else { 0.0 };
+                if velocity {
+                    *u -= g;
+                } else {
+                    *u = g;
+                }
+            }
+        });
+        v.par_chunks_mut(nx).enumerate().for_each(|(j, row)| {
+            let j = j as isize;
+            for (i, v) in row.iter_mut().enumerate() {
+                let i = i as isize;
+                let active = face(ks(i, j - 1), ks(i, j));
+                let g = if active { ph(i, j) - ph(i, j - 1) } else { 0.0 };
+                if velocity {
+                    *v -= g;
+                } else {
+                    *v = g;
+                }
+            }
+        });
+    }
+
+    // ---- grid → particle ------------------------------------------------
+
+    fn g2p(&mut self) {
+        let (ug, vg) = (self.u_grid(), self.v_grid());
+        let k = self.params.kernel;
+        let (u, v, u0, v0) = (&self.u, &self.v, &self.u0, &self.v0);
+        let (origin, inv, h) = (self.origin, 1.0 / self.h, self.h);
+        let pos = &self.particles.pos;
+        match self.params.transfer {
+            Transfer::PicFlip => {
+                let flip = self.params.flipness;
+                self.particles
+                    .vel
+                    .par_iter_mut()
+                    .with_min_len(512)
+                    .enumerate()
+                    .for_each(|(p, vel)| {
+                        let g = (pos[p] - origin) * inv;
+                        let new = Vec2::new(ug.value(k, u, g), vg.value(k, v, g));
+                        let old = Vec2::new(ug.value(k, u0, g), vg.value(k, v0, g));
+                        let flipped = *vel + new - old;
+                        *vel = new + (flipped - new) * flip;
+                    });
+            }
+            Transfer::Apic => {
+                let quad = k == TransferKernel::Quadratic;
+                self.particles
+                    .vel
+                    .par_iter_mut()
+                    .zip(self.cx.par_iter_mut().zip(self.cy.par_iter_mut()))
+                    .with_min_len(512)
+                    .enumerate()
+                    .for_each(|(p, (vel, (cx, cy)))| {
+                        let g = (pos[p] - origin) * inv;
+                        let (a, ga, ma) = ug.sample(k, u, g);
+                        let (b, gb, mb) = vg.sample(k, v, g);
+                        *vel = Vec2::new(a, b);
+                        // C = Σ u ∇wᵀ (linear) or D⁻¹ Σ w u (x_f − x_p)ᵀ with D = h²/4 (quadratic).
+                        if quad {
+                            *cx = ma * (4.0 * inv);
+                            *cy = mb * (4.0 * inv);
+                        } else {
+                            *cx = ga * inv;
+                            *cy = gb * inv;
+                        }
+                        let _ = h;
+                    });
+            }
+        }
+    }
+
+    // ---- advection ------------------------------------------------------
+
+    fn velocity_at(&self, p: Vec2) -> Vec2 {
+        let g = (p - self.origin) / self.h;
+        let k = TransferKernel::Linear;
+        Vec2::new(
+            self.u_grid().value(k, &self.u, g),
+            self.v_grid().value(k, &self.v, g),
+        )
+    }
+
+    /// Keeps `x` inside the round container, removing outward velocity.
+    #[inline]
+    fn contain(&self, x: Vec2, v: Vec2) -> (Vec2, Vec2) {
+        if let Container::Circle { centre, radius } = self.params.container {
+            let d = x - centre;
+            let r = radius - self.skin();
+            let len = d.length();
+            if len > r {
+                let n = d / len;
+                let vn = v.dot(n);
+                return (centre + n * r, if vn > 0.0 { v - n * vn } else { v });
+            }
+        }
+        (x, v)
+    }
+
+    fn advect(&mut self, dt: f32) {
+        let scheme = self.params.advection;
+        let this = &*self;
+        let moved: Vec<(Vec2, Vec2)> = (0..self.particles.len())
+            .into_par_iter()
+            .with_min_len(512)
+            .map(|p| {
+                let x0 = this.particles.pos[p];
+                let k1 = this.velocity_at(x0);
+                let x1 = match scheme {
+                    Advection::Euler => x0 + k1 * dt,
+                    Advection::Rk2 => {
+                        let k2 = this.velocity_at(x0 + k1 * (0.5 * dt));
+                        x0 + k2 * dt
+                    }
+                    Advection::Rk3 => {
+                        let k2 = this.velocity_at(x0 + k1 * (0.5 * dt));
+                        let k3 = this.velocity_at(x0 + k2 * (0.75 * dt));
+                        x0 + (k1 * (2.0 / 9.0) + k2 * (1.0 / 3.0) + k3 * (4.0 / 9.0)) * dt
+                    }
+                };
+                let (x, v) = this.boundaries.resolve(x0, x1, this.particles.vel[p], dt);
+                this.contain(x, v)
+            })
+            .collect();
+        for (p, (x, v)) in moved.into_iter().enumerate() {
+            self.particles.pos[p] = x;
+            self.particles.vel[p] = v;
+        }
+    }
+
+    // ---- volume preservation --------------------------------------------
+
+    /// Particle weight of every cell (hat kernel to the cell centre) plus the
+    /// weight solid neighbours would add if they were full of fluid.
+    fn cell_weights(&mut self) {
+        let (nx, ny) = (self.nx, self.ny);
+        let out = self.outside();
+        let (pos, start, kind) = (&self.particles.pos, &self.cell_start, &self.kind);
+        let (origin, inv) = (self.origin, 1.0 / self.h);
+        let (gf, gc) = (self.ghost_face, self.ghost_corner);
+        self.weight
+            .par_chunks_mut(nx)
+            .enumerate()
+            .for_each(|(j, row)| {
+                let y0 = j.saturating_sub(1);
+                let y1 = (j + 1).min(ny - 1);
+                for (i, w) in row.iter_mut().enumerate() {
+                    let c = j * nx + i;
+                    if kind[c] == SOLID {
+                        *w = 0.0;
+                        continue;
+                    }
+                    let centre = Vec2::new(i as f32 + 0.5, j as f32 + 0.5);
+                    let x0 = i.saturating_sub(1);
+                    let x1 = (i + 1).min(nx - 1);
+                    let mut sum = 0.0;
+                    for cy in y0..=y1 {
+                        let a = start[cy * nx + x0] as usize;
+                        let b = start[cy * nx + x1 + 1] as usize;
+                        for &p in &pos[a..b] {
+                            let d = (p - origin) * inv - centre;
+                            sum += (1.0 - d.x.abs()).max(0.0) * (1.0 - d.y.abs()).max(0.0);
+                        }
+                    }
+                    let (ii, jj) = (i as isize, j as isize);
+                    for (di, dj) in [(-1, 0), (1, 0), (0, -1), (0, 1)] {
+                        if kind_at(kind, nx, ny, out, ii + di, jj + dj) == SOLID {
+                            sum += gf;
+                        }
+                    }
+                    for (di, dj) in [(-1, -1), (1, -1), (-1, 1), (1, 1)] {
+                        if kind_at(kind, nx, ny, out, ii + di, jj + dj) == SOLID {
+                            sum += gc;
+                        }
+                    }
+                    *w = sum;
+                }
+            });
+    }
+
+    /// Pushes particles out of over-dense cells: solves `∇²ψ = e` with the
+    /// density excess `e` (interior cells both ways, surface cells only when
+    /// compressed) and moves particles by `∇ψ` (at most half a cell).
+    fn correct(&mut self, dt: f32) {
+        // Cells changed since `classify`: refresh fluid/air from the new sort.
+        let nx = self.nx;
+        let start = &self.cell_start;
+        self.kind.par_iter_mut().enumerate().for_each(|(c, k)| {
+            if *k != SOLID {
+                *k = if start[c + 1] > start[c] { FLUID } else { AIR };
+            }
+        });
+        self.cell_weights();
+        let (ny, out) = (self.ny, self.outside());
+        let (kind, weight, rest) = (&self.kind, &self.weight, self.rest_weight);
+        let mut rhs = std::mem::take(&mut self.rhs);
+        rhs.par_chunks_mut(nx).enumerate().for_each(|(j, row)| {
+            for (i, b) in row.iter_mut().enumerate() {
+                let c = j * nx + i;
+                if kind[c] != FLUID {
+                    *b = 0.0;
+                    continue;
+                }
+                let (ii, jj) = (i as isize, j as isize);
+                let surface = (-1..=1).any(|dj| {
+                    (-1..=1).any(|di| kind_at(kind, nx, ny, out, ii + di, jj + dj) == AIR)
+                });
+                let e = (weight[c] / rest).clamp(0.5, 1.5) - 1.0;
+                let e = if surface { e.max(0.0) } else { e };
+                *b = -(e as f64);
+            }
+        });
+        let op = Poisson {
+            kind: &self.kind,
+            nx,
+            ny,
+            outside: out,
+        };
+        let mut psi = std::mem::take(&mut self.psi);
+        psi.iter_mut().for_each(|p| *p = 0.0);
+        match self.params.pressure {
+            FlipPressure::Jacobi => {
+                op.jacobi(
+                    &rhs,
+                    &mut psi,
+                    self.params.correction_iterations,
+                    &mut self.scratch,
+                );
+            }
+            FlipPressure::Pcg => {
+                op.pcg(
+                    &rhs,
+                    &mut psi,
+                    1e-3,
+                    self.params.correction_iterations,
+                    &mut self.scratch,
+                );
+            }
+        }
+        self.rhs = rhs;
+        // Displacements (in cells) on the faces, written over the FLIP
+        // reference velocities (not needed again before the next `p2g`).
+        let mut du = std::mem::take(&mut self.u0);
+        let mut dv = std::mem::take(&mut self.v0);
+        self.gradient_into(&psi, &mut du, &mut dv, false);
+        self.psi = psi;
+        let (ug, vg) = (self.u_grid(), self.v_grid());
+        let (origin, inv, h) = (self.origin, 1.0 / self.h, self.h);
+        let this = &*self;
+        let moved: Vec<(Vec2, Vec2)> = (0..self.particles.len())
+            .into_par_iter()
+            .with_min_len(512)
+            .map(|p| {
+                let x0 = this.particles.pos[p];
+                let g = (x0 - origin) * inv;
+                let k = TransferKernel::Linear;
+                let d = Vec2::new(ug.value(k, &du, g), vg.value(k, &dv, g)) * h;
+                let d = d.clamp_length_max(0.5 * h);
+                let (x, v) = this
+                    .boundaries
+                    .resolve(x0, x0 + d, this.particles.vel[p], dt);
+                this.contain(x, v)
+            })
+            .collect();
+        for (p, (x, v)) in moved.into_iter().enumerate() {
+            self.particles.pos[p] = x;
+            self.particles.vel[p] = v;
+        }
+        self.u0 = du;
+        self.v0 = dv;
+    }
+
+    /// Moves particles from cells holding more than twice the seeding count
+    /// into interior fluid cells holding less than half of it (serial, in
+    /// cell order: deterministic). The count is conserved.
+    fn reseed(&mut self) {
+        let ppc = self.params.particles_per_cell as usize;
+        let (nx, ny, out) = (self.nx, self.ny, self.outside());
+        let kind = &self.kind;
+        let start = &self.cell_start;
+        let count = |c: usize| (start[c + 1] - start[c]) as usize;
+        let mut donors: Vec<usize> = Vec::new(); // sorted particle indices to move
+        let mut need: Vec<(usize, usize)> = Vec::new(); // (cell, how many)
+        for c in 0..nx * ny {
+            let n = count(c);
+            if kind[c] == FLUID && n > 2 * ppc {
+                donors.extend(start[c] as usize + 2 * ppc..start[c + 1] as usize);
+            }
+            if kind[c] == FLUID && n < ppc.div_ceil(2) {
+                let (i, j) = ((c % nx) as isize, (c / nx) as isize);
+                let interior = (-1..=1)
+                    .all(|dj| (-1..=1).all(|di| kind_at(kind, nx, ny, out, i + di, j + dj) != AIR));
+                if interior {
+                    need.push((c, ppc - n));
+                }
+            }
+        }
+        let mut di = 0;
+        let mut moved = 0u32;
+        'outer: for (c, k) in need {
+            let (i, j) = (c % nx, c / nx);
+            for m in 0..k {
+                let Some(&p) = donors.get(di) else {
+                    break 'outer;
+                };
+                di += 1;
+                // A deterministic spot in the cell (hashed from cell and slot).
+                let r = hash2(c as u32, m as u32);
+                let x = self.origin + (Vec2::new(i as f32, j as f32) + 0.1 + r * 0.8) * self.h;
+                if !self.free(x) {
+                    continue;
+                }
+                self.particles.pos[p] = x;
+                self.particles.vel[p] = self.velocity_at(x);
+                if !self.cx.is_empty() {
+                    self.cx[p] = Vec2::ZERO;
+                    self.cy[p] = Vec2::ZERO;
+                }
+                moved += 1;
+            }
+        }
+        self.stats.reseeded += moved;
+    }
+
+    // ---- measurements ---------------------------------------------------
+
+    fn measure(&mut self) {
+        self.sort();
+        let start = &self.cell_start;
+        self.kind.par_iter_mut().enumerate().for_each(|(c, k)| {
+            if *k != SOLID {
+                *k = if start[c + 1] > start[c] { FLUID } else { AIR };
+            }
+        });
+        self.cell_weights();
+        let (w, rest) = (&self.weight, self.rest_weight as f64);
+        let h2 = (self.h * self.h) as f64;
+        let volume = par::sum(w.len(), |c| (w[c] as f64 / rest).min(1.0)) * h2;
+        self.stats.volume = volume;
+        let v0 = *self.initial_volume.get_or_insert(volume);
+        self.stats.volume_drift = if v0 > 0.0 { volume / v0 - 1.0 } else { 0.0 };
+        let m = self.particle_mass() as f64;
+        let (pos, vel, g) = (
+            &self.particles.pos,
+            &self.particles.vel,
+            self.params.gravity,
+        );
+        self.stats.kinetic_energy =
+            0.5 * m * par::sum(vel.len(), |i| vel[i].length_squared() as f64);
+        self.stats.potential_energy = -m * par::sum(pos.len(), |i| g.dot(pos[i]) as f64);
+        self.stats.max_speed = self.max_particle_speed();
+    }
+}
+
+/// Kind of cell `(i, j)`; outside the grid, the edge's kind.
+#[inline]
+fn kind_at(kind: &[u8], nx: usize, ny: usize, outside: [u8; 4], i: isize, j: isize) -> u8 {
+    if i < 0 {
+        outside[0]
+    } else if i >= nx as isize {
+        outside[1]
+    } else if j < 0 {
+        outside[2]
+    } else if j >= ny as isize {
+        outside[3]
+    } else {
+        kind[j as usize * nx + i as usize]
+    }
+}
+
+/// One layer of extrapolation: every invalid face with valid 4-neighbours
+/// takes their mean and becomes valid.
+fn extrapolate_layer(
+    field: &mut Vec<f64>,
+    valid: &mut Vec<u8>,
+    fx: usize,
+    fy: usize,
+    tmp: &mut Vec<f64>,
+    tmp_valid: &mut Vec<u8>,
+) {
+    tmp.resize(field.len(), 0.0);
+    tmp_valid.resize(field.len(), 0);
+    let (src, ok) = (&*field, &*valid);
+    tmp.par_chunks_mut(fx)
+        .zip(tmp_valid.par_chunks_mut(fx))
+        .enumerate()
+        .for_each(|(j, (row, vrow))| {
+            for i in 0..fx {
+                let f = j * fx + i;
+                if ok[f] != 0 {
+                    row[i] = src[f];
+                    vrow[i] = 1;
+                    continue;
+                }
+                let mut sum = 0.0;
+                let mut n = 0u32;
+                let mut add = |g: usize| {
+                    if ok[g] != 0 {
+                        sum += src[g];
+                        n += 1;
+                    }
+                };
+                if i > 0 {
+                    add(f - 1);
+                }
+                if i + 1 < fx {
+                    add(f + 1);
+                }
+                if j > 0 {
+                    add(f - fx);
+                }
+                if j + 1 < fy {
+                    add(f + fx);
+                }
+                if n > 0 {
+                    row[i] = sum / n as f64;
+                    vrow[i] = 1;
+                } else {
+                    row[i] = src[f];
+                    vrow[i] = 0;
+                }
+            }
+        });
+    std::mem::swap(field, tmp);
+    std::mem::swap(valid, tmp_valid);
+}
+
+/// Reorders `data` by `order`, keeping the first `alive`.
+fn permute<T: Copy + Send + Sync + Default>(
+    order: &[u32],
+    alive: usize,
+    data: &mut Vec<T>,
+    scratch: &mut Vec<T>,
+) {
+    if data.is_empty() {
+        return;
+    }
+    scratch.resize(alive, T::default());
+    let src = &*data;
+    scratch
+        .par_iter_mut()
+        .with_min_len(1024)
+        .enumerate()
+        .for_each(|(i, s)| *s = src[order[i] as usize]);
+    std::mem::swap(data, scratch);
+}
+
+/// Rest weight of a cell and the weights a full face / corner neighbour adds
+/// (hat kernel, `k × k` particles per cell on the seeding lattice).
+fn seed_weights(k: u32) -> (f32, f32, f32) {
+    let offsets: Vec<f32> = (0..k).map(|a| (a as f32 + 0.5) / k as f32 - 0.5).collect();
+    let hat = |r: f32| (1.0 - r.abs()).max(0.0);
+    let own: f32 = offsets.iter().map(|&o| hat(o)).sum();
+    let next: f32 = offsets.iter().map(|&o| hat(1.0 + o)).sum();
+    let rest = (own + 2.0 * next) * (own + 2.0 * next);
+    (rest, next * own, next * next)
+}
+
+/// Two numbers in [0, 1) from integers (a small deterministic hash).
+fn hash2(a: u32, b: u32) -> Vec2 {
+    let mut x = a.wrapping_mul(0x9E37_79B9) ^ b.wrapping_mul(0x85EB_CA6B);
+    x ^= x >> 16;
+    x = x.wrapping_mul(0x7FEB_352D);
+    x ^= x >> 15;
+    let y = x.wrapping_mul(0x846C_A68B);
+    Vec2::new(
+        (x >> 8) as f32 / (1u32 << 24) as f32,
+        ((y ^ (y >> 16)) >> 8) as f32 / (1u32 << 24) as f32,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::boundary::DomainBox;
+
+    #[test]
+    fn seed_weights_match_the_lattice() {
+        let (rest, face, corner) = seed_weights(2);
+        assert!((rest - 4.0).abs() < 1e-6);
+        assert!((face - 6.0 / 16.0).abs() < 1e-6);
+        assert!((corner - 1.0 / 16.0).abs() < 1e-6);
+        let (rest, ..) = seed_weights(3);
+        assert!((rest - 9.0).abs() < 1e-5, "{rest}");
+    }
+
+    #[test]
+    fn pcg_reaches_tolerance_on_a_column() {
+        let b = Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::new(1.0, 1.0)));
+        let mut s = FlipSolver::new(FlipParams::default(), b).unwrap();
+        s.fill_rect(Vec2::ZERO, Vec2::new(0.5, 0.7), Vec2::ZERO);
+        s.sort();
+        s.classify(0.01);
+        s.p2g();
+        s.forces(0.01);
+        s.params.tolerance = 1e-8;
+        s.project(0.01);
+        assert!(s.stats.residual <= 1e-8, "{}", s.stats.residual);
+        assert!(s.stats.divergence < 1e-5, "{}", s.stats.divergence);
+    }
+}

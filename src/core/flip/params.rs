@@ -1,0 +1,234 @@
+//! FLIP parameters, their defaults and their validation.
+
+use crate::core::error::{ParamError, check_min, check_range};
+use glam::Vec2;
+use serde::{Deserialize, Serialize};
+
+/// How particle velocities are rebuilt from the grid.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum Transfer {
+    /// The PIC/FLIP blend: `v = lerp(v_grid, v_p + Δv_grid, flipness)`.
+    #[default]
+    PicFlip,
+    /// Affine particle-in-cell (Jiang et al. 2015): each particle carries a
+    /// velocity gradient, so rotation survives the transfer without FLIP noise.
+    Apic,
+}
+
+/// Particle ↔ grid weights (per axis, multiplied).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum TransferKernel {
+    /// Hat function, support one cell: `max(0, 1 − |r|)` (the coursework's).
+    #[default]
+    Linear,
+    /// Quadratic B-spline, support 1.5 cells: smoother, ~2× the work.
+    Quadratic,
+}
+
+/// Particle advection through the grid velocity.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum Advection {
+    /// Forward Euler (the coursework's default).
+    Euler,
+    /// Midpoint RK2.
+    #[default]
+    Rk2,
+    /// Ralston's third-order Runge–Kutta.
+    Rk3,
+}
+
+/// The pressure (and density-correction) solver.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum FlipPressure {
+    /// A fixed number of Jacobi sweeps, warm-started from the last step (the
+    /// coursework's): cheap, never fully divergence-free.
+    Jacobi,
+    /// Conjugate gradient with a modified incomplete Cholesky (MIC(0))
+    /// preconditioner, to a relative residual `tolerance`.
+    #[default]
+    Pcg,
+}
+
+/// The solid that holds the fluid, inside the domain box.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub enum Container {
+    /// The domain box itself.
+    #[default]
+    Box,
+    /// A circle (the 2D form of the coursework's sphere); cells whose centre
+    /// lies outside it are solid, particles are kept inside it.
+    Circle {
+        /// Centre (m, world space).
+        centre: Vec2,
+        /// Radius (m).
+        radius: f32,
+    },
+}
+
+/// Everything the FLIP solver needs. SI units.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct FlipParams {
+    /// Grid cell size `h` (m).
+    pub cell_size: f32,
+    /// Particles seeded per cell, a square number (1, 4, 9, 16).
+    pub particles_per_cell: u32,
+    /// Fluid density ρ (kg/m³), for pressures in Pa.
+    pub density: f32,
+    /// Gravity (m/s²).
+    pub gravity: Vec2,
+    /// PIC/FLIP or APIC.
+    pub transfer: Transfer,
+    /// 0 = pure PIC (smooth, dissipative), 1 = pure FLIP (lively, noisy).
+    pub flipness: f32,
+    /// Transfer weights.
+    pub kernel: TransferKernel,
+    /// Advection scheme.
+    pub advection: Advection,
+    /// Pressure solver.
+    pub pressure: FlipPressure,
+    /// Jacobi sweeps per projection.
+    pub jacobi_iterations: u32,
+    /// PCG relative residual target (L2 of the divergence).
+    pub tolerance: f32,
+    /// PCG iteration cap.
+    pub max_iterations: u32,
+    /// Kinematic viscosity ν (m²/s); 0 skips the stage.
+    pub viscosity: f32,
+    /// Jacobi sweeps of the implicit viscosity solve.
+    pub viscosity_iterations: u32,
+    /// Volume preservation: particles are pushed out of over-dense cells
+    /// (and into under-dense ones) each step.
+    pub density_correction: bool,
+    /// Iteration cap of the correction solve.
+    pub correction_iterations: u32,
+    /// Moves particles from crowded cells into sparse interior cells (the
+    /// particle count is conserved).
+    pub reseed: bool,
+    /// CFL number: a particle moves at most `cfl · h` per substep.
+    pub cfl: f32,
+    /// Most substeps per update; reaching it is reported.
+    pub max_substeps: u32,
+    /// The container.
+    pub container: Container,
+    /// Pointer push: acceleration per unit pointer velocity (1/s).
+    pub pointer_strength: f32,
+    /// Pointer push radius (m).
+    pub pointer_radius: f32,
+}
+
+impl Default for FlipParams {
+    fn default() -> Self {
+        Self {
+            cell_size: 0.02,
+            particles_per_cell: 4,
+            density: 1000.0,
+            gravity: Vec2::new(0.0, -9.81),
+            transfer: Transfer::PicFlip,
+            flipness: 0.95,
+            kernel: TransferKernel::Linear,
+            advection: Advection::Rk2,
+            pressure: FlipPressure::Pcg,
+            jacobi_iterations: 15,
+            tolerance: 1e-4,
+            max_iterations: 500,
+            viscosity: 0.0,
+            viscosity_iterations: 15,
+            density_correction: true,
+            correction_iterations: 30,
+            reseed: true,
+            cfl: 1.0,
+            max_substeps: 16,
+            container: Container::Box,
+            pointer_strength: 8.0,
+            pointer_radius: 0.15,
+        }
+    }
+}
+
+impl FlipParams {
+    /// The coursework's settings (Jacobi 15 sweeps, flipness 0.96, forward
+    /// Euler, density projection 30 sweeps) on this solver.
+    pub fn coursework() -> Self {
+        Self {
+            pressure: FlipPressure::Jacobi,
+            jacobi_iterations: 15,
+            flipness: 0.96,
+            advection: Advection::Euler,
+            correction_iterations: 30,
+            ..Self::default()
+        }
+    }
+
+    /// Particles per cell along one axis.
+    pub fn seeds_per_axis(&self) -> u32 {
+        (self.particles_per_cell as f32).sqrt().round() as u32
+    }
+
+    /// Rejects NaN, non-positive sizes and out-of-range factors, naming the field.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        check_min("cell_size", self.cell_size, 0.0, false)?;
+        let k = self.seeds_per_axis();
+        if !(1..=4).contains(&k) || k * k != self.particles_per_cell {
+            return Err(ParamError::new(
+                "particles_per_cell",
+                self.particles_per_cell,
+                "a square number: 1, 4, 9 or 16",
+            ));
+        }
+        check_min("density", self.density, 0.0, false)?;
+        crate::core::error::check_finite_vec("gravity", self.gravity)?;
+        check_range("flipness", self.flipness, 0.0, 1.0)?;
+        if self.jacobi_iterations == 0 || self.jacobi_iterations > 10_000 {
+            return Err(ParamError::new(
+                "jacobi_iterations",
+                self.jacobi_iterations,
+                "1 ..= 10000",
+            ));
+        }
+        check_range("tolerance", self.tolerance, 1e-12, 0.5)?;
+        if self.max_iterations == 0 || self.max_iterations > 100_000 {
+            return Err(ParamError::new(
+                "max_iterations",
+                self.max_iterations,
+                "1 ..= 100000",
+            ));
+        }
+        check_min("viscosity", self.viscosity, 0.0, true)?;
+        if self.viscosity > 0.0 && self.viscosity_iterations == 0 {
+            return Err(ParamError::new(
+                "viscosity_iterations",
+                0,
+                "≥ 1 when viscosity > 0",
+            ));
+        }
+        if self.density_correction && self.correction_iterations == 0 {
+            return Err(ParamError::new(
+                "correction_iterations",
+                0,
+                "≥ 1 when density_correction is on",
+            ));
+        }
+        check_range("cfl", self.cfl, 1e-3, 5.0)?;
+        if self.max_substeps == 0 || self.max_substeps > 10_000 {
+            return Err(ParamError::new(
+                "max_substeps",
+                self.max_substeps,
+                "1 ..= 10000",
+            ));
+        }
+        if let Container::Circle { centre, radius } = self.container {
+            crate::core::error::check_finite_vec("container.centre", centre)?;
+            if !(radius.is_finite() && radius > 2.0 * self.cell_size) {
+                return Err(ParamError::new(
+                    "container.radius",
+                    radius,
+                    format!("a finite radius > 2 cells ({} m)", 2.0 * self.cell_size),
+                ));
+            }
+        }
+        check_min("pointer_strength", self.pointer_strength, 0.0, true)?;
+        check_min("pointer_radius", self.pointer_radius, 0.0, false)?;
+        Ok(())
+    }
+}

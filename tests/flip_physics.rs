@@ -1,0 +1,452 @@
+//! FLIP physics: the projection's divergence, volume conservation, the
+//! standing-wave period, a tank at rest, PIC vs FLIP dissipation, fast walls,
+//! determinism and parameter validation. Figures are printed (`--nocapture`).
+
+use bevy_fluid::core::boundary::{Boundaries, Collider, Contact, DomainBox};
+use bevy_fluid::core::flip::{
+    Container, FlipParams, FlipPressure, FlipSolver, Transfer, TransferKernel,
+};
+use glam::Vec2;
+use parry2d::math::Pose;
+use parry2d::shape::SharedShape;
+
+fn solver(min: Vec2, max: Vec2, params: FlipParams) -> FlipSolver {
+    FlipSolver::new(params, Boundaries::new(DomainBox::closed(min, max))).unwrap()
+}
+
+/// Height below which a circle of radius `r` centred at 0 holds `fraction` of its area.
+fn fill_level(r: f32, fraction: f32) -> f32 {
+    let area = |y: f32| {
+        // Area of the circle below y.
+        let d = (y + r).clamp(0.0, 2.0 * r);
+        let a = r - d;
+        r * r * (a / r).acos() - a * (2.0 * r * d - d * d).max(0.0).sqrt()
+    };
+    let target = fraction * std::f32::consts::PI * r * r;
+    let (mut lo, mut hi) = (-r, r);
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if area(mid) < target {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
+}
+
+fn slosh(params: FlipParams, r: f32) -> FlipSolver {
+    let p = FlipParams {
+        container: Container::Circle {
+            centre: Vec2::ZERO,
+            radius: r,
+        },
+        ..params
+    };
+    let mut s = solver(Vec2::splat(-r), Vec2::splat(r), p);
+    let top = fill_level(r, 2.0 / 3.0);
+    s.fill_rect(Vec2::splat(-r), Vec2::new(r, top), Vec2::new(1.0, 0.0));
+    s
+}
+
+#[test]
+fn pcg_projection_reaches_the_requested_divergence() {
+    let p = FlipParams {
+        cell_size: 1.0 / 64.0,
+        pressure: FlipPressure::Pcg,
+        tolerance: 1e-6,
+        max_iterations: 2000,
+        ..Default::default()
+    };
+    let mut s = solver(Vec2::ZERO, Vec2::ONE, p);
+    s.fill_rect(Vec2::ZERO, Vec2::new(0.4, 0.8), Vec2::ZERO);
+    let mut worst: f64 = 0.0;
+    for _ in 0..60 {
+        s.step(1.0 / 60.0).unwrap();
+        assert!(s.stats.residual <= 1e-6, "residual {}", s.stats.residual);
+        worst = worst.max(s.stats.divergence);
+    }
+    println!(
+        "PCG tol 1e-6: worst relative L2 divergence {worst:.2e}, last {} iterations",
+        s.stats.pressure_iterations
+    );
+    assert!(worst <= 1e-6, "divergence after projection {worst:e}");
+    // Jacobi with the coursework's 15 sweeps leaves far more.
+    let mut j = solver(
+        Vec2::ZERO,
+        Vec2::ONE,
+        FlipParams {
+            pressure: FlipPressure::Jacobi,
+            ..p
+        },
+    );
+    j.fill_rect(Vec2::ZERO, Vec2::new(0.4, 0.8), Vec2::ZERO);
+    j.step(1.0 / 60.0).unwrap();
+    println!("Jacobi 15: relative divergence {:.2e}", j.stats.divergence);
+    assert!(j.stats.divergence > 1e-3);
+}
+
+#[test]
+fn closed_container_keeps_its_volume_over_20_s() {
+    let r = 0.5;
+    let base = FlipParams {
+        cell_size: 0.02,
+        ..Default::default()
+    };
+    let run = |params: FlipParams| {
+        let mut s = slosh(params, r);
+        let n = s.particles.len();
+        let mut worst: f64 = 0.0;
+        for _ in 0..1200 {
+            s.step(1.0 / 60.0).unwrap();
+            worst = worst.max(s.stats.volume_drift.abs());
+        }
+        assert_eq!(s.particles.len(), n, "particles lost");
+        assert_eq!(s.particles.nonfinite(), 0);
+        (worst, s.stats.volume_drift, n)
+    };
+    let (on, on_end, n) = run(base);
+    let (off, off_end, _) = run(FlipParams {
+        density_correction: false,
+        ..base
+    });
+    println!(
+        "{n} particles, 20 s: |volume drift| max {:.2}% (end {:+.2}%) with correction, {:.2}% (end {:+.2}%) without",
+        on * 100.0,
+        on_end * 100.0,
+        off * 100.0,
+        off_end * 100.0
+    );
+    assert!(on <= 0.02, "volume drift {on}");
+}
+
+/// Horizontal centre of mass; its zero crossings give the sloshing period.
+fn centre_x(s: &FlipSolver) -> f64 {
+    let p = &s.particles.pos;
+    p.iter().map(|q| q.x as f64).sum::<f64>() / p.len() as f64
+}
+
+fn wave_params() -> FlipParams {
+    FlipParams {
+        cell_size: 1.0 / 64.0,
+        tolerance: 1e-5,
+        ..Default::default()
+    }
+}
+
+/// Tank 1 m × 1 m, water 0.5 m deep with the surface `η = a cos(πx)`, a = 5 cm.
+fn wave_tank(p: FlipParams) -> FlipSolver {
+    let mut s = solver(Vec2::ZERO, Vec2::new(1.0, 1.0), p);
+    let k = std::f32::consts::PI;
+    s.fill_where(Vec2::ZERO, Vec2::ONE, Vec2::ZERO, |q| {
+        q.y < 0.5 + 0.05 * (k * q.x).cos()
+    });
+    s
+}
+
+/// The same tank with a flat surface (the wave's rest state).
+fn wave_tank_flat(p: FlipParams) -> FlipSolver {
+    let mut s = solver(Vec2::ZERO, Vec2::new(1.0, 1.0), p);
+    s.fill_rect(Vec2::ZERO, Vec2::new(1.0, 0.5), Vec2::ZERO);
+    s
+}
+
+#[test]
+fn standing_wave_period_matches_linear_theory() {
+    // Tank L = 1 m, depth H = 0.5 m, mode 1 (k = π/L), amplitude 5 cm (ka = 0.157,
+    // the validation setup of `validation-and-limits.md` §5 scaled ×10; its third-order
+    // frequency shift is −0.24 %).
+    let (l, depth, a) = (1.0f32, 0.5f32, 0.05f32);
+    let k = std::f32::consts::PI / l;
+    let g = 9.81f32;
+    let omega = (g * k * (k * depth).tanh()).sqrt();
+    let period = 2.0 * std::f32::consts::PI / omega;
+    let mut s = wave_tank(wave_params());
+    let _ = a;
+    let dt = 1.0 / 120.0;
+    let mean = l as f64 * 0.5;
+    let mut crossings = Vec::new();
+    let mut prev = centre_x(&s) - mean;
+    let mut t = 0.0f64;
+    while crossings.len() < 11 && t < 12.0 * period as f64 {
+        s.step(dt).unwrap();
+        t += dt as f64;
+        let x = centre_x(&s) - mean;
+        if std::env::var("FLIP_DEBUG").is_ok() && (t * 120.0).round() as i64 % 6 == 0 {
+            eprintln!("t {t:.3} x {x:+.6} n {}", s.particles.len());
+        }
+        if prev != 0.0 && (x > 0.0) != (prev > 0.0) {
+            // Linear interpolation of the crossing time.
+            crossings.push(t - dt as f64 * x / (x - prev));
+        }
+        prev = x;
+    }
+    assert!(crossings.len() >= 11, "only {} crossings", crossings.len());
+    // 10 half periods between the first and the 11th crossing.
+    let measured = (crossings[10] - crossings[0]) / 5.0;
+    let err = (measured / period as f64 - 1.0).abs();
+    println!(
+        "standing wave: T = {measured:.4} s, theory {period:.4} s (ω² = gk tanh kh), error {:.2}%",
+        err * 100.0
+    );
+    assert!(err <= 0.03, "period error {err}");
+}
+
+#[test]
+fn tank_at_rest_stays_at_rest() {
+    let depth = 0.5f32;
+    for pressure in [FlipPressure::Pcg, FlipPressure::Jacobi] {
+        let p = FlipParams {
+            cell_size: 1.0 / 64.0,
+            pressure,
+            jacobi_iterations: 200,
+            tolerance: 1e-6,
+            ..Default::default()
+        };
+        let mut s = solver(Vec2::ZERO, Vec2::new(1.0, 1.0), p);
+        s.fill_rect(Vec2::ZERO, Vec2::new(1.0, depth), Vec2::ZERO);
+        let limit = 1e-3 * (9.81 * depth).sqrt();
+        let mut worst = 0.0f32;
+        for _ in 0..300 {
+            s.step(1.0 / 60.0).unwrap();
+            worst = worst.max(s.stats.max_speed);
+        }
+        println!("{pressure:?}: max speed over 5 s {worst:.2e} m/s (limit {limit:.2e})");
+        // Jacobi (a fixed sweep count) is reported, not held to the bound.
+        if pressure == FlipPressure::Pcg {
+            assert!(
+                s.stats.max_speed < limit,
+                "{pressure:?}: {}",
+                s.stats.max_speed
+            );
+        }
+    }
+}
+
+fn energy(s: &FlipSolver) -> f64 {
+    s.stats.kinetic_energy + s.stats.potential_energy
+}
+
+#[test]
+fn pic_dissipates_more_than_flip() {
+    // The standing wave of the period test: mechanical energy lost over 3 s,
+    // relative to the wave's initial potential energy above the flat state.
+    let run = |flipness: f32| {
+        let p = FlipParams {
+            flipness,
+            ..wave_params()
+        };
+        let mut s = wave_tank(p);
+        s.step(1.0 / 120.0).unwrap();
+        let e0 = energy(&s);
+        let mut flat = wave_tank_flat(p);
+        flat.step(1.0 / 120.0).unwrap();
+        let wave = e0 - energy(&flat);
+        for _ in 0..360 {
+            s.step(1.0 / 120.0).unwrap();
+        }
+        (e0 - energy(&s)) / wave
+    };
+    let pic = run(0.0);
+    let flip = run(0.95);
+    println!("standing wave, 3 s: energy lost / wave energy: PIC {pic:.3}, FLIP 0.95 {flip:.3}");
+    assert!(pic > 1.5 * flip, "PIC {pic} vs FLIP {flip}");
+}
+
+#[test]
+fn fast_wall_never_holds_particles_and_count_is_kept() {
+    let p = FlipParams {
+        cell_size: 1.0 / 48.0,
+        ..Default::default()
+    };
+    let mut s = solver(Vec2::ZERO, Vec2::new(1.0, 1.0), p);
+    s.fill_rect(Vec2::ZERO, Vec2::new(1.0, 0.5), Vec2::ZERO);
+    let n = s.particles.len();
+    // A paddle 0.1 cells thick swept back and forth at up to 20 m/s.
+    let thin = SharedShape::cuboid(0.05 * p.cell_size, 0.2);
+    let pose_at = |x: f32| Pose::new(Vec2::new(x, 0.25), 0.3);
+    s.boundaries
+        .colliders
+        .push(Collider::new(thin, pose_at(0.1), Contact::default()));
+    let dt = 1.0 / 60.0;
+    for step in 0..180 {
+        let x = 0.5 + 0.4 * (step as f32 * 0.35).sin();
+        s.boundaries.colliders[0].move_to(pose_at(x));
+        s.step(dt).unwrap();
+        let inside = s
+            .particles
+            .pos
+            .iter()
+            .filter(|&&q| s.boundaries.inside_count(q) > 0)
+            .count();
+        assert_eq!(inside, 0, "step {step}: {inside} particles inside the wall");
+        assert_eq!(s.particles.len(), n, "step {step}: particle count changed");
+    }
+    assert_eq!(s.particles.nonfinite(), 0);
+}
+
+fn run_threads(
+    threads: usize,
+    transfer: Transfer,
+    kernel: TransferKernel,
+) -> Vec<(u32, Vec2, Vec2)> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    pool.install(|| {
+        let p = FlipParams {
+            cell_size: 0.025,
+            transfer,
+            kernel,
+            viscosity: 1e-3,
+            ..Default::default()
+        };
+        let mut s = slosh(p, 0.5);
+        s.boundaries.colliders.push(Collider::new(
+            SharedShape::ball(0.08),
+            Pose::from_translation(Vec2::new(-0.2, -0.2)),
+            Contact::default(),
+        ));
+        for step in 0..90 {
+            s.boundaries.colliders[0].move_to(Pose::from_translation(Vec2::new(
+                -0.2 + 0.005 * step as f32,
+                -0.2,
+            )));
+            s.set_pointer(Some(bevy_fluid::core::flip::Pointer {
+                position: Vec2::new(0.1, -0.1),
+                velocity: Vec2::new(0.0, 2.0),
+            }));
+            s.step(1.0 / 60.0).unwrap();
+        }
+        let mut out: Vec<_> = (0..s.particles.len())
+            .map(|i| (s.particles.id[i], s.particles.pos[i], s.particles.vel[i]))
+            .collect();
+        out.sort_by_key(|e| e.0);
+        out
+    })
+}
+
+#[test]
+fn bit_identical_for_one_and_two_threads() {
+    for (t, k) in [
+        (Transfer::PicFlip, TransferKernel::Linear),
+        (Transfer::Apic, TransferKernel::Quadratic),
+    ] {
+        let a = run_threads(1, t, k);
+        let b = run_threads(2, t, k);
+        assert_eq!(a.len(), b.len());
+        for (x, y) in a.iter().zip(&b) {
+            assert_eq!(x.0, y.0);
+            assert_eq!(
+                x.1.to_array().map(f32::to_bits),
+                y.1.to_array().map(f32::to_bits)
+            );
+            assert_eq!(
+                x.2.to_array().map(f32::to_bits),
+                y.2.to_array().map(f32::to_bits)
+            );
+        }
+    }
+}
+
+#[test]
+fn invalid_parameters_are_rejected_with_the_field() {
+    let ok = FlipParams::default();
+    let cases: Vec<(FlipParams, &str)> = vec![
+        (
+            FlipParams {
+                cell_size: -0.1,
+                ..ok
+            },
+            "cell_size",
+        ),
+        (
+            FlipParams {
+                cell_size: f32::NAN,
+                ..ok
+            },
+            "cell_size",
+        ),
+        (
+            FlipParams {
+                flipness: 1.5,
+                ..ok
+            },
+            "flipness",
+        ),
+        (
+            FlipParams {
+                particles_per_cell: 3,
+                ..ok
+            },
+            "particles_per_cell",
+        ),
+        (
+            FlipParams {
+                tolerance: 0.0,
+                ..ok
+            },
+            "tolerance",
+        ),
+        (
+            FlipParams {
+                viscosity: -1.0,
+                ..ok
+            },
+            "viscosity",
+        ),
+        (
+            FlipParams {
+                jacobi_iterations: 0,
+                ..ok
+            },
+            "jacobi_iterations",
+        ),
+        (FlipParams { cfl: 0.0, ..ok }, "cfl"),
+        (
+            FlipParams {
+                container: Container::Circle {
+                    centre: Vec2::ZERO,
+                    radius: 0.01,
+                },
+                ..ok
+            },
+            "container.radius",
+        ),
+    ];
+    for (p, field) in cases {
+        let e = FlipSolver::new(p, Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::ONE)))
+            .err()
+            .unwrap_or_else(|| panic!("{field} accepted"));
+        assert_eq!(e.field, field, "{e}");
+        assert!(!e.expected.is_empty());
+    }
+    // A grid too coarse for the domain, and an empty domain.
+    let e = FlipSolver::new(
+        FlipParams {
+            cell_size: 0.5,
+            ..ok
+        },
+        Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::ONE)),
+    )
+    .err()
+    .unwrap();
+    assert_eq!(e.field, "cell_size");
+    assert!(FlipSolver::new(ok, Boundaries::new(DomainBox::closed(Vec2::ONE, Vec2::ONE))).is_err());
+    let mut s = solver(Vec2::ZERO, Vec2::ONE, ok);
+    assert_eq!(s.step(-1.0).unwrap_err().field, "dt");
+    assert_eq!(s.step(f32::NAN).unwrap_err().field, "dt");
+}
+
+#[test]
+fn huge_time_step_is_substepped() {
+    let mut s = solver(Vec2::ZERO, Vec2::ONE, FlipParams::default());
+    s.fill_rect(Vec2::ZERO, Vec2::new(0.3, 0.7), Vec2::ZERO);
+    for _ in 0..10 {
+        s.step(0.25).unwrap();
+        assert!(s.stats.max_cfl <= 1.0 + 1e-3 || s.stats.substeps_capped);
+    }
+    assert_eq!(s.particles.nonfinite(), 0);
+    assert!(s.stats.substeps > 1, "{}", s.stats.substeps);
+}

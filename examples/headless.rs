@@ -115,6 +115,16 @@ fn main() {
             forces: Vec::new(),
             stage_names: bevy_fluid::diagnostics::sph::stages().collect(),
         }
+    } else if let Some(f) = world.get_resource::<FlipFluid>() {
+        let s = &f.solver;
+        Summary {
+            elements: s.particles.len(),
+            unit: "particles",
+            memory: s.memory_bytes(),
+            nonfinite: s.particles.nonfinite() as u64 + s.stats.nonfinite_removed,
+            forces: Vec::new(),
+            stage_names: bevy_fluid::diagnostics::flip::stages().collect(),
+        }
     } else if let Some(f) = world.get_resource::<LbmFluid>() {
         let s = &f.solver;
         let (w, h) = s.size();
@@ -199,9 +209,14 @@ fn main() {
     }
     if let Some(path) = &args.dump {
         let mut f = std::io::BufWriter::new(std::fs::File::create(path).expect("create csv"));
-        if let Some(fluid) = world.get_resource::<SphFluid>() {
+        let particles = world
+            .get_resource::<SphFluid>()
+            .map(|f| &f.solver.particles)
+            .or(world
+                .get_resource::<FlipFluid>()
+                .map(|f| &f.solver.particles));
+        if let Some(p) = particles {
             writeln!(f, "id,x,y,vx,vy").unwrap();
-            let p = &fluid.solver.particles;
             for i in 0..p.len() {
                 writeln!(
                     f,

@@ -3,6 +3,7 @@
 
 use crate::core::boundary::{Contact, EdgeKind};
 use crate::core::error::{ParamError, check_min, check_range};
+use crate::core::flip::FlipParams;
 use crate::core::lbm::LbmParams;
 use crate::core::sph::SphParams;
 use bevy::prelude::*;
@@ -17,6 +18,8 @@ pub enum SolverKind {
     /// D2Q9 lattice Boltzmann (Navier–Stokes or shallow water); the lattice's
     /// lower-left corner sits at the domain's `min`.
     Lbm(LbmParams),
+    /// FLIP/PIC/APIC particles on a staggered grid spanning the domain.
+    Flip(FlipParams),
 }
 
 impl Default for SolverKind {
@@ -76,6 +79,31 @@ impl FluidDomain {
         }
     }
 
+    /// A closed FLIP box (the grid spans it; `params.container` may put a round
+    /// container inside).
+    pub fn flip(min: Vec2, max: Vec2, params: FlipParams) -> Self {
+        Self {
+            solver: SolverKind::Flip(params),
+            ..Self::sph(min, max, Default::default())
+        }
+    }
+
+    /// FLIP parameters, when the domain runs FLIP.
+    pub fn flip_params(&self) -> Option<&FlipParams> {
+        match &self.solver {
+            SolverKind::Flip(p) => Some(p),
+            _ => None,
+        }
+    }
+
+    /// Mutable FLIP parameters.
+    pub fn flip_params_mut(&mut self) -> Option<&mut FlipParams> {
+        match &mut self.solver {
+            SolverKind::Flip(p) => Some(p),
+            _ => None,
+        }
+    }
+
     /// LBM parameters, when the domain runs LBM.
     pub fn lbm_params(&self) -> Option<&LbmParams> {
         match &self.solver {
@@ -114,6 +142,17 @@ impl FluidDomain {
         }
     }
 
+    /// The solver-side boundaries of this box (no colliders yet).
+    pub fn boundaries(&self) -> crate::core::boundary::Boundaries {
+        let mut b = crate::core::boundary::Boundaries::new(crate::core::boundary::DomainBox {
+            min: self.min,
+            max: self.max,
+            edges: self.edges,
+        });
+        b.domain_contact = self.contact();
+        b
+    }
+
     /// The domain's own contact parameters.
     pub fn contact(&self) -> Contact {
         Contact {
@@ -141,6 +180,7 @@ impl FluidDomain {
         match &self.solver {
             SolverKind::Sph(p) => p.validate().map_err(|e| e.within("sph")),
             SolverKind::Lbm(p) => p.validate().map_err(|e| e.within("lbm")),
+            SolverKind::Flip(p) => p.validate().map_err(|e| e.within("flip")),
         }
     }
 }

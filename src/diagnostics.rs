@@ -111,6 +111,63 @@ pub mod lbm {
     }
 }
 
+/// Paths of the FLIP diagnostics.
+pub mod flip {
+    use super::DiagnosticPath;
+    /// Stage timers (ms per update, summed over substeps).
+    pub fn stages() -> impl Iterator<Item = &'static str> {
+        crate::core::flip::STAGES.into_iter()
+    }
+    /// Whole update (ms).
+    pub const STEP: DiagnosticPath = DiagnosticPath::const_new("fluid/flip/step");
+    /// Particle count.
+    pub const PARTICLES: DiagnosticPath = DiagnosticPath::const_new("fluid/flip/particles");
+    /// Fluid cells.
+    pub const FLUID_CELLS: DiagnosticPath = DiagnosticPath::const_new("fluid/flip/fluid_cells");
+    /// Substeps in the last update.
+    pub const SUBSTEPS: DiagnosticPath = DiagnosticPath::const_new("fluid/flip/substeps");
+    /// Pressure iterations of the last projection.
+    pub const PRESSURE_ITERATIONS: DiagnosticPath =
+        DiagnosticPath::const_new("fluid/flip/pressure_iterations");
+    /// Solver residual of the last projection (relative L2).
+    pub const RESIDUAL: DiagnosticPath = DiagnosticPath::const_new("fluid/flip/residual");
+    /// Divergence left after the last projection (relative L2).
+    pub const DIVERGENCE: DiagnosticPath = DiagnosticPath::const_new("fluid/flip/divergence");
+    /// Fluid volume drift since the start (%).
+    pub const VOLUME_DRIFT: DiagnosticPath = DiagnosticPath::const_new("fluid/flip/volume_drift");
+    /// Max CFL number.
+    pub const MAX_CFL: DiagnosticPath = DiagnosticPath::const_new("fluid/flip/max_cfl");
+    /// Max speed (m/s).
+    pub const MAX_SPEED: DiagnosticPath = DiagnosticPath::const_new("fluid/flip/max_speed");
+    /// Kinetic energy (J per metre of depth).
+    pub const KINETIC_ENERGY: DiagnosticPath =
+        DiagnosticPath::const_new("fluid/flip/kinetic_energy");
+    /// Bytes held by the solver.
+    pub const MEMORY: DiagnosticPath = DiagnosticPath::const_new("fluid/flip/memory_bytes");
+
+    /// Path of a stage timer.
+    pub fn stage(name: &str) -> DiagnosticPath {
+        DiagnosticPath::new(format!("fluid/flip/{name}"))
+    }
+
+    /// Every counter path with its suffix.
+    pub fn counters() -> [(DiagnosticPath, &'static str); 11] {
+        [
+            (PARTICLES, ""),
+            (FLUID_CELLS, ""),
+            (SUBSTEPS, ""),
+            (PRESSURE_ITERATIONS, ""),
+            (RESIDUAL, ""),
+            (DIVERGENCE, ""),
+            (VOLUME_DRIFT, "%"),
+            (MAX_CFL, ""),
+            (MAX_SPEED, " m/s"),
+            (KINETIC_ENERGY, " J/m"),
+            (MEMORY, " B"),
+        ]
+    }
+}
+
 /// One stage as the profiler shows it.
 #[derive(Debug, Clone, Reflect)]
 pub struct StageReport {
@@ -200,7 +257,23 @@ impl Plugin for FluidDiagnosticsPlugin {
                 .with_suffix("ms")
                 .with_max_history_length(HISTORY),
         );
-        for (path, suffix) in sph::counters().into_iter().chain(lbm::counters()) {
+        for name in flip::stages() {
+            app.register_diagnostic(
+                Diagnostic::new(flip::stage(name))
+                    .with_suffix("ms")
+                    .with_max_history_length(HISTORY),
+            );
+        }
+        app.register_diagnostic(
+            Diagnostic::new(flip::STEP)
+                .with_suffix("ms")
+                .with_max_history_length(HISTORY),
+        );
+        for (path, suffix) in sph::counters()
+            .into_iter()
+            .chain(lbm::counters())
+            .chain(flip::counters())
+        {
             app.register_diagnostic(
                 Diagnostic::new(path)
                     .with_suffix(suffix)

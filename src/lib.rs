@@ -1,8 +1,9 @@
 //! # bevy_fluid
 //!
 //! Real-time 2D fluid simulation for Bevy: SPH (Clavet double-density
-//! relaxation and incompressible IISPH) and D2Q9 lattice Boltzmann
-//! (Navier–Stokes and shallow water), with FLIP planned on the same foundation. A game adds [`FluidPlugins`], spawns a [`FluidDomain`], walls
+//! relaxation and incompressible IISPH), FLIP/PIC/APIC on a staggered grid
+//! with a free surface, and D2Q9 lattice Boltzmann (Navier–Stokes and
+//! shallow water), on one foundation. A game adds [`FluidPlugins`], spawns a [`FluidDomain`], walls
 //! ([`FluidWall`]: a parry2d shape + `Transform`) and emitters, and gets the
 //! simulation, per-stage diagnostics in Bevy's `DiagnosticsStore`, particle
 //! rendering and an optional egui profiling overlay.
@@ -36,6 +37,7 @@
 //! | [`FluidCollidersPlugin`] | turns [`FluidWall`] components into parry2d colliders and tracks their motion |
 //! | [`FluidDiagnosticsPlugin`] | registers every stage timer and counter in `DiagnosticsStore` |
 //! | [`SphPlugin`] | the SPH solver: allocates only when a domain asks for SPH |
+//! | [`FlipPlugin`] | the FLIP solver (PIC/FLIP/APIC, Jacobi or PCG projection): allocates only when a domain asks for FLIP |
 //! | [`LbmPlugin`] | the D2Q9 lattice Boltzmann solver (Navier–Stokes, shallow water): allocates only when a domain asks for LBM |
 //! | [`FluidScenePlugin`] | loads RON scenes from `assets/scenes` and spawns them |
 //! | `FluidRenderPlugin` (feature `render`) | one dynamic mesh for all particles, wall meshes, wall dragging |
@@ -54,6 +56,7 @@ pub mod colliders;
 pub mod components;
 pub mod core;
 pub mod diagnostics;
+pub mod flip;
 pub mod lbm;
 #[cfg(feature = "render")]
 pub mod render;
@@ -72,6 +75,7 @@ pub use components::{
     FluidBlock, FluidDomain, FluidEmitter, FluidSink, FluidWall, SolverKind, WallShape,
 };
 pub use diagnostics::FluidDiagnosticsPlugin;
+pub use flip::FlipPlugin;
 pub use lbm::LbmPlugin;
 pub use scene::FluidScenePlugin;
 pub use schedule::{FluidClock, FluidSchedulePlugin, FluidSystems};
@@ -116,6 +120,7 @@ impl PluginGroup for FluidPlugins {
             .add(FluidCollidersPlugin)
             .add(FluidDiagnosticsPlugin)
             .add(SphPlugin::new(self.schedule))
+            .add(FlipPlugin::new(self.schedule))
             .add(LbmPlugin::new(self.schedule))
             .add(FluidScenePlugin);
         if self.headless {
@@ -132,10 +137,14 @@ impl PluginGroup for FluidPlugins {
 /// The user-facing items.
 pub mod prelude {
     pub use crate::core::boundary::EdgeKind;
+    pub use crate::core::flip::{
+        Advection, Container, FlipParams, FlipPressure, Transfer, TransferKernel,
+    };
     pub use crate::core::lbm::{
         Collision, LbmEdge, LbmModel, LbmParams, Limiter, Profile, ShallowWater,
     };
     pub use crate::core::sph::{PressureSolver, SphParams};
+    pub use crate::flip::{FlipFluid, FlipPointer};
     pub use crate::lbm::LbmFluid;
     pub use crate::scene::{FluidScene, SceneError};
     pub use crate::sph::SphFluid;

@@ -331,3 +331,84 @@ fn switching_the_lbm_model_rebuilds_the_lattice() {
             .contains("shallow")
     );
 }
+
+#[test]
+fn flip_scene_runs_alone_and_publishes_its_stages() {
+    use bevy_fluid::diagnostics::flip as fpaths;
+    use bevy_fluid::scene::SceneLibrary;
+    let mut app = app();
+    app.insert_resource(TimeUpdateStrategy::FixedTimesteps(1));
+    let scene = FluidScene::load(scenes_dir().join("flip_slosh.ron")).unwrap();
+    app.insert_resource(SceneLibrary::new(vec![scene]));
+    for _ in 0..10 {
+        app.update();
+    }
+    let world = app.world();
+    assert!(
+        world.get_resource::<SphFluid>().is_none(),
+        "no SPH allocated"
+    );
+    assert!(
+        world.get_resource::<LbmFluid>().is_none(),
+        "no lattice allocated"
+    );
+    let fluid = world.resource::<FlipFluid>();
+    let n = fluid.len();
+    assert!(n > 15_000, "2/3 of the disc seeded: {n}");
+    let store = world.resource::<DiagnosticsStore>();
+    for name in [
+        "sort",
+        "classify",
+        "p2g",
+        "forces",
+        "projection",
+        "g2p",
+        "advection",
+        "correction",
+    ] {
+        let v = store
+            .get(&fpaths::stage(name))
+            .and_then(|d| d.value())
+            .unwrap_or_else(|| panic!("{name} measured"));
+        assert!(v > 0.0 && v.is_finite(), "{name} = {v} ms");
+    }
+    // ν = 0 in this scene: the viscosity stage is skipped and says so.
+    let profile = world.resource::<FluidProfile>();
+    assert!(
+        !profile
+            .stages
+            .iter()
+            .find(|s| s.name == "viscosity")
+            .unwrap()
+            .ran
+    );
+    let get = |p| store.get(&p).and_then(|d| d.value()).unwrap();
+    assert_eq!(get(fpaths::PARTICLES) as usize, n);
+    assert!(get(fpaths::PRESSURE_ITERATIONS) >= 1.0);
+    assert!(
+        get(fpaths::DIVERGENCE) <= 1e-3,
+        "PCG at 1e-4 leaves little divergence"
+    );
+    assert!(get(fpaths::VOLUME_DRIFT).abs() < 2.0, "volume drift (%)");
+    // A pointer push and an invalid runtime edit (reported, the solver keeps running).
+    app.world_mut().resource_mut::<FlipPointer>().push =
+        Some((Vec2::new(0.0, -0.5), Vec2::new(3.0, 0.0)));
+    let mut q = app.world_mut().query::<&mut FluidDomain>();
+    let mut d = q.single_mut(app.world_mut()).unwrap();
+    d.flip_params_mut().unwrap().flipness = 2.0;
+    for _ in 0..3 {
+        app.update();
+    }
+    let fluid = app.world().resource::<FlipFluid>();
+    assert!(
+        fluid
+            .last_error
+            .as_deref()
+            .unwrap_or("")
+            .contains("flipness"),
+        "{:?}",
+        fluid.last_error
+    );
+    assert_eq!(fluid.len(), n, "particle count conserved");
+    assert_eq!(fluid.solver.particles.nonfinite(), 0);
+}

@@ -13,6 +13,15 @@ pub const CHUNK: usize = 2048;
 /// Smallest number of items handed to one rayon task in `for_each` loops.
 pub const MIN_LEN: usize = 256;
 
+/// Runs `f` on a worker of the rayon pool. A solver step issues many small
+/// parallel loops; called from a thread outside the pool (a Bevy task, a test),
+/// each would be injected into the pool and wait for a wake-up (tens of µs);
+/// inside a worker they are forked directly.
+#[inline]
+pub fn run<R: Send>(f: impl FnOnce() -> R + Send) -> R {
+    rayon::scope(|_| f())
+}
+
 /// `out[i] = f(i)` in parallel.
 #[inline]
 pub fn gather<T: Send, F: Fn(usize) -> T + Sync + Send>(out: &mut [T], f: F) {

@@ -7,6 +7,7 @@
 //! * An LBM lattice is one texture ([`LbmView`]: speed, vorticity, density or
 //!   depth, mask; nearest or bilinear); the pointer paints (left) and erases
 //!   (right) solid clusters.
+//! * Moving the pointer with no button held pushes FLIP fluid ([`FlipPointer`]).
 //! * Walls can be dragged with the left mouse button and rotated with the
 //!   wheel or `Q`/`E` while held; [`PointerCaptured`] (set by the overlay)
 //!   keeps UI clicks from grabbing walls.
@@ -19,6 +20,8 @@ pub use water::WaterMaterial;
 
 use crate::colliders::{ColliderShape, pose_of};
 use crate::components::{FluidDomain, FluidEmitter, FluidWall};
+use crate::core::flip::Container;
+use crate::flip::{FlipFluid, FlipPointer};
 use crate::sph::SphFluid;
 use bevy::asset::RenderAssetUsages;
 use bevy::input::mouse::MouseWheel;
@@ -84,7 +87,13 @@ impl Plugin for FluidRenderPlugin {
             .add_systems(Startup, setup_assets)
             .add_systems(
                 Update,
-                (drag_walls, wall_visuals, emitter_visuals, draw_domain),
+                (
+                    drag_walls,
+                    wall_visuals,
+                    emitter_visuals,
+                    draw_domain,
+                    push_flip.run_if(resource_exists::<FlipFluid>),
+                ),
             )
             .add_systems(PostUpdate, update_particle_mesh);
         lbm::plugin(app);
@@ -163,8 +172,10 @@ pub(crate) fn ramp(t: f32, stops: &[[f32; 3]]) -> [f32; 3] {
     ]
 }
 
+#[allow(clippy::too_many_arguments)]
 fn update_particle_mesh(
     fluid: Option<Res<SphFluid>>,
+    flip: Option<Res<FlipFluid>>,
     assets: Option<Res<ParticleAssets>>,
     mut meshes: ResMut<Assets<Mesh>>,
     coloring: Res<ParticleColoring>,
@@ -174,7 +185,29 @@ fn update_particle_mesh(
     let Some(mut mesh) = assets.as_ref().and_then(|a| meshes.get_mut(&a.mesh)) else {
         return;
     };
-    let Some(fluid) = fluid else {
+    // The particles of whichever particle solver runs (SPH or FLIP).
+    let (parts, spacing, dens, rho0) = if let Some(f) = fluid.as_ref() {
+        let s = &f.solver;
+        let dens = if *coloring == ParticleColoring::Density {
+            s.densities()
+        } else {
+            Vec::new()
+        };
+        (
+            &s.particles,
+            s.params().particle_spacing,
+            dens,
+            s.params().density,
+        )
+    } else if let Some(f) = flip.as_ref() {
+        // FLIP keeps no per-particle density: the density colouring shows speed.
+        (
+            &f.solver.particles,
+            f.solver.particle_spacing(),
+            Vec::new(),
+            1.0,
+        )
+    } else {
         for mut v in &mut vis {
             *v = Visibility::Hidden;
         }
@@ -183,19 +216,11 @@ fn update_particle_mesh(
     for mut v in &mut vis {
         *v = Visibility::Visible;
     }
-    let s = &fluid.solver;
-    let n = s.particles.len();
-    let spacing = s.params().particle_spacing;
+    let n = parts.len();
     let (radius, alpha) = match *coloring {
         ParticleColoring::Water => (1.6 * spacing, 0.55),
         _ => (0.75 * spacing, 1.0),
     };
-    let dens = if *coloring == ParticleColoring::Density {
-        s.densities()
-    } else {
-        Vec::new()
-    };
-    let rho0 = s.params().density;
     let mut pos = Vec::with_capacity(n * 4);
     let mut uv = Vec::with_capacity(n * 4);
     let mut col = Vec::with_capacity(n * 4);
@@ -204,11 +229,11 @@ fn update_particle_mesh(
     let mid = [0.1, 0.65, 0.95];
     let fast = [0.92, 0.97, 1.0];
     for i in 0..n {
-        let p = s.particles.pos[i];
+        let p = parts.pos[i];
+        let speed = || ramp(parts.vel[i].length() / scale.0, &[slow, mid, fast]);
         let c = match *coloring {
-            ParticleColoring::Speed => {
-                ramp(s.particles.vel[i].length() / scale.0, &[slow, mid, fast])
-            }
+            ParticleColoring::Speed => speed(),
+            ParticleColoring::Density if dens.is_empty() => speed(),
             ParticleColoring::Density => {
                 let e = dens
                     .get(i)
@@ -290,6 +315,16 @@ fn emitter_visuals(
 
 fn draw_domain(mut gizmos: Gizmos, domains: Query<&FluidDomain>) {
     for d in &domains {
+        if let Some(Container::Circle { centre, radius }) = d.flip_params().map(|p| p.container) {
+            gizmos
+                .circle_2d(
+                    Isometry2d::from_translation(centre),
+                    radius,
+                    Color::srgba(1.0, 1.0, 1.0, 0.45),
+                )
+                .resolution(128);
+            continue;
+        }
         let c = (d.min + d.max) * 0.5;
         gizmos.rect_2d(
             Isometry2d::from_translation(c),
@@ -299,8 +334,32 @@ fn draw_domain(mut gizmos: Gizmos, domains: Query<&FluidDomain>) {
     }
 }
 
-/// Drags walls with the left button; wheel or Q/E rotate the held wall.
-#[allow(clippy::too_many_arguments)]
+/// Moving the pointer with no button held pushes FLIP fluid along the motion
+/// (the coursework's interaction; buttons drag walls).
+fn push_flip(
+    buttons: Res<ButtonInput<MouseButton>>,
+    windows: Query<&Window>,
+    cameras: Query<(&Camera, &GlobalTransform)>,
+    captured: Res<PointerCaptured>,
+    time: Res<Time>,
+    mut last: Local<Option<Vec2>>,
+    mut pointer: ResMut<FlipPointer>,
+) {
+    let at = cursor_world(&windows, &cameras);
+    let dt = time.delta_secs();
+    if let (Some(p), Some(q)) = (at, *last)
+        && dt > 0.0
+        && !captured.0
+        && buttons.get_pressed().next().is_none()
+    {
+        let v = (p - q) / dt;
+        if v.length_squared() > 0.0 {
+            pointer.push = Some((p, v));
+        }
+    }
+    *last = at;
+}
+
 /// The pointer's position in world space, if it is over a window.
 pub(crate) fn cursor_world(
     windows: &Query<&Window>,
@@ -312,6 +371,7 @@ pub(crate) fn cursor_world(
         .find_map(|(c, t)| c.viewport_to_world_2d(t, cursor).ok())
 }
 
+/// Drags walls with the left button; wheel or Q/E rotate the held wall.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn drag_walls(
     buttons: Res<ButtonInput<MouseButton>>,

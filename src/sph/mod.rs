@@ -14,7 +14,6 @@ use crate::colliders::{ColliderShape, WallQuery, gather_colliders, gather_sinks}
 use crate::components::{
     EmitterCounter, FluidBlock, FluidDomain, FluidEmitter, FluidSink, SolverKind,
 };
-use crate::core::boundary::{Boundaries, DomainBox};
 use crate::core::emitter::EmitterSpec;
 use crate::core::sph::SphSolver;
 use crate::diagnostics::{FluidProfile, StageReport, sph as paths};
@@ -87,16 +86,6 @@ impl Plugin for SphPlugin {
     }
 }
 
-fn boundaries_of(d: &FluidDomain) -> Boundaries {
-    let mut b = Boundaries::new(DomainBox {
-        min: d.min,
-        max: d.max,
-        edges: d.edges,
-    });
-    b.domain_contact = d.contact();
-    b
-}
-
 /// Creates the solver for a new SPH domain, or applies parameter edits; drops it with the domain.
 fn create_sph(
     mut commands: Commands,
@@ -123,7 +112,7 @@ fn create_sph(
             commands.remove_resource::<SphFluid>();
             return;
         }
-        match SphSolver::new(params, boundaries_of(&domain)) {
+        match SphSolver::new(params, domain.boundaries()) {
             Ok(solver) => {
                 // The fluid's time starts with this update (tick_clock already ran).
                 clock.elapsed = clock.dt as f64;
@@ -152,7 +141,7 @@ fn create_sph(
             });
         match result {
             Ok(()) => {
-                let b = boundaries_of(&domain);
+                let b = domain.boundaries();
                 f.solver.boundaries.domain = b.domain;
                 f.solver.boundaries.domain_contact = b.domain_contact;
                 f.last_error = None;

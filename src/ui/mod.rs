@@ -9,10 +9,13 @@
 
 use crate::FluidDomain;
 use crate::components::FluidEmitter;
+use crate::core::flip::{Advection, FlipPressure, Transfer, TransferKernel};
 use crate::core::lbm::{Collision, LbmEdge, LbmModel};
 use crate::core::sph::PressureSolver;
+use crate::diagnostics::flip as flip_paths;
 use crate::diagnostics::lbm as lbm_paths;
 use crate::diagnostics::{FluidProfile, HISTORY, sph as paths};
+use crate::flip::FlipFluid;
 use crate::lbm::LbmFluid;
 use crate::render::{LbmField, LbmView, ParticleColoring, PointerCaptured};
 use crate::scene::SceneLibrary;
@@ -90,6 +93,7 @@ fn overlay(
     profile: Res<FluidProfile>,
     fluid: Option<Res<SphFluid>>,
     lbm: Option<Res<LbmFluid>>,
+    flip: Option<Res<FlipFluid>>,
     mut view: ResMut<LbmView>,
     mut clock: ResMut<FluidClock>,
     mut library: Option<ResMut<SceneLibrary>>,
@@ -195,6 +199,29 @@ fn overlay(
                     ));
                 }
                 if let Some(err) = l.last_error.clone() {
+                    ui.colored_label(egui::Color32::LIGHT_RED, err);
+                }
+            } else if let Some(f) = flip.as_ref() {
+                ui.label(format!(
+                    "particles {:.0}   fluid cells {:.0}   memory {:.2} MB",
+                    value(&flip_paths::PARTICLES),
+                    value(&flip_paths::FLUID_CELLS),
+                    value(&flip_paths::MEMORY) / 1e6
+                ));
+                ui.label(format!(
+                    "projection: {:.0} iterations, residual {:.1e}, divergence {:.1e}",
+                    value(&flip_paths::PRESSURE_ITERATIONS),
+                    value(&flip_paths::RESIDUAL),
+                    value(&flip_paths::DIVERGENCE),
+                ));
+                ui.label(format!(
+                    "volume drift {:+.2}%   CFL {:.2}   v_max {:.2} m/s   KE {:.3} J/m",
+                    value(&flip_paths::VOLUME_DRIFT),
+                    value(&flip_paths::MAX_CFL),
+                    value(&flip_paths::MAX_SPEED),
+                    value(&flip_paths::KINETIC_ENERGY),
+                ));
+                if let Some(err) = f.last_error.clone() {
                     ui.colored_label(egui::Color32::LIGHT_RED, err);
                 }
             } else {
@@ -316,6 +343,70 @@ fn overlay(
                 }
                 if p != p0
                     && let Some(dst) = d.lbm_params_mut()
+                {
+                    *dst = p;
+                }
+            }
+            for mut d in &mut domains {
+                let Some(p0) = d.flip_params().copied() else {
+                    continue;
+                };
+                let mut p = p0;
+                ui.horizontal(|ui| {
+                    ui.label("projection");
+                    ui.radio_value(&mut p.pressure, FlipPressure::Jacobi, "Jacobi");
+                    ui.radio_value(&mut p.pressure, FlipPressure::Pcg, "PCG (MIC(0))");
+                });
+                match p.pressure {
+                    FlipPressure::Jacobi => {
+                        ui.add(
+                            egui::Slider::new(&mut p.jacobi_iterations, 1..=500)
+                                .logarithmic(true)
+                                .text("Jacobi sweeps"),
+                        );
+                    }
+                    FlipPressure::Pcg => {
+                        ui.add(
+                            egui::Slider::new(&mut p.tolerance, 1e-8..=1e-1)
+                                .logarithmic(true)
+                                .text("tolerance"),
+                        );
+                        ui.add(
+                            egui::Slider::new(&mut p.max_iterations, 1..=2000)
+                                .logarithmic(true)
+                                .text("max iterations"),
+                        );
+                    }
+                }
+                ui.horizontal(|ui| {
+                    ui.label("transfer");
+                    ui.radio_value(&mut p.transfer, Transfer::PicFlip, "PIC/FLIP");
+                    ui.radio_value(&mut p.transfer, Transfer::Apic, "APIC");
+                    ui.label("kernel");
+                    ui.radio_value(&mut p.kernel, TransferKernel::Linear, "linear");
+                    ui.radio_value(&mut p.kernel, TransferKernel::Quadratic, "quadratic");
+                });
+                if p.transfer == Transfer::PicFlip {
+                    ui.add(egui::Slider::new(&mut p.flipness, 0.0..=1.0).text("flipness"));
+                }
+                ui.horizontal(|ui| {
+                    ui.label("advection");
+                    ui.radio_value(&mut p.advection, Advection::Euler, "Euler");
+                    ui.radio_value(&mut p.advection, Advection::Rk2, "RK2");
+                    ui.radio_value(&mut p.advection, Advection::Rk3, "RK3");
+                });
+                ui.add(
+                    egui::Slider::new(&mut p.viscosity, 0.0..=0.1)
+                        .logarithmic(true)
+                        .text("viscosity ν (m²/s)"),
+                );
+                ui.horizontal(|ui| {
+                    ui.checkbox(&mut p.density_correction, "volume correction");
+                    ui.checkbox(&mut p.reseed, "reseed");
+                });
+                ui.add(egui::Slider::new(&mut p.max_substeps, 1..=64).text("max substeps"));
+                if p != p0
+                    && let Some(dst) = d.flip_params_mut()
                 {
                     *dst = p;
                 }

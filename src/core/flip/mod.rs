@@ -14,8 +14,8 @@
 //! | `g2p` | PIC/FLIP blend or APIC (velocity + affine matrix) |
 //! | `advection` | RK1/2/3 through the grid velocity, then continuous collision with the walls and the container |
 //! | `correction` | volume preservation: a second Poisson solve on the particle density pushes particles out of over-dense cells |
-//! | `reseed` | particles move from crowded cells into empty interior ones (count conserved) |
 //! | `measure` | once per update: fluid volume, kinetic energy, speeds |
+//! | `reseed` | once per update: particles move from crowded cells into empty interior ones (count conserved) |
 //!
 //! Every parallel loop is a gather over rows of faces or cells, or over
 //! particles, writing only its own element; reductions are fixed-chunk sums;
@@ -34,7 +34,7 @@ use crate::core::par;
 use crate::core::particles::Particles;
 use crate::core::timing::StageTimes;
 use glam::Vec2;
-use pressure::{Poisson, PoissonScratch};
+use pressure::{Op, Poisson, PoissonScratch};
 use rayon::prelude::*;
 use std::time::Instant;
 use transfer::{Staggered, kernel, support};
@@ -50,8 +50,8 @@ pub const STAGES: [&str; 11] = [
     "g2p",
     "advection",
     "correction",
-    "reseed",
     "measure",
+    "reseed",
 ];
 const SORT: usize = 0;
 const CLASSIFY: usize = 1;
@@ -62,8 +62,8 @@ const PROJECTION: usize = 5;
 const G2P: usize = 6;
 const ADVECTION: usize = 7;
 const CORRECTION: usize = 8;
-const RESEED: usize = 9;
-const MEASURE: usize = 10;
+const MEASURE: usize = 9;
+const RESEED: usize = 10;
 
 pub(crate) const SOLID: u8 = 0;
 pub(crate) const FLUID: u8 = 1;
@@ -163,6 +163,8 @@ pub struct FlipSolver {
     rhs: Vec<f64>,
     psi: Vec<f64>,
     weight: Vec<f32>,
+    ghost: Vec<f32>,
+    flags: Vec<u8>,
     scratch: PoissonScratch,
     rest_weight: f32,
     ghost_face: f32,
@@ -242,6 +244,8 @@ impl FlipSolver {
             rhs: vec![0.0; cells],
             psi: vec![0.0; cells],
             weight: vec![0.0; cells],
+            ghost: vec![0.0; cells],
+            flags: vec![0; cells],
             scratch: PoissonScratch::default(),
             rest_weight,
             ghost_face,
@@ -325,12 +329,13 @@ impl FlipSolver {
             + self.u0.capacity()
             + self.v0.capacity()
             + self.tmp.capacity();
-        let f32s = self.weight.capacity() + self.cell_start.capacity();
+        let f32s = self.weight.capacity() + self.ghost.capacity() + self.cell_start.capacity();
         let bytes = self.kind.capacity()
             + self.static_solid.capacity()
             + self.uvalid.capacity()
             + self.vvalid.capacity()
-            + self.tmp_valid.capacity();
+            + self.tmp_valid.capacity()
+            + self.flags.capacity();
         f32s * 4
             + f64s * 8
             + bytes
@@ -442,6 +447,10 @@ impl FlipSolver {
     /// Advances by `dt` in as many substeps as the CFL bound needs.
     /// Colliders move from their `prev` to their `pose` over the update.
     pub fn step(&mut self, dt: f32) -> Result<(), ParamError> {
+        par::run(|| self.step_inner(dt))
+    }
+
+    fn step_inner(&mut self, dt: f32) -> Result<(), ParamError> {
         if !(dt.is_finite() && dt > 0.0) {
             return Err(ParamError::new("dt", dt, "a finite time step > 0 s"));
         }
@@ -497,6 +506,12 @@ impl FlipSolver {
         let t0 = Instant::now();
         self.measure();
         self.timers.add(MEASURE, t0.elapsed());
+        // Once per update, on the measurement's fresh sort.
+        if p.reseed {
+            let t0 = Instant::now();
+            self.reseed();
+            self.timers.add(RESEED, t0.elapsed());
+        }
         self.stats.substeps = n;
         self.stats.total_substeps += n as u64;
         self.stats.max_cfl = max_cfl;
@@ -533,20 +548,10 @@ impl FlipSolver {
         let t = Instant::now();
         self.advect(dt);
         self.timers.add(ADVECTION, t.elapsed());
-        if p.density_correction || p.reseed {
-            let t = Instant::now();
-            self.sort();
-            self.timers.add(SORT, t.elapsed());
-        }
         if p.density_correction {
             let t = Instant::now();
             self.correct(dt);
             self.timers.add(CORRECTION, t.elapsed());
-        }
-        if p.reseed {
-            let t = Instant::now();
-            self.reseed();
-            self.timers.add(RESEED, t.elapsed());
         }
     }
 
@@ -596,6 +601,18 @@ impl FlipSolver {
             start[k + 1] += start[k];
         }
         self.alive = start[cells] as usize;
+        // Already in cell order (nothing moved across a cell since the last
+        // sort): the permutation is the identity.
+        let cell_of = &self.cell_of;
+        if self.alive == n
+            && (1..n)
+                .into_par_iter()
+                .with_min_len(4096)
+                .all(|i| cell_of[i - 1] <= cell_of[i])
+        {
+            start.truncate(cells + 1);
+            return;
+        }
         self.order.resize(n, 0);
         let mut cursor: Vec<u32> = start[..cells + 1].to_vec();
         for (i, &c) in self.cell_of.iter().enumerate() {
@@ -661,6 +678,32 @@ impl FlipSolver {
                 }
             });
         self.stats.fluid_cells = self.kind.iter().filter(|&&k| k == FLUID).count();
+        // What solid neighbours would add to a cell's particle weight if
+        // they were full of fluid (solids only change here).
+        let (nx, ny, out) = (self.nx, self.ny, self.outside());
+        let kind = &self.kind;
+        let (gf, gc) = (self.ghost_face, self.ghost_corner);
+        self.ghost
+            .par_chunks_mut(nx)
+            .enumerate()
+            .for_each(|(j, row)| {
+                let jj = j as isize;
+                for (i, g) in row.iter_mut().enumerate() {
+                    let ii = i as isize;
+                    let mut w = 0.0;
+                    for (di, dj) in [(-1, 0), (1, 0), (0, -1), (0, 1)] {
+                        if kind_at(kind, nx, ny, out, ii + di, jj + dj) == SOLID {
+                            w += gf;
+                        }
+                    }
+                    for (di, dj) in [(-1, -1), (1, -1), (-1, 1), (1, 1)] {
+                        if kind_at(kind, nx, ny, out, ii + di, jj + dj) == SOLID {
+                            w += gc;
+                        }
+                    }
+                    *g = w;
+                }
+            });
     }
 
     // ---- particle → grid ------------------------------------------------
@@ -704,7 +747,24 @@ impl FlipSolver {
     /// Face velocities of component `axis` as weighted averages of the
     /// particles within the kernel's support (a gather per face).
     fn gather(&self, axis: usize, g: Staggered, out: &mut [f64], valid: &mut [u8]) {
-        let kind_k = self.params.kernel;
+        match self.params.kernel {
+            TransferKernel::Linear => self.gather_k::<false>(axis, g, out, valid),
+            TransferKernel::Quadratic => self.gather_k::<true>(axis, g, out, valid),
+        }
+    }
+
+    fn gather_k<const QUAD: bool>(
+        &self,
+        axis: usize,
+        g: Staggered,
+        out: &mut [f64],
+        valid: &mut [u8],
+    ) {
+        let kind_k = if QUAD {
+            TransferKernel::Quadratic
+        } else {
+            TransferKernel::Linear
+        };
         let s = support(kind_k);
         let (nx, ny, h) = (self.nx, self.ny, self.h);
         let inv = 1.0 / h;
@@ -714,36 +774,62 @@ impl FlipSolver {
         let apic = !aff.is_empty();
         let start = &self.cell_start;
         let origin = self.origin;
+        // One task per face row: the particles of the cell rows within the
+        // support are scattered into the row's own accumulators, in sorted
+        // order (a whole cell row is one contiguous range).
         out.par_chunks_mut(g.nx)
             .zip(valid.par_chunks_mut(g.nx))
             .enumerate()
             .for_each(|(j, (row, vrow))| {
                 let fy = j as f32 + g.offset.y;
-                let y0 = ((fy - s).floor().max(0.0) as usize).min(ny - 1);
-                let y1 = ((fy + s).floor().max(0.0) as usize).min(ny - 1);
-                for i in 0..g.nx {
-                    let fx = i as f32 + g.offset.x;
-                    let x0 = ((fx - s).floor().max(0.0) as usize).min(nx - 1);
-                    let x1 = ((fx + s).floor().max(0.0) as usize).min(nx - 1);
-                    let face = origin + Vec2::new(fx, fy) * h;
-                    let mut sw = 0.0f32;
-                    let mut sm = 0.0f32;
-                    for cy in y0..=y1 {
-                        let a = start[cy * nx + x0] as usize;
-                        let b = start[cy * nx + x1 + 1] as usize;
+                let y0 = ((fy - s).max(0.0) as usize).min(ny - 1);
+                let y1 = ((fy + s).max(0.0) as usize).min(ny - 1);
+                let mut sw = vec![0.0f32; g.nx];
+                let mut sm = vec![0.0f32; g.nx];
+                // Cell by cell: a particle in cell column c only reaches
+                // faces c−1 ..= c+2, accumulated in registers (no branches,
+                // no store-to-load chains), then added to the row once.
+                for r in y0..=y1 {
+                    for c in 0..nx {
+                        let a = start[r * nx + c] as usize;
+                        let b = start[r * nx + c + 1] as usize;
+                        if a == b {
+                            continue;
+                        }
+                        let base = c as f32 - 1.0 + g.offset.x;
+                        let mut aw = [0.0f32; 4];
+                        let mut am = [0.0f32; 4];
                         for k in a..b {
-                            let d = (pos[k] - face) * inv;
-                            let w = kernel(kind_k, d.x) * kernel(kind_k, d.y);
-                            let mut m = vel[k][axis];
-                            if apic {
-                                m += aff[k].dot(face - pos[k]);
+                            let gp = (pos[k] - origin) * inv;
+                            let wy = kernel(kind_k, gp.y - fy);
+                            let v = vel[k][axis];
+                            for t in 0..4 {
+                                let fx = base + t as f32;
+                                let w = wy * kernel(kind_k, gp.x - fx);
+                                let mut m = v;
+                                if apic {
+                                    let face = origin + Vec2::new(fx, fy) * h;
+                                    m += aff[k].dot(face - pos[k]);
+                                }
+                                aw[t] += w;
+                                am[t] += w * m;
                             }
-                            sw += w;
-                            sm += w * m;
+                        }
+                        for t in 0..4 {
+                            // Face index c − 1 + t; faces past the ends get
+                            // no weight (the box walls are solid there).
+                            if let Some(i) = (c + t).checked_sub(1)
+                                && i < g.nx
+                            {
+                                sw[i] += aw[t];
+                                sm[i] += am[t];
+                            }
                         }
                     }
-                    if sw > 0.0 {
-                        row[i] = (sm / sw) as f64;
+                }
+                for i in 0..g.nx {
+                    if sw[i] > 0.0 {
+                        row[i] = (sm[i] / sw[i]) as f64;
                         vrow[i] = 1;
                     } else {
                         row[i] = 0.0;
@@ -1008,12 +1094,22 @@ impl FlipSolver {
             .par_iter_mut()
             .zip(kind.par_iter())
             .for_each(|(p, &k)| *p = if k == FLUID { *p * scale } else { 0.0 });
-        let op = Poisson {
+        Poisson {
             kind: &self.kind,
             nx: self.nx,
             ny: self.ny,
             outside: self.outside(),
+        }
+        .flags(&mut self.flags);
+        let op = Op {
+            flags: &self.flags,
+            nx: self.nx,
         };
+        // A warm start worse than zero (the flow changed a lot since the last
+        // step) would make a few Jacobi sweeps add divergence: start cold then.
+        if op.residual(&rhs, &self.phi, &mut self.scratch) >= 1.0 {
+            self.phi.iter_mut().for_each(|p| *p = 0.0);
+        }
         let report = match self.params.pressure {
             FlipPressure::Jacobi => op.jacobi(
                 &rhs,
@@ -1116,8 +1212,14 @@ impl FlipSolver {
     // ---- grid → particle ------------------------------------------------
 
     fn g2p(&mut self) {
+        match self.params.kernel {
+            TransferKernel::Linear => self.g2p_k::<false>(),
+            TransferKernel::Quadratic => self.g2p_k::<true>(),
+        }
+    }
+
+    fn g2p_k<const QUAD: bool>(&mut self) {
         let (ug, vg) = (self.u_grid(), self.v_grid());
-        let k = self.params.kernel;
         let (u, v, u0, v0) = (&self.u, &self.v, &self.u0, &self.v0);
         let (origin, inv, h) = (self.origin, 1.0 / self.h, self.h);
         let pos = &self.particles.pos;
@@ -1131,14 +1233,13 @@ impl FlipSolver {
                     .enumerate()
                     .for_each(|(p, vel)| {
                         let g = (pos[p] - origin) * inv;
-                        let new = Vec2::new(ug.value(k, u, g), vg.value(k, v, g));
-                        let old = Vec2::new(ug.value(k, u0, g), vg.value(k, v0, g));
+                        let new = Vec2::new(ug.value::<QUAD>(u, g), vg.value::<QUAD>(v, g));
+                        let old = Vec2::new(ug.value::<QUAD>(u0, g), vg.value::<QUAD>(v0, g));
                         let flipped = *vel + new - old;
                         *vel = new + (flipped - new) * flip;
                     });
             }
             Transfer::Apic => {
-                let quad = k == TransferKernel::Quadratic;
                 self.particles
                     .vel
                     .par_iter_mut()
@@ -1147,11 +1248,11 @@ impl FlipSolver {
                     .enumerate()
                     .for_each(|(p, (vel, (cx, cy)))| {
                         let g = (pos[p] - origin) * inv;
-                        let (a, ga, ma) = ug.sample(k, u, g);
-                        let (b, gb, mb) = vg.sample(k, v, g);
+                        let (a, ga, ma) = ug.sample::<QUAD>(u, g);
+                        let (b, gb, mb) = vg.sample::<QUAD>(v, g);
                         *vel = Vec2::new(a, b);
                         // C = Σ u ∇wᵀ (linear) or D⁻¹ Σ w u (x_f − x_p)ᵀ with D = h²/4 (quadratic).
-                        if quad {
+                        if QUAD {
                             *cx = ma * (4.0 * inv);
                             *cy = mb * (4.0 * inv);
                         } else {
@@ -1168,10 +1269,9 @@ impl FlipSolver {
 
     fn velocity_at(&self, p: Vec2) -> Vec2 {
         let g = (p - self.origin) / self.h;
-        let k = TransferKernel::Linear;
         Vec2::new(
-            self.u_grid().value(k, &self.u, g),
-            self.v_grid().value(k, &self.v, g),
+            self.u_grid().value::<false>(&self.u, g),
+            self.v_grid().value::<false>(&self.v, g),
         )
     }
 
@@ -1193,12 +1293,15 @@ impl FlipSolver {
 
     fn advect(&mut self, dt: f32) {
         let scheme = self.params.advection;
+        let mut parts = std::mem::take(&mut self.particles);
         let this = &*self;
-        let moved: Vec<(Vec2, Vec2)> = (0..self.particles.len())
-            .into_par_iter()
+        parts
+            .pos
+            .par_iter_mut()
+            .zip(parts.vel.par_iter_mut())
             .with_min_len(512)
-            .map(|p| {
-                let x0 = this.particles.pos[p];
+            .for_each(|(pos, vel)| {
+                let x0 = *pos;
                 let k1 = this.velocity_at(x0);
                 let x1 = match scheme {
                     Advection::Euler => x0 + k1 * dt,
@@ -1212,63 +1315,72 @@ impl FlipSolver {
                         x0 + (k1 * (2.0 / 9.0) + k2 * (1.0 / 3.0) + k3 * (4.0 / 9.0)) * dt
                     }
                 };
-                let (x, v) = this.boundaries.resolve(x0, x1, this.particles.vel[p], dt);
-                this.contain(x, v)
-            })
-            .collect();
-        for (p, (x, v)) in moved.into_iter().enumerate() {
-            self.particles.pos[p] = x;
-            self.particles.vel[p] = v;
-        }
+                let (x, v) = this.boundaries.resolve(x0, x1, *vel, dt);
+                (*pos, *vel) = this.contain(x, v);
+            });
+        self.particles = parts;
     }
 
     // ---- volume preservation --------------------------------------------
 
     /// Particle weight of every cell (hat kernel to the cell centre) plus the
-    /// weight solid neighbours would add if they were full of fluid.
-    fn cell_weights(&mut self) {
+    /// weight solid neighbours would add if they were full of fluid; cells
+    /// holding a particle become fluid, other non-solid cells air. The sort
+    /// may be stale by `margin` cell rows (particles moved since).
+    fn cell_weights(&mut self, margin: usize) {
         let (nx, ny) = (self.nx, self.ny);
-        let out = self.outside();
-        let (pos, start, kind) = (&self.particles.pos, &self.cell_start, &self.kind);
         let (origin, inv) = (self.origin, 1.0 / self.h);
-        let (gf, gc) = (self.ghost_face, self.ghost_corner);
+        {
+            let (pos, start) = (&self.particles.pos, &self.cell_start);
+            self.tmp_valid.resize(nx * ny, 0);
+            self.weight
+                .par_chunks_mut(nx)
+                .zip(self.tmp_valid.par_chunks_mut(nx))
+                .enumerate()
+                .for_each(|(j, (row, occ))| {
+                    row.iter_mut().for_each(|w| *w = 0.0);
+                    occ.iter_mut().for_each(|o| *o = 0);
+                    let y0 = j.saturating_sub(1 + margin);
+                    let y1 = (j + 1 + margin).min(ny - 1);
+                    let fy = j as f32 + 0.5;
+                    for &p in &pos[start[y0 * nx] as usize..start[(y1 + 1) * nx] as usize] {
+                        let g = (p - origin) * inv;
+                        if (g.y.max(0.0) as usize).min(ny - 1) == j {
+                            let c = (g.x.max(0.0) as usize).min(nx - 1);
+                            occ[c] = occ[c].saturating_add(1);
+                        }
+                        let wy = 1.0 - (g.y - fy).abs();
+                        if wy <= 0.0 {
+                            continue;
+                        }
+                        // Cell centres at i + 0.5; no clamping at the edges
+                        // (the ghost weights stand for what lies beyond).
+                        let x = g.x - 0.5;
+                        let i0 = x.floor();
+                        let f = x - i0;
+                        let i0 = i0 as isize;
+                        if i0 >= 0 && (i0 as usize) < nx {
+                            row[i0 as usize] += wy * (1.0 - f);
+                        }
+                        if i0 + 1 >= 0 && ((i0 + 1) as usize) < nx {
+                            row[(i0 + 1) as usize] += wy * f;
+                        }
+                    }
+                });
+        }
+        let occ = &self.tmp_valid;
+        self.kind.par_iter_mut().enumerate().for_each(|(c, k)| {
+            if *k != SOLID {
+                *k = if occ[c] > 0 { FLUID } else { AIR };
+            }
+        });
+        let (kind, ghost) = (&self.kind, &self.ghost);
         self.weight
-            .par_chunks_mut(nx)
+            .par_iter_mut()
+            .with_min_len(4096)
             .enumerate()
-            .for_each(|(j, row)| {
-                let y0 = j.saturating_sub(1);
-                let y1 = (j + 1).min(ny - 1);
-                for (i, w) in row.iter_mut().enumerate() {
-                    let c = j * nx + i;
-                    if kind[c] == SOLID {
-                        *w = 0.0;
-                        continue;
-                    }
-                    let centre = Vec2::new(i as f32 + 0.5, j as f32 + 0.5);
-                    let x0 = i.saturating_sub(1);
-                    let x1 = (i + 1).min(nx - 1);
-                    let mut sum = 0.0;
-                    for cy in y0..=y1 {
-                        let a = start[cy * nx + x0] as usize;
-                        let b = start[cy * nx + x1 + 1] as usize;
-                        for &p in &pos[a..b] {
-                            let d = (p - origin) * inv - centre;
-                            sum += (1.0 - d.x.abs()).max(0.0) * (1.0 - d.y.abs()).max(0.0);
-                        }
-                    }
-                    let (ii, jj) = (i as isize, j as isize);
-                    for (di, dj) in [(-1, 0), (1, 0), (0, -1), (0, 1)] {
-                        if kind_at(kind, nx, ny, out, ii + di, jj + dj) == SOLID {
-                            sum += gf;
-                        }
-                    }
-                    for (di, dj) in [(-1, -1), (1, -1), (-1, 1), (1, 1)] {
-                        if kind_at(kind, nx, ny, out, ii + di, jj + dj) == SOLID {
-                            sum += gc;
-                        }
-                    }
-                    *w = sum;
-                }
+            .for_each(|(c, w)| {
+                *w = if kind[c] == SOLID { 0.0 } else { *w + ghost[c] };
             });
     }
 
@@ -1276,15 +1388,10 @@ impl FlipSolver {
     /// density excess `e` (interior cells both ways, surface cells only when
     /// compressed) and moves particles by `∇ψ` (at most half a cell).
     fn correct(&mut self, dt: f32) {
-        // Cells changed since `classify`: refresh fluid/air from the new sort.
+        // The sort is from before the advection, which moved particles at
+        // most `cfl` cells.
         let nx = self.nx;
-        let start = &self.cell_start;
-        self.kind.par_iter_mut().enumerate().for_each(|(c, k)| {
-            if *k != SOLID {
-                *k = if start[c + 1] > start[c] { FLUID } else { AIR };
-            }
-        });
-        self.cell_weights();
+        self.cell_weights(self.params.cfl.ceil() as usize);
         let (ny, out) = (self.ny, self.outside());
         let (kind, weight, rest) = (&self.kind, &self.weight, self.rest_weight);
         let mut rhs = std::mem::take(&mut self.rhs);
@@ -1304,14 +1411,23 @@ impl FlipSolver {
                 *b = -(e as f64);
             }
         });
-        let op = Poisson {
+        Poisson {
             kind: &self.kind,
             nx,
             ny,
             outside: out,
+        }
+        .flags(&mut self.flags);
+        let op = Op {
+            flags: &self.flags,
+            nx,
         };
+        // Warm start from the last correction: a broad compression persists
+        // over many steps, and a few cold sweeps would only ever fix its edges.
         let mut psi = std::mem::take(&mut self.psi);
-        psi.iter_mut().for_each(|p| *p = 0.0);
+        if op.residual(&rhs, &psi, &mut self.scratch) >= 1.0 {
+            psi.iter_mut().for_each(|p| *p = 0.0);
+        }
         match self.params.pressure {
             FlipPressure::Jacobi => {
                 op.jacobi(
@@ -1340,26 +1456,22 @@ impl FlipSolver {
         self.psi = psi;
         let (ug, vg) = (self.u_grid(), self.v_grid());
         let (origin, inv, h) = (self.origin, 1.0 / self.h, self.h);
+        let mut parts = std::mem::take(&mut self.particles);
         let this = &*self;
-        let moved: Vec<(Vec2, Vec2)> = (0..self.particles.len())
-            .into_par_iter()
+        parts
+            .pos
+            .par_iter_mut()
+            .zip(parts.vel.par_iter_mut())
             .with_min_len(512)
-            .map(|p| {
-                let x0 = this.particles.pos[p];
+            .for_each(|(pos, vel)| {
+                let x0 = *pos;
                 let g = (x0 - origin) * inv;
-                let k = TransferKernel::Linear;
-                let d = Vec2::new(ug.value(k, &du, g), vg.value(k, &dv, g)) * h;
+                let d = Vec2::new(ug.value::<false>(&du, g), vg.value::<false>(&dv, g)) * h;
                 let d = d.clamp_length_max(0.5 * h);
-                let (x, v) = this
-                    .boundaries
-                    .resolve(x0, x0 + d, this.particles.vel[p], dt);
-                this.contain(x, v)
-            })
-            .collect();
-        for (p, (x, v)) in moved.into_iter().enumerate() {
-            self.particles.pos[p] = x;
-            self.particles.vel[p] = v;
-        }
+                let (x, v) = this.boundaries.resolve(x0, x0 + d, *vel, dt);
+                (*pos, *vel) = this.contain(x, v);
+            });
+        self.particles = parts;
         self.u0 = du;
         self.v0 = dv;
     }
@@ -1420,13 +1532,7 @@ impl FlipSolver {
 
     fn measure(&mut self) {
         self.sort();
-        let start = &self.cell_start;
-        self.kind.par_iter_mut().enumerate().for_each(|(c, k)| {
-            if *k != SOLID {
-                *k = if start[c + 1] > start[c] { FLUID } else { AIR };
-            }
-        });
-        self.cell_weights();
+        self.cell_weights(0);
         let (w, rest) = (&self.weight, self.rest_weight as f64);
         let h2 = (self.h * self.h) as f64;
         let volume = par::sum(w.len(), |c| (w[c] as f64 / rest).min(1.0)) * h2;

@@ -67,7 +67,7 @@ pub enum Container {
 
 /// Everything the FLIP solver needs. SI units.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct FlipParams {
     /// Grid cell size `h` (m).
     pub cell_size: f32,

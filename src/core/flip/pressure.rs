@@ -53,6 +53,13 @@ impl PoissonScratch {
     }
 }
 
+/// Cells per rayon task in the grid loops (keeps task overhead below the work).
+const ROWS_MIN: usize = 4096;
+
+/// Per-cell operator flags: bits 0–3 = left/right/down/up neighbour is
+/// fluid, bits 4–6 = the diagonal (non-solid neighbours), bit 7 = fluid.
+const SELF: u8 = 0x80;
+
 impl Poisson<'_> {
     #[inline]
     fn at(&self, i: isize, j: isize) -> u8 {
@@ -69,45 +76,78 @@ impl Poisson<'_> {
         }
     }
 
-    /// Diagonal: non-solid neighbours of a fluid cell (0 elsewhere).
-    #[inline]
-    fn diag(&self, i: usize, j: usize) -> f64 {
-        let (i, j) = (i as isize, j as isize);
-        [(i - 1, j), (i + 1, j), (i, j - 1), (i, j + 1)]
-            .iter()
-            .filter(|&&(a, b)| self.at(a, b) != SOLID)
-            .count() as f64
-    }
-
-    /// `(Aφ)_c` for fluid cells, 0 elsewhere.
-    #[inline]
-    fn apply_at(&self, x: &[f64], i: usize, j: usize) -> f64 {
-        let c = j * self.nx + i;
-        if self.kind[c] != FLUID {
-            return 0.0;
-        }
+    /// The operator's flags for every cell.
+    pub fn flags(&self, out: &mut Vec<u8>) {
         let nx = self.nx;
-        let mut sum = 0.0;
-        let (ii, jj) = (i as isize, j as isize);
-        for (a, b, k) in [
-            (ii - 1, jj, c.wrapping_sub(1)),
-            (ii + 1, jj, c + 1),
-            (ii, jj - 1, c.wrapping_sub(nx)),
-            (ii, jj + 1, c + nx),
-        ] {
-            if self.at(a, b) == FLUID {
-                sum += x[k];
-            }
-        }
-        self.diag(i, j) * x[c] - sum
-    }
-
-    fn apply(&self, x: &[f64], out: &mut [f64]) {
-        out.par_chunks_mut(self.nx)
+        out.resize(nx * self.ny, 0);
+        out.par_chunks_mut(nx)
+            .with_min_len(ROWS_MIN / nx.max(1) + 1)
             .enumerate()
             .for_each(|(j, row)| {
+                let jj = j as isize;
                 for (i, o) in row.iter_mut().enumerate() {
-                    *o = self.apply_at(x, i, j);
+                    if self.kind[j * nx + i] != FLUID {
+                        *o = 0;
+                        continue;
+                    }
+                    let ii = i as isize;
+                    let mut f = SELF;
+                    let mut diag = 0u8;
+                    for (bit, (a, b)) in [(ii - 1, jj), (ii + 1, jj), (ii, jj - 1), (ii, jj + 1)]
+                        .into_iter()
+                        .enumerate()
+                    {
+                        let k = self.at(a, b);
+                        if k == FLUID {
+                            f |= 1 << bit;
+                        }
+                        if k != SOLID {
+                            diag += 1;
+                        }
+                    }
+                    *o = f | (diag << 4);
+                }
+            });
+    }
+}
+
+/// `Σ` of the fluid neighbours of cell `c` (flags `f`), branch-free: a
+/// missing neighbour reads a clamped index and is multiplied by 0.
+#[inline(always)]
+fn neighbours(x: &[f64], c: usize, nx: usize, f: u8) -> f64 {
+    let last = x.len() - 1;
+    let m = |bit: u8| ((f >> bit) & 1) as f64;
+    m(0) * x[c.wrapping_sub(1).min(last)]
+        + m(1) * x[(c + 1).min(last)]
+        + m(2) * x[c.wrapping_sub(nx).min(last)]
+        + m(3) * x[(c + nx).min(last)]
+}
+
+/// `1/d` for the diagonal d (0 for d = 0: enclosed or non-fluid cells stay 0).
+const INV_DIAG: [f64; 8] = [0.0, 1.0, 0.5, 1.0 / 3.0, 0.25, 0.0, 0.0, 0.0];
+
+#[inline(always)]
+fn diag(f: u8) -> f64 {
+    ((f >> 4) & 7) as f64
+}
+
+/// The matrix-free operator over precomputed flags.
+pub(crate) struct Op<'a> {
+    pub flags: &'a [u8],
+    pub nx: usize,
+}
+
+impl Op<'_> {
+    fn apply(&self, x: &[f64], out: &mut [f64]) {
+        let (nx, flags) = (self.nx, self.flags);
+        out.par_chunks_mut(ROWS_MIN)
+            .enumerate()
+            .for_each(|(k, chunk)| {
+                let base = k * ROWS_MIN;
+                for (o, c) in chunk.iter_mut().zip(base..) {
+                    let f = flags[c];
+                    // Non-fluid cells have no flags: 0 · x − 0.
+                    *o = diag(f) * x[c] - neighbours(x, c, nx, f);
                 }
             });
     }
@@ -124,28 +164,22 @@ impl Poisson<'_> {
         sweeps: u32,
         scratch: &mut PoissonScratch,
     ) -> SolveReport {
-        let n = self.nx * self.ny;
+        let n = self.flags.len();
+        let (nx, flags) = (self.nx, self.flags);
         scratch.z.resize(n, 0.0);
         for _ in 0..sweeps {
             let src = &*phi;
             scratch
                 .z
-                .par_chunks_mut(self.nx)
+                .par_chunks_mut(ROWS_MIN)
                 .enumerate()
-                .for_each(|(j, row)| {
-                    for (i, o) in row.iter_mut().enumerate() {
-                        let c = j * self.nx + i;
-                        *o = if self.kind[c] == FLUID {
-                            let d = self.diag(i, j);
-                            if d > 0.0 {
-                                // φ_c = (b_c + Σ_fluid φ_n) / d.
-                                (b[c] - (self.apply_at(src, i, j) - d * src[c])) / d
-                            } else {
-                                0.0
-                            }
-                        } else {
-                            0.0
-                        };
+                .for_each(|(k, chunk)| {
+                    let base = k * ROWS_MIN;
+                    for (o, c) in chunk.iter_mut().zip(base..) {
+                        let f = flags[c];
+                        // φ_c = (b_c + Σ_fluid φ_n) / d; 0 off the fluid
+                        // (b is 0 there and the flags have no neighbours).
+                        *o = (b[c] + neighbours(src, c, nx, f)) * INV_DIAG[(f >> 4) as usize & 7];
                     }
                 });
             std::mem::swap(phi, &mut scratch.z);
@@ -158,7 +192,7 @@ impl Poisson<'_> {
 
     /// `‖b − Aφ‖ / ‖b‖`.
     pub fn residual(&self, b: &[f64], phi: &[f64], scratch: &mut PoissonScratch) -> f64 {
-        let n = self.nx * self.ny;
+        let n = self.flags.len();
         scratch.r.resize(n, 0.0);
         self.apply(phi, &mut scratch.r);
         let r = &scratch.r;
@@ -171,97 +205,71 @@ impl Poisson<'_> {
     }
 
     /// Modified incomplete Cholesky, level 0 (Bridson, *Fluid Simulation for
-    /// Computer Graphics*, §5.2), τ = 0.97, safety σ = 0.25.
+    /// Computer Graphics*, §5.2), τ = 0.97, safety σ = 0.25. `A_{c,c+x} = −1`
+    /// exactly when both cells are fluid (flag bit 1 of `c`).
     fn build_mic0(&self, precon: &mut Vec<f64>) {
         const TAU: f64 = 0.97;
         const SIGMA: f64 = 0.25;
-        let (nx, ny) = (self.nx, self.ny);
+        let (nx, flags) = (self.nx, self.flags);
         precon.clear();
-        precon.resize(nx * ny, 0.0);
-        // A_{c, c+x} = −1 when both are fluid.
-        let plus_i = |i: usize, j: usize| -> f64 {
-            if i + 1 < nx && self.kind[j * nx + i] == FLUID && self.kind[j * nx + i + 1] == FLUID {
-                -1.0
-            } else {
-                0.0
+        precon.resize(flags.len(), 0.0);
+        for c in 0..flags.len() {
+            let f = flags[c];
+            let a = diag(f);
+            if f & SELF == 0 || a == 0.0 {
+                continue;
             }
-        };
-        let plus_j = |i: usize, j: usize| -> f64 {
-            if j + 1 < ny && self.kind[j * nx + i] == FLUID && self.kind[(j + 1) * nx + i] == FLUID
-            {
-                -1.0
-            } else {
-                0.0
+            let mut e = a;
+            if f & 1 != 0 {
+                // Left neighbour: A_{l,c} = −1; A_{l,l+y} = −1 when its up neighbour is fluid.
+                let p = precon[c - 1];
+                let up = if flags[c - 1] & 8 != 0 { 1.0 } else { 0.0 };
+                e -= p * p + TAU * up * p * p;
             }
-        };
-        for j in 0..ny {
-            for i in 0..nx {
-                let c = j * nx + i;
-                if self.kind[c] != FLUID {
-                    continue;
-                }
-                let a = self.diag(i, j);
-                if a == 0.0 {
-                    continue;
-                }
-                let mut e = a;
-                if i > 0 {
-                    let p = precon[c - 1];
-                    let ai = plus_i(i - 1, j);
-                    let aj = plus_j(i - 1, j);
-                    e -= (ai * p).powi(2) + TAU * ai * aj * p * p;
-                }
-                if j > 0 {
-                    let p = precon[c - nx];
-                    let aj = plus_j(i, j - 1);
-                    let ai = plus_i(i, j - 1);
-                    e -= (aj * p).powi(2) + TAU * aj * ai * p * p;
-                }
-                if e < SIGMA * a {
-                    e = a;
-                }
-                precon[c] = 1.0 / e.sqrt();
+            if f & 4 != 0 {
+                let p = precon[c - nx];
+                let right = if flags[c - nx] & 2 != 0 { 1.0 } else { 0.0 };
+                e -= p * p + TAU * right * p * p;
             }
+            if e < SIGMA * a {
+                e = a;
+            }
+            precon[c] = 1.0 / e.sqrt();
         }
     }
 
     /// `z = M⁻¹ r` with the MIC(0) factor (two triangular sweeps).
     fn apply_mic0(&self, precon: &[f64], r: &[f64], q: &mut [f64], z: &mut [f64]) {
-        let (nx, ny) = (self.nx, self.ny);
-        let fluid = |c: usize| self.kind[c] == FLUID;
-        for j in 0..ny {
-            for i in 0..nx {
-                let c = j * nx + i;
-                if !fluid(c) || precon[c] == 0.0 {
-                    q[c] = 0.0;
-                    continue;
-                }
-                let mut t = r[c];
-                if i > 0 && fluid(c - 1) {
-                    t += precon[c - 1] * q[c - 1];
-                }
-                if j > 0 && fluid(c - nx) {
-                    t += precon[c - nx] * q[c - nx];
-                }
-                q[c] = t * precon[c];
+        let (nx, flags) = (self.nx, self.flags);
+        for c in 0..flags.len() {
+            let f = flags[c];
+            if f & SELF == 0 || precon[c] == 0.0 {
+                q[c] = 0.0;
+                continue;
             }
+            let mut t = r[c];
+            if f & 1 != 0 {
+                t += precon[c - 1] * q[c - 1];
+            }
+            if f & 4 != 0 {
+                t += precon[c - nx] * q[c - nx];
+            }
+            q[c] = t * precon[c];
         }
-        for j in (0..ny).rev() {
-            for i in (0..nx).rev() {
-                let c = j * nx + i;
-                if !fluid(c) || precon[c] == 0.0 {
-                    z[c] = 0.0;
-                    continue;
-                }
-                let mut t = q[c];
-                if i + 1 < nx && fluid(c + 1) {
-                    t += precon[c] * z[c + 1];
-                }
-                if j + 1 < ny && fluid(c + nx) {
-                    t += precon[c] * z[c + nx];
-                }
-                z[c] = t * precon[c];
+        for c in (0..flags.len()).rev() {
+            let f = flags[c];
+            if f & SELF == 0 || precon[c] == 0.0 {
+                z[c] = 0.0;
+                continue;
             }
+            let mut t = q[c];
+            if f & 2 != 0 {
+                t += precon[c] * z[c + 1];
+            }
+            if f & 8 != 0 {
+                t += precon[c] * z[c + nx];
+            }
+            z[c] = t * precon[c];
         }
     }
 
@@ -275,7 +283,8 @@ impl Poisson<'_> {
         max_iter: u32,
         scratch: &mut PoissonScratch,
     ) -> SolveReport {
-        let n = self.nx * self.ny;
+        let n = self.flags.len();
+        let flags = self.flags;
         let bb = self.dot(b, b);
         if bb == 0.0 {
             phi.iter_mut().for_each(|p| *p = 0.0);
@@ -288,15 +297,17 @@ impl Poisson<'_> {
         }
         // Unknowns off the fluid are 0 (warm starts may carry stale values).
         phi.par_iter_mut()
-            .zip(self.kind.par_iter())
-            .for_each(|(p, &k)| {
-                if k != FLUID {
+            .zip(flags.par_iter())
+            .with_min_len(ROWS_MIN)
+            .for_each(|(p, &f)| {
+                if f & SELF == 0 {
                     *p = 0.0;
                 }
             });
         self.apply(phi, s);
         r.par_iter_mut()
             .zip(b.par_iter().zip(s.par_iter()))
+            .with_min_len(ROWS_MIN)
             .for_each(|(r, (b, a))| *r = b - a);
         let mut rel = self.dot(r, r).sqrt() / bnorm;
         if rel <= tol {
@@ -320,9 +331,11 @@ impl Poisson<'_> {
             let alpha = sigma / sq;
             phi.par_iter_mut()
                 .zip(s.par_iter())
+                .with_min_len(ROWS_MIN)
                 .for_each(|(p, s)| *p += alpha * s);
             r.par_iter_mut()
                 .zip(q.par_iter())
+                .with_min_len(ROWS_MIN)
                 .for_each(|(r, q)| *r -= alpha * q);
             rel = self.dot(r, r).sqrt() / bnorm;
             if rel <= tol {
@@ -335,6 +348,7 @@ impl Poisson<'_> {
             sigma = sigma_new;
             s.par_iter_mut()
                 .zip(z.par_iter())
+                .with_min_len(ROWS_MIN)
                 .for_each(|(s, z)| *s = z + beta * *s);
         }
         SolveReport {

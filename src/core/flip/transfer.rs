@@ -45,34 +45,32 @@ pub(crate) struct Stencil {
 }
 
 impl Stencil {
+    /// `QUAD` selects the quadratic B-spline (3 taps) over the hat (2 taps).
     #[inline(always)]
-    pub fn new(kind: TransferKernel, g: f32, n: usize) -> Self {
-        let last = n as isize - 1;
-        match kind {
-            TransferKernel::Linear => {
-                let i0 = (g.floor() as isize).clamp(0, (last - 1).max(0));
-                let f = (g - i0 as f32).clamp(0.0, 1.0);
-                let i0 = i0 as usize;
-                Self {
-                    idx: [i0, (i0 + 1).min(n - 1), i0],
-                    w: [1.0 - f, f, 0.0],
-                    dw: [-1.0, 1.0, 0.0],
-                }
+    pub fn new<const QUAD: bool>(g: f32, n: usize) -> Self {
+        // Coordinates are ≥ −0.5 (particles stay in the box), so truncation
+        // after `max(0)` is the floor (no libm call without SSE4.1).
+        if QUAD {
+            let c = ((g + 0.5).max(0.0) as usize).min(n - 1);
+            let s = g - c as f32;
+            let lo = c.saturating_sub(1);
+            let hi = (c + 1).min(n - 1);
+            Self {
+                idx: [lo, c, hi],
+                w: [
+                    0.5 * (0.5 - s) * (0.5 - s),
+                    0.75 - s * s,
+                    0.5 * (0.5 + s) * (0.5 + s),
+                ],
+                dw: [-(0.5 - s), -2.0 * s, 0.5 + s],
             }
-            TransferKernel::Quadratic => {
-                let c = g.round();
-                let s = g - c;
-                let c = c as isize;
-                let at = |k: isize| (c + k).clamp(0, last) as usize;
-                Self {
-                    idx: [at(-1), at(0), at(1)],
-                    w: [
-                        0.5 * (0.5 - s) * (0.5 - s),
-                        0.75 - s * s,
-                        0.5 * (0.5 + s) * (0.5 + s),
-                    ],
-                    dw: [-(0.5 - s), -2.0 * s, 0.5 + s],
-                }
+        } else {
+            let i0 = (g.max(0.0) as usize).min(n.saturating_sub(2));
+            let f = (g - i0 as f32).clamp(0.0, 1.0);
+            Self {
+                idx: [i0, (i0 + 1).min(n - 1), i0],
+                w: [1.0 - f, f, 0.0],
+                dw: [-1.0, 1.0, 0.0],
             }
         }
     }
@@ -91,23 +89,18 @@ impl Staggered {
     /// Interpolated value, its gradient (per cell), and the stencil's
     /// `Σ w f (x_f − x_p)` (per cell) for APIC with the quadratic kernel.
     #[inline(always)]
-    pub fn sample(
+    pub fn sample<const QUAD: bool>(
         &self,
-        kind: TransferKernel,
         field: &[f64],
         g: glam::Vec2,
     ) -> (f32, glam::Vec2, glam::Vec2) {
         let p = g - self.offset;
-        let sx = Stencil::new(kind, p.x, self.nx);
-        let sy = Stencil::new(kind, p.y, self.ny);
+        let sx = Stencil::new::<QUAD>(p.x, self.nx);
+        let sy = Stencil::new::<QUAD>(p.y, self.ny);
         let mut val = 0.0;
         let mut grad = glam::Vec2::ZERO;
         let mut mom = glam::Vec2::ZERO;
-        let taps = if matches!(kind, TransferKernel::Linear) {
-            2
-        } else {
-            3
-        };
+        let taps = if QUAD { 3 } else { 2 };
         for b in 0..taps {
             let row = sy.idx[b] * self.nx;
             for a in 0..taps {
@@ -123,15 +116,11 @@ impl Staggered {
 
     /// Interpolated value only.
     #[inline(always)]
-    pub fn value(&self, kind: TransferKernel, field: &[f64], g: glam::Vec2) -> f32 {
+    pub fn value<const QUAD: bool>(&self, field: &[f64], g: glam::Vec2) -> f32 {
         let p = g - self.offset;
-        let sx = Stencil::new(kind, p.x, self.nx);
-        let sy = Stencil::new(kind, p.y, self.ny);
-        let taps = if matches!(kind, TransferKernel::Linear) {
-            2
-        } else {
-            3
-        };
+        let sx = Stencil::new::<QUAD>(p.x, self.nx);
+        let sy = Stencil::new::<QUAD>(p.y, self.ny);
+        let taps = if QUAD { 3 } else { 2 };
         let mut val = 0.0;
         for b in 0..taps {
             let row = sy.idx[b] * self.nx;
@@ -165,7 +154,10 @@ mod tests {
                 })
                 .collect();
             for g in [glam::Vec2::new(3.3, 4.1), glam::Vec2::new(5.5, 2.75)] {
-                let (v, grad, _) = s.sample(kind, &field, g);
+                let (v, grad, _) = match kind {
+                    TransferKernel::Linear => s.sample::<false>(&field, g),
+                    TransferKernel::Quadratic => s.sample::<true>(&field, g),
+                };
                 let p = g - s.offset;
                 let exact = 2.0 + 0.5 * p.x - 0.25 * p.y;
                 assert!((v - exact).abs() < 1e-5, "{kind:?}: {v} vs {exact}");

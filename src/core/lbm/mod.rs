@@ -599,6 +599,10 @@ impl LbmSolver {
     /// One lattice step. On a non-finite or non-positive density/depth the
     /// step is rejected (the previous state is kept) and reported.
     pub fn step(&mut self) -> Result<(), LbmUnstable> {
+        crate::core::par::run(|| self.step_inner())
+    }
+
+    fn step_inner(&mut self) -> Result<(), LbmUnstable> {
         let t = std::time::Instant::now();
         self.sync_ghosts();
         self.timers.add(BOUNDARIES, t.elapsed());

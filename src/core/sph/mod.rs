@@ -332,6 +332,10 @@ impl SphSolver {
     /// Advances the simulation by `dt`, in as many substeps as the CFL bound needs.
     /// Colliders move from their `prev` to their `pose` over the update.
     pub fn step(&mut self, dt: f32) -> Result<(), ParamError> {
+        par::run(|| self.step_inner(dt))
+    }
+
+    fn step_inner(&mut self, dt: f32) -> Result<(), ParamError> {
         if !(dt.is_finite() && dt > 0.0) {
             return Err(ParamError::new("dt", dt, "a finite time step > 0 s"));
         }

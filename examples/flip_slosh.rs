@@ -1,0 +1,92 @@
+//! The coursework's FLIP scene in 2D: water sloshing in a round container,
+//! pushed by the pointer (`assets/scenes/flip_slosh.ron`); scene 2 is a dam
+//! break in a box (`flip_dam_break.ron`).
+//!
+//! Mouse: move with no button held to push the fluid; drag walls with the
+//! left button (wheel/`Q`/`E` rotate). Keys: `1`/`2` scene, `Space` pause,
+//! `Enter` single step, `R` reset, `C` colouring (speed / water), `F1` profiler overlay.
+//!
+//! `-- --screenshot out.png --frames 180` saves a screenshot after N frames and exits (CI);
+//! `-- --water` starts with the water look, `-- --scene N` with scene N.
+
+use bevy::prelude::*;
+use bevy_fluid::prelude::*;
+use bevy_fluid::render::{ColorScale, ParticleColoring};
+use bevy_fluid::scene::{SceneLibrary, scenes_dir};
+
+#[path = "common/app.rs"]
+mod app;
+
+use app::{Shot, fit_camera, screenshot};
+
+fn main() {
+    let shot = Shot::from_args();
+    let args: Vec<String> = std::env::args().collect();
+    let coloring = if args.iter().any(|a| a == "--water") {
+        ParticleColoring::Water
+    } else {
+        ParticleColoring::Speed
+    };
+    let scenes: Vec<FluidScene> = ["flip_slosh", "flip_dam_break"]
+        .iter()
+        .map(|n| {
+            FluidScene::load(scenes_dir().join(format!("{n}.ron")))
+                .unwrap_or_else(|e| panic!("{e}"))
+        })
+        .collect();
+    let mut lib = SceneLibrary::new(scenes);
+    if let Some(i) = args.iter().position(|a| a == "--scene")
+        && let Some(n) = args.get(i + 1).and_then(|v| v.parse::<usize>().ok())
+    {
+        lib.select(n.saturating_sub(1));
+    }
+    App::new()
+        .add_plugins(DefaultPlugins.set(WindowPlugin {
+            primary_window: Some(Window {
+                title: "bevy_fluid: FLIP slosh".into(),
+                resolution: (1280, 720).into(),
+                ..default()
+            }),
+            ..default()
+        }))
+        .add_plugins(FluidPlugins::default())
+        .insert_resource(ClearColor(Color::srgb(0.06, 0.07, 0.09)))
+        .insert_resource(lib)
+        .insert_resource(shot)
+        .insert_resource(coloring)
+        // The coursework's ramp spans 2–8 units/s; at this scale 0–3 m/s shows the slosh.
+        .insert_resource(ColorScale(3.0))
+        .add_systems(Startup, |mut commands: Commands| {
+            commands.spawn(Camera2d);
+        })
+        .add_systems(Update, (keys, fit_camera, screenshot))
+        .run();
+}
+
+fn keys(
+    input: Res<ButtonInput<KeyCode>>,
+    mut lib: ResMut<SceneLibrary>,
+    mut clock: ResMut<FluidClock>,
+    mut coloring: ResMut<ParticleColoring>,
+) {
+    for (k, i) in [(KeyCode::Digit1, 0), (KeyCode::Digit2, 1)] {
+        if input.just_pressed(k) {
+            lib.select(i);
+        }
+    }
+    if input.just_pressed(KeyCode::KeyR) {
+        lib.reload = true;
+    }
+    if input.just_pressed(KeyCode::Space) {
+        clock.paused = !clock.paused;
+    }
+    if input.just_pressed(KeyCode::Enter) {
+        clock.step_once();
+    }
+    if input.just_pressed(KeyCode::KeyC) {
+        *coloring = match *coloring {
+            ParticleColoring::Water => ParticleColoring::Speed,
+            _ => ParticleColoring::Water,
+        };
+    }
+}

@@ -91,18 +91,6 @@ fn setup(
     let size = UVec2::new(1280, 720);
     let image = images.add(target_image(size));
     commands.spawn((
-        WaterCamera,
-        Camera2d,
-        Camera {
-            order: -1,
-            clear_color: ClearColorConfig::Custom(Color::NONE),
-            is_active: false,
-            ..default()
-        },
-        RenderTarget::Image(image.clone().into()),
-        RenderLayers::layer(BLOB_LAYER),
-    ));
-    commands.spawn((
         WaterQuad,
         Mesh2d(meshes.add(Rectangle::new(1.0, 1.0))),
         MeshMaterial2d(materials.add(WaterMaterial {
@@ -150,6 +138,24 @@ fn sync(
         if layers != Some(&want) {
             commands.entity(e).insert(want);
         }
+    }
+    if water && water_cam.is_empty() {
+        // Spawned on first use, after the game's camera: bevy_egui gives its
+        // primary context to the first camera it sees, and the overlay must
+        // not be drawn into the offscreen coverage texture.
+        commands.spawn((
+            WaterCamera,
+            Camera2d,
+            Camera {
+                order: -1,
+                clear_color: ClearColorConfig::Custom(Color::NONE),
+                ..default()
+            },
+            RenderTarget::Image(target.image.clone().into()),
+            RenderLayers::layer(BLOB_LAYER),
+            *mt,
+            mp.clone(),
+        ));
     }
     for (mut cam, mut t, mut p) in &mut water_cam {
         cam.is_active = water;

@@ -69,6 +69,10 @@ pub(crate) const SOLID: u8 = 0;
 pub(crate) const FLUID: u8 = 1;
 pub(crate) const AIR: u8 = 2;
 
+/// Substeps per second that `flipness` is defined for (one per 60 Hz frame,
+/// as in the coursework).
+pub const FLIP_RATE: f64 = 60.0;
+
 /// Largest grid the solver accepts.
 pub const MAX_CELLS: usize = 1 << 24;
 
@@ -543,7 +547,7 @@ impl FlipSolver {
         self.project(dt);
         self.timers.add(PROJECTION, t.elapsed());
         let t = Instant::now();
-        self.g2p();
+        self.g2p(dt);
         self.timers.add(G2P, t.elapsed());
         let t = Instant::now();
         self.advect(dt);
@@ -1211,21 +1215,24 @@ impl FlipSolver {
 
     // ---- grid → particle ------------------------------------------------
 
-    fn g2p(&mut self) {
+    fn g2p(&mut self, dt: f32) {
         match self.params.kernel {
-            TransferKernel::Linear => self.g2p_k::<false>(),
-            TransferKernel::Quadratic => self.g2p_k::<true>(),
+            TransferKernel::Linear => self.g2p_k::<false>(dt),
+            TransferKernel::Quadratic => self.g2p_k::<true>(dt),
         }
     }
 
-    fn g2p_k<const QUAD: bool>(&mut self) {
+    fn g2p_k<const QUAD: bool>(&mut self, dt: f32) {
         let (ug, vg) = (self.u_grid(), self.v_grid());
         let (u, v, u0, v0) = (&self.u, &self.v, &self.u0, &self.v0);
         let (origin, inv, h) = (self.origin, 1.0 / self.h, self.h);
         let pos = &self.particles.pos;
         match self.params.transfer {
             Transfer::PicFlip => {
-                let flip = self.params.flipness;
+                // `flipness` is the FLIP share per 1/60 s: the PIC share
+                // compounds per substep, so substepping does not add damping.
+                let pic = 1.0 - (self.params.flipness as f64).powf(dt as f64 * FLIP_RATE);
+                let flip = (1.0 - pic) as f32;
                 self.particles
                     .vel
                     .par_iter_mut()
@@ -1428,25 +1435,14 @@ impl FlipSolver {
         if op.residual(&rhs, &psi, &mut self.scratch) >= 1.0 {
             psi.iter_mut().for_each(|p| *p = 0.0);
         }
-        match self.params.pressure {
-            FlipPressure::Jacobi => {
-                op.jacobi(
-                    &rhs,
-                    &mut psi,
-                    self.params.correction_iterations,
-                    &mut self.scratch,
-                );
-            }
-            FlipPressure::Pcg => {
-                op.pcg(
-                    &rhs,
-                    &mut psi,
-                    1e-3,
-                    self.params.correction_iterations,
-                    &mut self.scratch,
-                );
-            }
-        }
+        // Jacobi for either pressure solver: the correction only removes the
+        // drift the projection leaves, and the warm start carries it over steps.
+        op.jacobi(
+            &rhs,
+            &mut psi,
+            self.params.correction_iterations,
+            &mut self.scratch,
+        );
         self.rhs = rhs;
         // Displacements (in cells) on the faces, written over the FLIP
         // reference velocities (not needed again before the next `p2g`).

@@ -79,7 +79,8 @@ pub struct FlipParams {
     pub gravity: Vec2,
     /// PIC/FLIP or APIC.
     pub transfer: Transfer,
-    /// 0 = pure PIC (smooth, dissipative), 1 = pure FLIP (lively, noisy).
+    /// 0 = pure PIC (smooth, dissipative), 1 = pure FLIP (lively, noisy); the
+    /// FLIP share per 1/60 s, whatever the substep (see `FLIP_RATE`).
     pub flipness: f32,
     /// Transfer weights.
     pub kernel: TransferKernel,
@@ -100,7 +101,7 @@ pub struct FlipParams {
     /// Volume preservation: particles are pushed out of over-dense cells
     /// (and into under-dense ones) each step.
     pub density_correction: bool,
-    /// Iteration cap of the correction solve.
+    /// Jacobi sweeps of the correction solve (warm-started).
     pub correction_iterations: u32,
     /// Moves particles from crowded cells into sparse interior cells (the
     /// particle count is conserved).

@@ -254,6 +254,42 @@ fn pic_dissipates_more_than_flip() {
 }
 
 #[test]
+fn no_transfer_gains_energy_while_sloshing() {
+    // Mechanical energy may only fall (numerical dissipation, wall impacts);
+    // allowed rise: 2 % of the initial kinetic energy.
+    for (transfer, kernel) in [
+        (Transfer::PicFlip, TransferKernel::Linear),
+        (Transfer::PicFlip, TransferKernel::Quadratic),
+        (Transfer::Apic, TransferKernel::Linear),
+        (Transfer::Apic, TransferKernel::Quadratic),
+    ] {
+        let p = FlipParams {
+            cell_size: 0.02,
+            transfer,
+            kernel,
+            ..Default::default()
+        };
+        let mut s = slosh(p, 0.5);
+        s.step(1.0 / 60.0).unwrap();
+        let (e0, ke0) = (energy(&s), s.stats.kinetic_energy);
+        let mut worst = f64::MIN;
+        for _ in 0..120 {
+            s.step(1.0 / 60.0).unwrap();
+            worst = worst.max(energy(&s) - e0);
+        }
+        println!(
+            "{transfer:?} {kernel:?}: largest energy rise {:+.2}% of KE0, lost after 2 s {:.1}%",
+            100.0 * worst / ke0,
+            100.0 * (e0 - energy(&s)) / ke0
+        );
+        assert!(
+            worst <= 0.02 * ke0,
+            "{transfer:?} {kernel:?} gained {worst} J/m"
+        );
+    }
+}
+
+#[test]
 fn fast_wall_never_holds_particles_and_count_is_kept() {
     let p = FlipParams {
         cell_size: 1.0 / 48.0,

@@ -1255,17 +1255,13 @@ impl FlipSolver {
                     .enumerate()
                     .for_each(|(p, (vel, (cx, cy)))| {
                         let g = (pos[p] - origin) * inv;
-                        let (a, ga, ma) = ug.sample::<QUAD>(u, g);
-                        let (b, gb, mb) = vg.sample::<QUAD>(v, g);
+                        let (a, ga) = ug.sample::<QUAD>(u, g);
+                        let (b, gb) = vg.sample::<QUAD>(v, g);
                         *vel = Vec2::new(a, b);
-                        // C = Σ u ∇wᵀ (linear) or D⁻¹ Σ w u (x_f − x_p)ᵀ with D = h²/4 (quadratic).
-                        if QUAD {
-                            *cx = ma * (4.0 * inv);
-                            *cy = mb * (4.0 * inv);
-                        } else {
-                            *cx = ga * inv;
-                            *cy = gb * inv;
-                        }
+                        // C = Σ u ∇wᵀ for both kernels (the D⁻¹ moment form
+                        // with the quadratic kernel gained energy when sloshing).
+                        *cx = ga * inv;
+                        *cy = gb * inv;
                         let _ = h;
                     });
             }

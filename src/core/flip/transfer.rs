@@ -86,20 +86,14 @@ pub(crate) struct Staggered {
 }
 
 impl Staggered {
-    /// Interpolated value, its gradient (per cell), and the stencil's
-    /// `Σ w f (x_f − x_p)` (per cell) for APIC with the quadratic kernel.
+    /// Interpolated value and its gradient (per cell).
     #[inline(always)]
-    pub fn sample<const QUAD: bool>(
-        &self,
-        field: &[f64],
-        g: glam::Vec2,
-    ) -> (f32, glam::Vec2, glam::Vec2) {
+    pub fn sample<const QUAD: bool>(&self, field: &[f64], g: glam::Vec2) -> (f32, glam::Vec2) {
         let p = g - self.offset;
         let sx = Stencil::new::<QUAD>(p.x, self.nx);
         let sy = Stencil::new::<QUAD>(p.y, self.ny);
         let mut val = 0.0;
         let mut grad = glam::Vec2::ZERO;
-        let mut mom = glam::Vec2::ZERO;
         let taps = if QUAD { 3 } else { 2 };
         for b in 0..taps {
             let row = sy.idx[b] * self.nx;
@@ -108,10 +102,9 @@ impl Staggered {
                 let w = sx.w[a] * sy.w[b];
                 val += w * f;
                 grad += glam::Vec2::new(sx.dw[a] * sy.w[b], sx.w[a] * sy.dw[b]) * f;
-                mom += glam::Vec2::new(sx.idx[a] as f32 - p.x, sy.idx[b] as f32 - p.y) * (w * f);
             }
         }
-        (val, grad, mom)
+        (val, grad)
     }
 
     /// Interpolated value only.
@@ -154,7 +147,7 @@ mod tests {
                 })
                 .collect();
             for g in [glam::Vec2::new(3.3, 4.1), glam::Vec2::new(5.5, 2.75)] {
-                let (v, grad, _) = match kind {
+                let (v, grad) = match kind {
                     TransferKernel::Linear => s.sample::<false>(&field, g),
                     TransferKernel::Quadratic => s.sample::<true>(&field, g),
                 };

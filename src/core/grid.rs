@@ -117,18 +117,7 @@ impl NeighbourGrid {
         data: &mut Vec<T>,
         scratch: &mut Vec<T>,
     ) {
-        if data.is_empty() {
-            return;
-        }
-        scratch.resize(self.alive, T::default());
-        let order = &self.order;
-        let src = &*data;
-        scratch
-            .par_iter_mut()
-            .with_min_len(1024)
-            .enumerate()
-            .for_each(|(i, s)| *s = src[order[i] as usize]);
-        std::mem::swap(data, scratch);
+        permute(&self.order, self.alive, data, scratch);
     }
 
     /// Calls `f(j)` for each particle `j` (sorted index) that may lie within `h`
@@ -200,6 +189,27 @@ impl NeighbourGrid {
     pub fn cell_size(&self) -> f32 {
         self.cell
     }
+}
+
+/// Reorders `data` by `order` (a gather: `data'[i] = data[order[i]]`),
+/// keeping the first `alive`; `scratch` becomes the old buffer.
+pub(crate) fn permute<T: Copy + Send + Sync + Default>(
+    order: &[u32],
+    alive: usize,
+    data: &mut Vec<T>,
+    scratch: &mut Vec<T>,
+) {
+    if data.is_empty() {
+        return;
+    }
+    scratch.resize(alive, T::default());
+    let src = &*data;
+    scratch
+        .par_iter_mut()
+        .with_min_len(1024)
+        .enumerate()
+        .for_each(|(i, s)| *s = src[order[i] as usize]);
+    std::mem::swap(data, scratch);
 }
 
 #[cfg(test)]

@@ -30,6 +30,7 @@ pub use params::{Advection, Container, FlipParams, FlipPressure, Transfer, Trans
 
 use crate::core::boundary::{Boundaries, EdgeKind};
 use crate::core::error::ParamError;
+use crate::core::grid::permute;
 use crate::core::par;
 use crate::core::particles::Particles;
 use crate::core::timing::StageTimes;
@@ -1010,17 +1011,7 @@ impl FlipSolver {
                 .with_min_len(1024)
                 .map(|f| {
                     let (i, j) = ((f % fx) as isize, (f / fx) as isize);
-                    let (a, b) = if axis == 0 {
-                        (
-                            kind_at(kind, nx, ny, out, i - 1, j),
-                            kind_at(kind, nx, ny, out, i, j),
-                        )
-                    } else {
-                        (
-                            kind_at(kind, nx, ny, out, i, j - 1),
-                            kind_at(kind, nx, ny, out, i, j),
-                        )
-                    };
+                    let (a, b) = face_cells(kind, nx, ny, out, axis, i, j);
                     a != SOLID && b != SOLID && (a == FLUID || b == FLUID)
                 })
                 .collect();
@@ -1035,27 +1026,8 @@ impl FlipSolver {
                         if !active[f] {
                             continue;
                         }
-                        let mut sum = 0.0;
-                        let mut n = 0.0;
-                        let mut add = |g: usize| {
-                            if active[g] {
-                                sum += cur[g];
-                                n += 1.0;
-                            }
-                        };
-                        if i > 0 {
-                            add(f - 1);
-                        }
-                        if i + 1 < fx {
-                            add(f + 1);
-                        }
-                        if j > 0 {
-                            add(f - fx);
-                        }
-                        if j + 1 < fy {
-                            add(f + fx);
-                        }
-                        *o = (old[f] + a * sum) / (1.0 + a * n);
+                        let (sum, n) = masked_neighbours(&cur, fx, fy, i, j, |g| active[g]);
+                        *o = (old[f] + a * sum) / (1.0 + a * n as f64);
                     }
                 });
                 std::mem::swap(&mut cur, &mut next);
@@ -1149,17 +1121,7 @@ impl FlipSolver {
                 let j = j as isize;
                 for (i, f) in row.iter_mut().enumerate() {
                     let i = i as isize;
-                    let (a, b) = if axis == 0 {
-                        (
-                            kind_at(kind, nx, ny, out, i - 1, j),
-                            kind_at(kind, nx, ny, out, i, j),
-                        )
-                    } else {
-                        (
-                            kind_at(kind, nx, ny, out, i, j - 1),
-                            kind_at(kind, nx, ny, out, i, j),
-                        )
-                    };
+                    let (a, b) = face_cells(kind, nx, ny, out, axis, i, j);
                     *f = (a == SOLID || b == SOLID || a == FLUID || b == FLUID) as u8;
                 }
             });
@@ -1560,6 +1522,60 @@ fn kind_at(kind: &[u8], nx: usize, ny: usize, outside: [u8; 4], i: isize, j: isi
     }
 }
 
+/// Kinds of the two cells a face of component `axis` separates (left/right
+/// for `u`, below/above for `v`).
+#[inline]
+fn face_cells(
+    kind: &[u8],
+    nx: usize,
+    ny: usize,
+    outside: [u8; 4],
+    axis: usize,
+    i: isize,
+    j: isize,
+) -> (u8, u8) {
+    let (di, dj) = if axis == 0 { (1, 0) } else { (0, 1) };
+    (
+        kind_at(kind, nx, ny, outside, i - di, j - dj),
+        kind_at(kind, nx, ny, outside, i, j),
+    )
+}
+
+/// `(Σ field, count)` over the 4-neighbours of face `f = (i, j)` in an
+/// `fx × fy` face grid that `take` accepts.
+#[inline]
+fn masked_neighbours(
+    field: &[f64],
+    fx: usize,
+    fy: usize,
+    i: usize,
+    j: usize,
+    take: impl Fn(usize) -> bool,
+) -> (f64, u32) {
+    let f = j * fx + i;
+    let mut sum = 0.0;
+    let mut n = 0;
+    let mut add = |g: usize| {
+        if take(g) {
+            sum += field[g];
+            n += 1;
+        }
+    };
+    if i > 0 {
+        add(f - 1);
+    }
+    if i + 1 < fx {
+        add(f + 1);
+    }
+    if j > 0 {
+        add(f - fx);
+    }
+    if j + 1 < fy {
+        add(f + fx);
+    }
+    (sum, n)
+}
+
 /// One layer of extrapolation: every invalid face with valid 4-neighbours
 /// takes their mean and becomes valid.
 fn extrapolate_layer(
@@ -1584,26 +1600,7 @@ fn extrapolate_layer(
                     vrow[i] = 1;
                     continue;
                 }
-                let mut sum = 0.0;
-                let mut n = 0u32;
-                let mut add = |g: usize| {
-                    if ok[g] != 0 {
-                        sum += src[g];
-                        n += 1;
-                    }
-                };
-                if i > 0 {
-                    add(f - 1);
-                }
-                if i + 1 < fx {
-                    add(f + 1);
-                }
-                if j > 0 {
-                    add(f - fx);
-                }
-                if j + 1 < fy {
-                    add(f + fx);
-                }
+                let (sum, n) = masked_neighbours(src, fx, fy, i, j, |g| ok[g] != 0);
                 if n > 0 {
                     row[i] = sum / n as f64;
                     vrow[i] = 1;
@@ -1615,26 +1612,6 @@ fn extrapolate_layer(
         });
     std::mem::swap(field, tmp);
     std::mem::swap(valid, tmp_valid);
-}
-
-/// Reorders `data` by `order`, keeping the first `alive`.
-fn permute<T: Copy + Send + Sync + Default>(
-    order: &[u32],
-    alive: usize,
-    data: &mut Vec<T>,
-    scratch: &mut Vec<T>,
-) {
-    if data.is_empty() {
-        return;
-    }
-    scratch.resize(alive, T::default());
-    let src = &*data;
-    scratch
-        .par_iter_mut()
-        .with_min_len(1024)
-        .enumerate()
-        .for_each(|(i, s)| *s = src[order[i] as usize]);
-    std::mem::swap(data, scratch);
 }
 
 /// Rest weight of a cell and the weights a full face / corner neighbour adds

@@ -1256,8 +1256,9 @@ impl FlipSolver {
         (x, v)
     }
 
-    fn advect(&mut self, dt: f32) {
-        let scheme = self.params.advection;
+    /// Moves every particle from `x0` to `target(self, x0)` over a substep of
+    /// `dt`, resolved against the walls (continuous collision) and the container.
+    fn move_particles(&mut self, dt: f32, target: impl Fn(&Self, Vec2) -> Vec2 + Sync) {
         let mut parts = std::mem::take(&mut self.particles);
         let this = &*self;
         parts
@@ -1267,23 +1268,29 @@ impl FlipSolver {
             .with_min_len(512)
             .for_each(|(pos, vel)| {
                 let x0 = *pos;
-                let k1 = this.velocity_at(x0);
-                let x1 = match scheme {
-                    Advection::Euler => x0 + k1 * dt,
-                    Advection::Rk2 => {
-                        let k2 = this.velocity_at(x0 + k1 * (0.5 * dt));
-                        x0 + k2 * dt
-                    }
-                    Advection::Rk3 => {
-                        let k2 = this.velocity_at(x0 + k1 * (0.5 * dt));
-                        let k3 = this.velocity_at(x0 + k2 * (0.75 * dt));
-                        x0 + (k1 * (2.0 / 9.0) + k2 * (1.0 / 3.0) + k3 * (4.0 / 9.0)) * dt
-                    }
-                };
-                let (x, v) = this.boundaries.resolve(x0, x1, *vel, dt);
+                let (x, v) = this.boundaries.resolve(x0, target(this, x0), *vel, dt);
                 (*pos, *vel) = this.contain(x, v);
             });
         self.particles = parts;
+    }
+
+    fn advect(&mut self, dt: f32) {
+        let scheme = self.params.advection;
+        self.move_particles(dt, |this, x0| {
+            let k1 = this.velocity_at(x0);
+            match scheme {
+                Advection::Euler => x0 + k1 * dt,
+                Advection::Rk2 => {
+                    let k2 = this.velocity_at(x0 + k1 * (0.5 * dt));
+                    x0 + k2 * dt
+                }
+                Advection::Rk3 => {
+                    let k2 = this.velocity_at(x0 + k1 * (0.5 * dt));
+                    let k3 = this.velocity_at(x0 + k2 * (0.75 * dt));
+                    x0 + (k1 * (2.0 / 9.0) + k2 * (1.0 / 3.0) + k3 * (4.0 / 9.0)) * dt
+                }
+            }
+        });
     }
 
     // ---- volume preservation --------------------------------------------
@@ -1410,22 +1417,11 @@ impl FlipSolver {
         self.psi = psi;
         let (ug, vg) = (self.u_grid(), self.v_grid());
         let (origin, inv, h) = (self.origin, 1.0 / self.h, self.h);
-        let mut parts = std::mem::take(&mut self.particles);
-        let this = &*self;
-        parts
-            .pos
-            .par_iter_mut()
-            .zip(parts.vel.par_iter_mut())
-            .with_min_len(512)
-            .for_each(|(pos, vel)| {
-                let x0 = *pos;
-                let g = (x0 - origin) * inv;
-                let d = Vec2::new(ug.value::<false>(&du, g), vg.value::<false>(&dv, g)) * h;
-                let d = d.clamp_length_max(0.5 * h);
-                let (x, v) = this.boundaries.resolve(x0, x0 + d, *vel, dt);
-                (*pos, *vel) = this.contain(x, v);
-            });
-        self.particles = parts;
+        self.move_particles(dt, |_, x0| {
+            let g = (x0 - origin) * inv;
+            let d = Vec2::new(ug.value::<false>(&du, g), vg.value::<false>(&dv, g)) * h;
+            x0 + d.clamp_length_max(0.5 * h)
+        });
         self.u0 = du;
         self.v0 = dv;
     }

@@ -35,7 +35,7 @@ use crate::core::par;
 use crate::core::particles::Particles;
 use crate::core::timing::StageTimes;
 use glam::Vec2;
-use pressure::{Op, Poisson, PoissonScratch};
+use pressure::{Coefs, Op, Poisson, PoissonScratch};
 use rayon::prelude::*;
 use std::time::Instant;
 use transfer::{Staggered, kernel, support};
@@ -170,6 +170,7 @@ pub struct FlipSolver {
     weight: Vec<f32>,
     ghost: Vec<f32>,
     flags: Vec<u8>,
+    coefs: Coefs,
     scratch: PoissonScratch,
     rest_weight: f32,
     ghost_face: f32,
@@ -251,6 +252,7 @@ impl FlipSolver {
             weight: vec![0.0; cells],
             ghost: vec![0.0; cells],
             flags: vec![0; cells],
+            coefs: Coefs::default(),
             scratch: PoissonScratch::default(),
             rest_weight,
             ghost_face,
@@ -347,6 +349,7 @@ impl FlipSolver {
             + self.solid_vel.capacity() * 8
             + (self.phi.capacity() + self.rhs.capacity() + self.psi.capacity()) * 8
             + self.scratch.memory_bytes()
+            + self.coefs.memory_bytes()
     }
 
     /// Cell kinds of the last substep (0 solid, 1 fluid, 2 air), row-major.
@@ -1077,8 +1080,10 @@ impl FlipSolver {
             outside: self.outside(),
         }
         .flags(&mut self.flags);
+        self.coefs.build(&self.flags);
         let op = Op {
             flags: &self.flags,
+            coefs: &self.coefs,
             nx: self.nx,
         };
         // A warm start worse than zero (the flow changed a lot since the last
@@ -1390,8 +1395,10 @@ impl FlipSolver {
             outside: out,
         }
         .flags(&mut self.flags);
+        self.coefs.build(&self.flags);
         let op = Op {
             flags: &self.flags,
+            coefs: &self.coefs,
             nx,
         };
         // Warm start from the last correction: a broad compression persists

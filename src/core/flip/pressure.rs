@@ -53,6 +53,61 @@ impl PoissonScratch {
     }
 }
 
+/// The operator's coefficients as f64 arrays (1 where the neighbour is
+/// fluid, else 0; the diagonal and its inverse), so the sweeps over the
+/// interior rows are plain slice arithmetic the compiler vectorises.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Coefs {
+    wl: Vec<f64>,
+    wr: Vec<f64>,
+    wd: Vec<f64>,
+    wu: Vec<f64>,
+    dg: Vec<f64>,
+    inv: Vec<f64>,
+}
+
+impl Coefs {
+    pub fn memory_bytes(&self) -> usize {
+        6 * self.wl.capacity() * 8
+    }
+
+    /// From the flags.
+    pub fn build(&mut self, flags: &[u8]) {
+        let n = flags.len();
+        for v in [
+            &mut self.wl,
+            &mut self.wr,
+            &mut self.wd,
+            &mut self.wu,
+            &mut self.dg,
+            &mut self.inv,
+        ] {
+            v.resize(n, 0.0);
+        }
+        let Coefs {
+            wl,
+            wr,
+            wd,
+            wu,
+            dg,
+            inv,
+        } = self;
+        wl.par_iter_mut()
+            .zip(wr.par_iter_mut())
+            .zip(wd.par_iter_mut().zip(wu.par_iter_mut()))
+            .zip(dg.par_iter_mut().zip(inv.par_iter_mut()))
+            .with_min_len(ROWS_MIN)
+            .enumerate()
+            .for_each(|(c, (((l, r), (d, u)), (g, i)))| {
+                let f = flags[c];
+                let bit = |b: u8| ((f >> b) & 1) as f64;
+                (*l, *r, *d, *u) = (bit(0), bit(1), bit(2), bit(3));
+                *g = diag(f);
+                *i = INV_DIAG[(f >> 4) as usize & 7];
+            });
+    }
+}
+
 /// Cells per rayon task in the grid loops (keeps task overhead below the work).
 const ROWS_MIN: usize = 4096;
 
@@ -134,22 +189,44 @@ fn diag(f: u8) -> f64 {
 /// The matrix-free operator over precomputed flags.
 pub(crate) struct Op<'a> {
     pub flags: &'a [u8],
+    pub coefs: &'a Coefs,
     pub nx: usize,
 }
 
 impl Op<'_> {
-    fn apply(&self, x: &[f64], out: &mut [f64]) {
-        let (nx, flags) = (self.nx, self.flags);
+    /// `out[c] = combine(c, Σ_fluid x_n)` for every cell: the interior rows
+    /// through the coefficient slices (vectorised), the first and last rows
+    /// through the flags.
+    #[inline(always)]
+    fn pass(&self, x: &[f64], out: &mut [f64], combine: impl Fn(usize, f64) -> f64 + Sync) {
+        let (nx, n, flags, co) = (self.nx, x.len(), self.flags, self.coefs);
         out.par_chunks_mut(ROWS_MIN)
             .enumerate()
             .for_each(|(k, chunk)| {
                 let base = k * ROWS_MIN;
-                for (o, c) in chunk.iter_mut().zip(base..) {
-                    let f = flags[c];
-                    // Non-fluid cells have no flags: 0 · x − 0.
-                    *o = diag(f) * x[c] - neighbours(x, c, nx, f);
+                let end = base + chunk.len();
+                let lo = base.max(nx).min(end);
+                let hi = end.min(n.saturating_sub(nx)).max(lo);
+                for c in (base..lo).chain(hi..end) {
+                    chunk[c - base] = combine(c, neighbours(x, c, nx, flags[c]));
+                }
+                let len = hi - lo;
+                let (xl, xr) = (&x[lo - 1..][..len], &x[lo + 1..][..len]);
+                let (xd, xu) = (&x[lo - nx..][..len], &x[lo + nx..][..len]);
+                let (wl, wr) = (&co.wl[lo..][..len], &co.wr[lo..][..len]);
+                let (wd, wu) = (&co.wd[lo..][..len], &co.wu[lo..][..len]);
+                let o = &mut chunk[lo - base..][..len];
+                for i in 0..len {
+                    let s = wl[i] * xl[i] + wr[i] * xr[i] + wd[i] * xd[i] + wu[i] * xu[i];
+                    o[i] = combine(lo + i, s);
                 }
             });
+    }
+
+    fn apply(&self, x: &[f64], out: &mut [f64]) {
+        let dg = &self.coefs.dg;
+        // Non-fluid cells have no neighbours and a zero diagonal: 0.
+        self.pass(x, out, |c, s| dg[c] * x[c] - s);
     }
 
     fn dot(&self, a: &[f64], b: &[f64]) -> f64 {
@@ -165,23 +242,11 @@ impl Op<'_> {
         scratch: &mut PoissonScratch,
     ) -> SolveReport {
         let n = self.flags.len();
-        let (nx, flags) = (self.nx, self.flags);
+        let inv = &self.coefs.inv;
         scratch.z.resize(n, 0.0);
         for _ in 0..sweeps {
-            let src = &*phi;
-            scratch
-                .z
-                .par_chunks_mut(ROWS_MIN)
-                .enumerate()
-                .for_each(|(k, chunk)| {
-                    let base = k * ROWS_MIN;
-                    for (o, c) in chunk.iter_mut().zip(base..) {
-                        let f = flags[c];
-                        // φ_c = (b_c + Σ_fluid φ_n) / d; 0 off the fluid
-                        // (b is 0 there and the flags have no neighbours).
-                        *o = (b[c] + neighbours(src, c, nx, f)) * INV_DIAG[(f >> 4) as usize & 7];
-                    }
-                });
+            // φ_c = (b_c + Σ_fluid φ_n) / d; 0 off the fluid (b and 1/d are 0 there).
+            self.pass(phi, &mut scratch.z, |c, s| (b[c] + s) * inv[c]);
             std::mem::swap(phi, &mut scratch.z);
         }
         SolveReport {

@@ -1,7 +1,7 @@
 //! FLIP step time: the sloshing round container at 10k, 50k, 200k and 1M
 //! particles (4 per cell), with the coursework's Jacobi setting (15 warm
-//! sweeps, forward Euler, 30 correction sweeps) and with PCG (MIC(0),
-//! tolerance 1e-4, RK2), on 1 and 2 threads. Per-stage split, steps/s,
+//! sweeps, forward Euler, 30 correction sweeps), with red-black SOR (40
+//! sweeps, ω 1.8) and with PCG (MIC(0), tolerance 1e-4, RK2), on 1 and 2 threads. Per-stage split, steps/s,
 //! particles/s and bytes per particle (particle state, sort keys and
 //! scratch) plus the grid's bytes.
 //!
@@ -61,6 +61,13 @@ fn main() {
     for &n in &sizes {
         for (name, params) in [
             ("jacobi", FlipParams::coursework()),
+            (
+                "sor",
+                FlipParams {
+                    pressure: bevy_fluid::core::flip::FlipPressure::Sor,
+                    ..FlipParams::default()
+                },
+            ),
             ("pcg", FlipParams::default()),
         ] {
             for threads in [1, 2] {

@@ -87,6 +87,37 @@ fn pcg_projection_reaches_the_requested_divergence() {
 }
 
 #[test]
+fn sor_holds_a_deep_fluid_better_than_jacobi_at_equal_sweeps() {
+    // The 50k sloshing container (150 cells deep) with the coursework's
+    // settings: 40 warm-started sweeps of either, 2 s.
+    let run = |pressure: FlipPressure| {
+        let p = FlipParams {
+            cell_size: 0.013,
+            pressure,
+            jacobi_iterations: 40,
+            sor_iterations: 40,
+            ..FlipParams::coursework()
+        };
+        let mut s = slosh(p, 1.0);
+        let mut worst: f64 = 0.0;
+        for _ in 0..120 {
+            s.step(1.0 / 60.0).unwrap();
+            worst = worst.max(-s.stats.volume_drift);
+        }
+        assert_eq!(s.particles.nonfinite(), 0);
+        (worst, s.stats.kinetic_energy)
+    };
+    let (jac, ke_j) = run(FlipPressure::Jacobi);
+    let (sor, ke_s) = run(FlipPressure::Sor);
+    println!(
+        "deep slosh, 2 s, 40 sweeps: volume lost at worst Jacobi {:.1}% (KE {ke_j:.0} J/m), SOR ω 1.8 {:.1}% (KE {ke_s:.0} J/m)",
+        jac * 100.0,
+        sor * 100.0
+    );
+    assert!(sor < 0.5 * jac, "SOR {sor} vs Jacobi {jac}");
+}
+
+#[test]
 fn closed_container_keeps_its_volume_over_20_s() {
     let r = 0.5;
     let base = FlipParams {
@@ -325,6 +356,7 @@ fn run_threads(
     threads: usize,
     transfer: Transfer,
     kernel: TransferKernel,
+    pressure: FlipPressure,
 ) -> Vec<(u32, Vec2, Vec2)> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
@@ -335,6 +367,7 @@ fn run_threads(
             cell_size: 0.025,
             transfer,
             kernel,
+            pressure,
             viscosity: 1e-3,
             ..Default::default()
         };
@@ -365,12 +398,18 @@ fn run_threads(
 
 #[test]
 fn bit_identical_for_one_and_two_threads() {
-    for (t, k) in [
-        (Transfer::PicFlip, TransferKernel::Linear),
-        (Transfer::Apic, TransferKernel::Quadratic),
+    for (t, k, pr) in [
+        (Transfer::PicFlip, TransferKernel::Linear, FlipPressure::Pcg),
+        (Transfer::Apic, TransferKernel::Quadratic, FlipPressure::Pcg),
+        (Transfer::PicFlip, TransferKernel::Linear, FlipPressure::Sor),
+        (
+            Transfer::PicFlip,
+            TransferKernel::Linear,
+            FlipPressure::Jacobi,
+        ),
     ] {
-        let a = run_threads(1, t, k);
-        let b = run_threads(2, t, k);
+        let a = run_threads(1, t, k, pr);
+        let b = run_threads(2, t, k, pr);
         assert_eq!(a.len(), b.len());
         for (x, y) in a.iter().zip(&b) {
             assert_eq!(x.0, y.0);
@@ -440,6 +479,13 @@ fn invalid_parameters_are_rejected_with_the_field() {
             "jacobi_iterations",
         ),
         (FlipParams { cfl: 0.0, ..ok }, "cfl"),
+        (
+            FlipParams {
+                sor_omega: 2.0,
+                ..ok
+            },
+            "sor_omega",
+        ),
         (
             FlipParams {
                 container: Container::Circle {

@@ -355,6 +355,7 @@ fn overlay(
                 ui.horizontal(|ui| {
                     ui.label("projection");
                     ui.radio_value(&mut p.pressure, FlipPressure::Jacobi, "Jacobi");
+                    ui.radio_value(&mut p.pressure, FlipPressure::Sor, "SOR");
                     ui.radio_value(&mut p.pressure, FlipPressure::Pcg, "PCG (MIC(0))");
                 });
                 match p.pressure {
@@ -364,6 +365,14 @@ fn overlay(
                                 .logarithmic(true)
                                 .text("Jacobi sweeps"),
                         );
+                    }
+                    FlipPressure::Sor => {
+                        ui.add(
+                            egui::Slider::new(&mut p.sor_iterations, 1..=500)
+                                .logarithmic(true)
+                                .text("SOR sweeps"),
+                        );
+                        ui.add(egui::Slider::new(&mut p.sor_omega, 0.5..=1.99).text("ω"));
                     }
                     FlipPressure::Pcg => {
                         ui.add(

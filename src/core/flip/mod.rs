@@ -10,7 +10,7 @@
 //! | `p2g` | face velocities gathered from nearby particles (linear or quadratic B-spline; APIC adds the affine term), extrapolated two faces out, kept as the FLIP reference |
 //! | `forces` | gravity and the pointer push; solid faces take the solid's velocity |
 //! | `viscosity` | implicit diffusion (Jacobi), skipped when ν = 0 |
-//! | `projection` | pressure Poisson solve (Jacobi or MIC(0)-PCG), free surface `p = 0`, velocity update, divergence measured |
+//! | `projection` | pressure Poisson solve (Jacobi, red-black SOR or MIC(0)-PCG), free surface `p = 0`, velocity update, divergence measured |
 //! | `g2p` | PIC/FLIP blend or APIC (velocity + affine matrix) |
 //! | `advection` | RK1/2/3 through the grid velocity, then continuous collision with the walls and the container |
 //! | `correction` | volume preservation: a second Poisson solve on the particle density pushes particles out of over-dense cells |
@@ -1096,6 +1096,13 @@ impl FlipSolver {
                 &rhs,
                 &mut self.phi,
                 self.params.jacobi_iterations,
+                &mut self.scratch,
+            ),
+            FlipPressure::Sor => op.sor(
+                &rhs,
+                &mut self.phi,
+                self.params.sor_iterations,
+                self.params.sor_omega as f64,
                 &mut self.scratch,
             ),
             FlipPressure::Pcg => op.pcg(

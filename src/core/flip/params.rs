@@ -47,6 +47,10 @@ pub enum FlipPressure {
     /// preconditioner, to a relative residual `tolerance`.
     #[default]
     Pcg,
+    /// Red-black successive over-relaxation: a fixed number of sweeps
+    /// (warm-started) that converge far faster than Jacobi's at about twice
+    /// the cost per sweep; the middle ground between the two.
+    Sor,
 }
 
 /// The solid that holds the fluid, inside the domain box.
@@ -90,6 +94,10 @@ pub struct FlipParams {
     pub pressure: FlipPressure,
     /// Jacobi sweeps per projection.
     pub jacobi_iterations: u32,
+    /// Red-black SOR sweeps per projection.
+    pub sor_iterations: u32,
+    /// SOR over-relaxation factor ω in (0, 2).
+    pub sor_omega: f32,
     /// PCG relative residual target (L2 of the divergence).
     pub tolerance: f32,
     /// PCG iteration cap.
@@ -131,6 +139,8 @@ impl Default for FlipParams {
             advection: Advection::Rk2,
             pressure: FlipPressure::Pcg,
             jacobi_iterations: 15,
+            sor_iterations: 40,
+            sor_omega: 1.8,
             tolerance: 1e-4,
             max_iterations: 500,
             viscosity: 0.0,
@@ -185,6 +195,20 @@ impl FlipParams {
                 "jacobi_iterations",
                 self.jacobi_iterations,
                 "1 ..= 10000",
+            ));
+        }
+        if self.sor_iterations == 0 || self.sor_iterations > 10_000 {
+            return Err(ParamError::new(
+                "sor_iterations",
+                self.sor_iterations,
+                "1 ..= 10000",
+            ));
+        }
+        if !(self.sor_omega > 0.0 && self.sor_omega < 2.0) {
+            return Err(ParamError::new(
+                "sor_omega",
+                self.sor_omega,
+                "a number in (0, 2)",
             ));
         }
         check_range("tolerance", self.tolerance, 1e-12, 0.5)?;

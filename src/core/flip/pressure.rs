@@ -255,6 +255,73 @@ impl Op<'_> {
         }
     }
 
+    /// Red-black SOR sweeps on `Aφ = b` from the given `φ`: cells with
+    /// `i + j` even, then odd, each updated from the other colour only.
+    pub fn sor(
+        &self,
+        b: &[f64],
+        phi: &mut [f64],
+        sweeps: u32,
+        omega: f64,
+        scratch: &mut PoissonScratch,
+    ) -> SolveReport {
+        let (nx, flags, inv) = (self.nx, self.flags, &self.coefs.inv);
+        let n = flags.len();
+        let rows = n / nx;
+        struct Shared(*mut f64);
+        // SAFETY: in a half-sweep every task writes only cells of one colour in
+        // its own rows and reads only cells of the other colour, so no element
+        // is read and written concurrently; the pointer outlives the scope.
+        unsafe impl Sync for Shared {}
+        unsafe impl Send for Shared {}
+        let ptr = Shared(phi.as_mut_ptr());
+        let ptr = &ptr;
+        let rows_per_task = (ROWS_MIN / nx).max(1);
+        for _ in 0..sweeps {
+            for colour in 0..2 {
+                (0..rows.div_ceil(rows_per_task))
+                    .into_par_iter()
+                    .for_each(|t| {
+                        let x = ptr.0;
+                        for j in t * rows_per_task..((t + 1) * rows_per_task).min(rows) {
+                            let first = (j + colour) % 2;
+                            for i in (first..nx).step_by(2) {
+                                let c = j * nx + i;
+                                let f = flags[c];
+                                if f & SELF == 0 {
+                                    continue;
+                                }
+                                // SAFETY: see `Shared`; indices are in bounds
+                                // because the flags only mark in-grid neighbours.
+                                unsafe {
+                                    let m = |bit: u8| ((f >> bit) & 1) != 0;
+                                    let mut s = 0.0;
+                                    if m(0) {
+                                        s += *x.add(c - 1);
+                                    }
+                                    if m(1) {
+                                        s += *x.add(c + 1);
+                                    }
+                                    if m(2) {
+                                        s += *x.add(c - nx);
+                                    }
+                                    if m(3) {
+                                        s += *x.add(c + nx);
+                                    }
+                                    let old = *x.add(c);
+                                    *x.add(c) = old + omega * ((b[c] + s) * inv[c] - old);
+                                }
+                            }
+                        }
+                    });
+            }
+        }
+        SolveReport {
+            iterations: sweeps,
+            residual: self.residual(b, phi, scratch),
+        }
+    }
+
     /// `‖b − Aφ‖ / ‖b‖`.
     pub fn residual(&self, b: &[f64], phi: &[f64], scratch: &mut PoissonScratch) -> f64 {
         let n = self.flags.len();

@@ -755,13 +755,18 @@ impl FlipSolver {
     /// Face velocities of component `axis` as weighted averages of the
     /// particles within the kernel's support (a gather per face).
     fn gather(&self, axis: usize, g: Staggered, out: &mut [f64], valid: &mut [u8]) {
-        match self.params.kernel {
-            TransferKernel::Linear => self.gather_k::<false>(axis, g, out, valid),
-            TransferKernel::Quadratic => self.gather_k::<true>(axis, g, out, valid),
+        // Monomorphised per kernel and transfer: the inner loops carry no
+        // branches and vectorise.
+        let apic = !self.cx.is_empty();
+        match (self.params.kernel, apic) {
+            (TransferKernel::Linear, false) => self.gather_k::<false, false>(axis, g, out, valid),
+            (TransferKernel::Linear, true) => self.gather_k::<false, true>(axis, g, out, valid),
+            (TransferKernel::Quadratic, false) => self.gather_k::<true, false>(axis, g, out, valid),
+            (TransferKernel::Quadratic, true) => self.gather_k::<true, true>(axis, g, out, valid),
         }
     }
 
-    fn gather_k<const QUAD: bool>(
+    fn gather_k<const QUAD: bool, const APIC: bool>(
         &self,
         axis: usize,
         g: Staggered,
@@ -779,7 +784,6 @@ impl FlipSolver {
         let pos = &self.particles.pos;
         let vel = &self.particles.vel;
         let aff: &[Vec2] = if axis == 0 { &self.cx } else { &self.cy };
-        let apic = !aff.is_empty();
         let start = &self.cell_start;
         let origin = self.origin;
         // One task per face row: the particles of the cell rows within the
@@ -815,7 +819,7 @@ impl FlipSolver {
                                 let fx = base + t as f32;
                                 let w = wy * kernel(kind_k, gp.x - fx);
                                 let mut m = v;
-                                if apic {
+                                if APIC {
                                     let face = origin + Vec2::new(fx, fy) * h;
                                     m += aff[k].dot(face - pos[k]);
                                 }

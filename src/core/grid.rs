@@ -32,9 +32,6 @@ pub struct NeighbourGrid {
 }
 
 impl NeighbourGrid {
-    /// Cell index used for particles that must be removed.
-    const DEAD: u32 = u32::MAX;
-
     /// Sorts `pos` into cells of width ≥ `h` covering `[min, max]` (particles
     /// outside are clamped into the border cells). `dead(i)` marks particles to
     /// drop: they sort last and are cut off by [`Self::permute`].
@@ -72,7 +69,7 @@ impl NeighbourGrid {
             .enumerate()
             .for_each(|(i, c)| {
                 *c = if dead(i) || !pos[i].is_finite() {
-                    Self::DEAD
+                    DEAD
                 } else {
                     let g = (pos[i] - origin) * inv;
                     let cx = (g.x.max(0.0) as usize).min(nx - 1);
@@ -80,26 +77,8 @@ impl NeighbourGrid {
                     (cy * nx + cx) as u32
                 };
             });
-        // Counting sort (serial: deterministic and ~1 ns per particle).
-        self.cell_start.clear();
-        self.cell_start.resize(cells + 2, 0);
-        for &c in &self.cell_of {
-            let k = if c == Self::DEAD { cells } else { c as usize };
-            self.cell_start[k + 1] += 1;
-        }
-        for k in 0..cells + 1 {
-            self.cell_start[k + 1] += self.cell_start[k];
-        }
-        self.alive = self.cell_start[cells] as usize;
-        self.order.resize(n, 0);
-        // Stable placement keeps the relative order inside a cell.
-        let mut cursor: Vec<u32> = self.cell_start[..cells + 1].to_vec();
-        for (i, &c) in self.cell_of.iter().enumerate() {
-            let k = if c == Self::DEAD { cells } else { c as usize };
-            self.order[cursor[k] as usize] = i as u32;
-            cursor[k] += 1;
-        }
-        self.cell_start.truncate(cells + 1);
+        self.alive = count_cells(&self.cell_of, cells, &mut self.cell_start);
+        place_sorted(&self.cell_of, cells, &self.cell_start, &mut self.order);
     }
 
     pub(crate) fn order_len(&self) -> usize {
@@ -188,6 +167,38 @@ impl NeighbourGrid {
     /// Cell width actually used (≥ the requested `h`).
     pub fn cell_size(&self) -> f32 {
         self.cell
+    }
+}
+
+/// Key of a particle that [`count_cells`] and [`place_sorted`] drop (sorted last).
+pub(crate) const DEAD: u32 = u32::MAX;
+
+/// First half of the counting sort (serial: deterministic, ~1 ns per key):
+/// `start[c]..start[c + 1]` will hold the keys of cell `c` (`start` gets
+/// `cells + 1` entries; `start[cells]` is where the dead keys begin).
+/// Returns the number of live keys.
+pub(crate) fn count_cells(keys: &[u32], cells: usize, start: &mut Vec<u32>) -> usize {
+    start.clear();
+    start.resize(cells + 2, 0);
+    for &c in keys {
+        let k = if c == DEAD { cells } else { c as usize };
+        start[k + 1] += 1;
+    }
+    for k in 0..cells + 1 {
+        start[k + 1] += start[k];
+    }
+    start.truncate(cells + 1);
+    start[cells] as usize
+}
+
+/// Second half: the stable order (`order[slot] = key index`), dead keys last.
+pub(crate) fn place_sorted(keys: &[u32], cells: usize, start: &[u32], order: &mut Vec<u32>) {
+    order.resize(keys.len(), 0);
+    let mut cursor: Vec<u32> = start[..cells + 1].to_vec();
+    for (i, &c) in keys.iter().enumerate() {
+        let k = if c == DEAD { cells } else { c as usize };
+        order[cursor[k] as usize] = i as u32;
+        cursor[k] += 1;
     }
 }
 

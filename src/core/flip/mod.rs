@@ -30,7 +30,7 @@ pub use params::{Advection, Container, FlipParams, FlipPressure, Transfer, Trans
 
 use crate::core::boundary::{Boundaries, EdgeKind};
 use crate::core::error::ParamError;
-use crate::core::grid::permute;
+use crate::core::grid::{DEAD, count_cells, permute, place_sorted};
 use crate::core::par;
 use crate::core::particles::Particles;
 use crate::core::timing::StageTimes;
@@ -573,7 +573,6 @@ impl FlipSolver {
     /// Counting sort by cell; particles that left (open edge, sink) or hold a
     /// non-finite value are dropped (the latter counted as an instability).
     fn sort(&mut self) {
-        const DEAD: u32 = u32::MAX;
         let n = self.particles.len();
         let cells = self.nx * self.ny;
         let (origin, inv, nx, ny) = (self.origin, 1.0 / self.h, self.nx, self.ny);
@@ -598,17 +597,7 @@ impl FlipSolver {
             });
         self.stats.nonfinite_removed +=
             par::count(n, |i| !(pos[i].is_finite() && vel[i].is_finite())) as u64;
-        let start = &mut self.cell_start;
-        start.clear();
-        start.resize(cells + 2, 0);
-        for &c in &self.cell_of {
-            let k = if c == DEAD { cells } else { c as usize };
-            start[k + 1] += 1;
-        }
-        for k in 0..cells + 1 {
-            start[k + 1] += start[k];
-        }
-        self.alive = start[cells] as usize;
+        self.alive = count_cells(&self.cell_of, cells, &mut self.cell_start);
         // Already in cell order (nothing moved across a cell since the last
         // sort): the permutation is the identity.
         let cell_of = &self.cell_of;
@@ -618,17 +607,9 @@ impl FlipSolver {
                 .with_min_len(4096)
                 .all(|i| cell_of[i - 1] <= cell_of[i])
         {
-            start.truncate(cells + 1);
             return;
         }
-        self.order.resize(n, 0);
-        let mut cursor: Vec<u32> = start[..cells + 1].to_vec();
-        for (i, &c) in self.cell_of.iter().enumerate() {
-            let k = if c == DEAD { cells } else { c as usize };
-            self.order[cursor[k] as usize] = i as u32;
-            cursor[k] += 1;
-        }
-        start.truncate(cells + 1);
+        place_sorted(&self.cell_of, cells, &self.cell_start, &mut self.order);
         let (order, alive) = (&self.order, self.alive);
         permute(order, alive, &mut self.particles.pos, &mut self.sv);
         permute(order, alive, &mut self.particles.vel, &mut self.sv);

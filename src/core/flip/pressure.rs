@@ -118,17 +118,7 @@ const SELF: u8 = 0x80;
 impl Poisson<'_> {
     #[inline]
     fn at(&self, i: isize, j: isize) -> u8 {
-        if i < 0 {
-            self.outside[0]
-        } else if i >= self.nx as isize {
-            self.outside[1]
-        } else if j < 0 {
-            self.outside[2]
-        } else if j >= self.ny as isize {
-            self.outside[3]
-        } else {
-            self.kind[j as usize * self.nx + i as usize]
-        }
+        super::kind_at(self.kind, self.nx, self.ny, self.outside, i, j)
     }
 
     /// The operator's flags for every cell.

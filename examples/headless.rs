@@ -105,26 +105,34 @@ fn main() {
         forces: Vec<[f32; 2]>,
         stage_names: Vec<&'static str>,
     }
+    // The particle solvers report alike.
+    let particles = |p: &bevy_fluid::core::particles::Particles,
+                     memory: usize,
+                     removed: u64,
+                     stage_names: Vec<&'static str>| Summary {
+        elements: p.len(),
+        unit: "particles",
+        memory,
+        nonfinite: p.nonfinite() as u64 + removed,
+        forces: Vec::new(),
+        stage_names,
+    };
     let summary = if let Some(f) = world.get_resource::<SphFluid>() {
         let s = &f.solver;
-        Summary {
-            elements: s.particles.len(),
-            unit: "particles",
-            memory: s.memory_bytes(),
-            nonfinite: s.particles.nonfinite() as u64 + s.stats.nonfinite_removed,
-            forces: Vec::new(),
-            stage_names: bevy_fluid::diagnostics::sph::stages().collect(),
-        }
+        particles(
+            &s.particles,
+            s.memory_bytes(),
+            s.stats.nonfinite_removed,
+            bevy_fluid::diagnostics::sph::stages().collect(),
+        )
     } else if let Some(f) = world.get_resource::<FlipFluid>() {
         let s = &f.solver;
-        Summary {
-            elements: s.particles.len(),
-            unit: "particles",
-            memory: s.memory_bytes(),
-            nonfinite: s.particles.nonfinite() as u64 + s.stats.nonfinite_removed,
-            forces: Vec::new(),
-            stage_names: bevy_fluid::diagnostics::flip::stages().collect(),
-        }
+        particles(
+            &s.particles,
+            s.memory_bytes(),
+            s.stats.nonfinite_removed,
+            bevy_fluid::diagnostics::flip::stages().collect(),
+        )
     } else if let Some(f) = world.get_resource::<LbmFluid>() {
         let s = &f.solver;
         let (w, h) = s.size();

@@ -6,7 +6,8 @@
 //! scratch) plus the grid's bytes.
 //!
 //! `cargo bench --bench flip` (sizes: `FLIP_BENCH_SIZES=10000,50000`;
-//! updates measured: `FLIP_BENCH_UPDATES=60`).
+//! updates measured: `FLIP_BENCH_UPDATES=60`; `FLIP_BENCH_SOLVERS=jacobi,pcg`;
+//! `FLIP_BENCH_THREADS=2`).
 
 use bevy_fluid::core::boundary::{Boundaries, DomainBox};
 use bevy_fluid::core::flip::{Container, FlipParams, FlipSolver, STAGES};
@@ -44,6 +45,11 @@ fn main() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(60);
+    let solvers = std::env::var("FLIP_BENCH_SOLVERS").unwrap_or_else(|_| "jacobi,sor,pcg".into());
+    let thread_counts: Vec<usize> = std::env::var("FLIP_BENCH_THREADS")
+        .ok()
+        .map(|v| v.split(',').filter_map(|s| s.trim().parse().ok()).collect())
+        .unwrap_or_else(|| vec![1, 2]);
     println!(
         "{:>9} {:>7} {:>3} {:>9} {:>8} {:>10} {:>6} {:>9} {:>7} {:>9} {:>9}  stages (ms/step)",
         "particles",
@@ -70,7 +76,10 @@ fn main() {
             ),
             ("pcg", FlipParams::default()),
         ] {
-            for threads in [1, 2] {
+            if !solvers.split(',').any(|s| s.trim() == name) {
+                continue;
+            }
+            for &threads in &thread_counts {
                 let pool = rayon::ThreadPoolBuilder::new()
                     .num_threads(threads)
                     .build()

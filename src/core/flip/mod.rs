@@ -38,7 +38,7 @@ use glam::Vec2;
 use pressure::{Coefs, Op, Poisson, PoissonScratch};
 use rayon::prelude::*;
 use std::time::Instant;
-use transfer::{Staggered, kernel, support};
+use transfer::{Staggered, taps};
 
 /// Stage names in run order.
 pub const STAGES: [&str; 11] = [
@@ -76,6 +76,9 @@ pub const FLIP_RATE: f64 = 60.0;
 
 /// Largest grid the solver accepts.
 pub const MAX_CELLS: usize = 1 << 24;
+
+/// Cell rows per task of the banded particle → grid loops.
+const BAND: usize = 16;
 
 /// The pointer pushing the fluid: everything within the radius is
 /// accelerated along the pointer's motion.
@@ -149,6 +152,12 @@ pub struct FlipSolver {
     sv: Vec<Vec2>,
     su: Vec<u32>,
     alive: usize,
+    // `sv` holds the advection's first stage (set by `g2p`).
+    k1_ready: bool,
+    // Cell rows `[lo, hi)` the grid passes cover: the fluid's rows and a
+    // margin for the kernels, the extrapolation and one substep's motion.
+    // Faces beyond are never read.
+    rows: (usize, usize),
     // Grid.
     kind: Vec<u8>,
     static_solid: Vec<bool>,
@@ -234,6 +243,8 @@ impl FlipSolver {
             sv: Vec::new(),
             su: Vec::new(),
             alive: 0,
+            k1_ready: false,
+            rows: (0, 0),
             kind: vec![AIR; cells],
             static_solid: vec![false; cells],
             solid_vel: vec![Vec2::ZERO; cells],
@@ -667,35 +678,48 @@ impl FlipSolver {
                 }
             });
         self.stats.fluid_cells = self.kind.iter().filter(|&&k| k == FLUID).count();
+        let ny = self.ny;
+        let occupied = |r: usize| start[(r + 1) * nx] > start[r * nx];
+        let margin = 4 + self.params.cfl.ceil() as usize;
+        self.rows = match (
+            (0..ny).find(|&r| occupied(r)),
+            (0..ny).rfind(|&r| occupied(r)),
+        ) {
+            (Some(a), Some(b)) => (a.saturating_sub(margin), (b + 1 + margin).min(ny)),
+            _ => (0, 0),
+        };
         // What solid neighbours would add to a cell's particle weight if
         // they were full of fluid (solids only change here).
         let (nx, ny, out) = (self.nx, self.ny, self.outside());
         let kind = &self.kind;
         let (gf, gc) = (self.ghost_face, self.ghost_corner);
-        self.ghost
-            .par_chunks_mut(nx)
-            .enumerate()
-            .for_each(|(j, row)| {
-                let jj = j as isize;
-                for (i, g) in row.iter_mut().enumerate() {
-                    let ii = i as isize;
-                    let mut w = 0.0;
-                    for (di, dj) in [(-1, 0), (1, 0), (0, -1), (0, 1)] {
-                        if kind_at(kind, nx, ny, out, ii + di, jj + dj) == SOLID {
-                            w += gf;
-                        }
+        rows_mut(&mut self.ghost, nx, self.rows).for_each(|(j, row)| {
+            let jj = j as isize;
+            for (i, g) in row.iter_mut().enumerate() {
+                let ii = i as isize;
+                let mut w = 0.0;
+                for (di, dj) in [(-1, 0), (1, 0), (0, -1), (0, 1)] {
+                    if kind_at(kind, nx, ny, out, ii + di, jj + dj) == SOLID {
+                        w += gf;
                     }
-                    for (di, dj) in [(-1, -1), (1, -1), (-1, 1), (1, 1)] {
-                        if kind_at(kind, nx, ny, out, ii + di, jj + dj) == SOLID {
-                            w += gc;
-                        }
-                    }
-                    *g = w;
                 }
-            });
+                for (di, dj) in [(-1, -1), (1, -1), (-1, 1), (1, 1)] {
+                    if kind_at(kind, nx, ny, out, ii + di, jj + dj) == SOLID {
+                        w += gc;
+                    }
+                }
+                *g = w;
+            }
+        });
     }
 
     // ---- particle → grid ------------------------------------------------
+
+    /// Face rows `[lo, hi)` of `u` and of `v` that the grid passes cover.
+    fn face_rows(&self) -> ((usize, usize), (usize, usize)) {
+        let (lo, hi) = self.rows;
+        ((lo, hi), (lo, if hi > lo { hi + 1 } else { lo }))
+    }
 
     fn u_grid(&self) -> Staggered {
         Staggered {
@@ -754,12 +778,8 @@ impl FlipSolver {
         out: &mut [f64],
         valid: &mut [u8],
     ) {
-        let kind_k = if QUAD {
-            TransferKernel::Quadratic
-        } else {
-            TransferKernel::Linear
-        };
-        let s = support(kind_k);
+        let s = if QUAD { 1.5 } else { 1.0 };
+        let taps_n = if QUAD { 3 } else { 2 };
         let (nx, ny, h) = (self.nx, self.ny, self.h);
         let inv = 1.0 / h;
         let pos = &self.particles.pos;
@@ -767,66 +787,62 @@ impl FlipSolver {
         let aff: &[Vec2] = if axis == 0 { &self.cx } else { &self.cy };
         let start = &self.cell_start;
         let origin = self.origin;
-        // One task per face row: the particles of the cell rows within the
-        // support are scattered into the row's own accumulators, in sorted
-        // order (a whole cell row is one contiguous range).
-        out.par_chunks_mut(g.nx)
-            .zip(valid.par_chunks_mut(g.nx))
+        let fx = g.nx;
+        // Guard columns (two left, three right): taps past the ends land there
+        // and are dropped (the box walls are solid), with no branch per tap.
+        let stride = fx + 5;
+        // Bands of face rows: each scatters the particles of the cell rows
+        // within the support into its own accumulators, in sorted order, so
+        // the sums do not depend on the thread count.
+        out.par_chunks_mut(BAND * fx)
+            .zip(valid.par_chunks_mut(BAND * fx))
             .enumerate()
-            .for_each(|(j, (row, vrow))| {
-                let fy = j as f32 + g.offset.y;
-                let y0 = ((fy - s).max(0.0) as usize).min(ny - 1);
-                let y1 = ((fy + s).max(0.0) as usize).min(ny - 1);
-                let mut sw = vec![0.0f32; g.nx];
-                let mut sm = vec![0.0f32; g.nx];
-                // Cell by cell: a particle in cell column c only reaches
-                // faces c−1 ..= c+2, accumulated in registers (no branches,
-                // no store-to-load chains), then added to the row once.
-                for r in y0..=y1 {
-                    for c in 0..nx {
-                        let a = start[r * nx + c] as usize;
-                        let b = start[r * nx + c + 1] as usize;
-                        if a == b {
+            .for_each(|(b, (out, valid))| {
+                let r0 = b * BAND;
+                let rows = out.len() / fx;
+                let y0 = ((r0 as f32 - s + g.offset.y).max(0.0) as usize).min(ny - 1);
+                let y1 = (((r0 + rows - 1) as f32 + s + g.offset.y) as usize).min(ny - 1);
+                let mut sw = vec![0.0f32; rows * stride];
+                let mut sm = vec![0.0f32; rows * stride];
+                for k in start[y0 * nx] as usize..start[(y1 + 1) * nx] as usize {
+                    let mut p = (pos[k] - origin) * inv - g.offset;
+                    // The grid may end up to half a cell short of the domain.
+                    p.x = p.x.clamp(-1.0, fx as f32);
+                    let (ix, wx) = taps::<QUAD>(p.x);
+                    let (iy, wy) = taps::<QUAD>(p.y);
+                    let v = vel[k][axis];
+                    let a = if APIC { aff[k] * h } else { Vec2::ZERO };
+                    for t in 0..taps_n {
+                        let r = iy + t as isize - r0 as isize;
+                        if r < 0 || r >= rows as isize {
                             continue;
                         }
-                        let base = c as f32 - 1.0 + g.offset.x;
-                        let mut aw = [0.0f32; 4];
-                        let mut am = [0.0f32; 4];
-                        for k in a..b {
-                            let gp = (pos[k] - origin) * inv;
-                            let wy = kernel(kind_k, gp.y - fy);
-                            let v = vel[k][axis];
-                            for t in 0..4 {
-                                let fx = base + t as f32;
-                                let w = wy * kernel(kind_k, gp.x - fx);
-                                let mut m = v;
-                                if APIC {
-                                    let face = origin + Vec2::new(fx, fy) * h;
-                                    m += aff[k].dot(face - pos[k]);
-                                }
-                                aw[t] += w;
-                                am[t] += w * m;
+                        let base = r as usize * stride + (ix + 2) as usize;
+                        let (lw, lm) = (&mut sw[base..][..3], &mut sm[base..][..3]);
+                        for q in 0..taps_n {
+                            let w = wx[q] * wy[t];
+                            let mut m = v;
+                            if APIC {
+                                // The affine term at the face, `C·(x_face − x_p)`.
+                                m += a.x * ((ix + q as isize) as f32 - p.x)
+                                    + a.y * ((iy + t as isize) as f32 - p.y);
                             }
-                        }
-                        for t in 0..4 {
-                            // Face index c − 1 + t; faces past the ends get
-                            // no weight (the box walls are solid there).
-                            if let Some(i) = (c + t).checked_sub(1)
-                                && i < g.nx
-                            {
-                                sw[i] += aw[t];
-                                sm[i] += am[t];
-                            }
+                            lw[q] += w;
+                            lm[q] += w * m;
                         }
                     }
                 }
-                for i in 0..g.nx {
-                    if sw[i] > 0.0 {
-                        row[i] = (sm[i] / sw[i]) as f64;
-                        vrow[i] = 1;
-                    } else {
-                        row[i] = 0.0;
-                        vrow[i] = 0;
+                for r in 0..rows {
+                    let (lw, lm) = (&sw[r * stride + 2..][..fx], &sm[r * stride + 2..][..fx]);
+                    let (o, ok) = (&mut out[r * fx..][..fx], &mut valid[r * fx..][..fx]);
+                    for i in 0..fx {
+                        if lw[i] > 0.0 {
+                            o[i] = (lm[i] / lw[i]) as f64;
+                            ok[i] = 1;
+                        } else {
+                            o[i] = 0.0;
+                            ok[i] = 0;
+                        }
                     }
                 }
             });
@@ -847,24 +863,22 @@ impl FlipSolver {
                 sv[j as usize * nx + i as usize]
             }
         };
-        self.u
-            .par_chunks_mut(nx + 1)
-            .enumerate()
-            .for_each(|(j, row)| {
-                let j = j as isize;
-                for (i, u) in row.iter_mut().enumerate() {
-                    let i = i as isize;
-                    let (l, r) = (ks(i - 1, j) == SOLID, ks(i, j) == SOLID);
-                    if l && r {
-                        *u = 0.5 * (vel(i - 1, j).x + vel(i, j).x) as f64;
-                    } else if l {
-                        *u = vel(i - 1, j).x as f64;
-                    } else if r {
-                        *u = vel(i, j).x as f64;
-                    }
+        let (ur, vr) = self.face_rows();
+        rows_mut(&mut self.u, nx + 1, ur).for_each(|(j, row)| {
+            let j = j as isize;
+            for (i, u) in row.iter_mut().enumerate() {
+                let i = i as isize;
+                let (l, r) = (ks(i - 1, j) == SOLID, ks(i, j) == SOLID);
+                if l && r {
+                    *u = 0.5 * (vel(i - 1, j).x + vel(i, j).x) as f64;
+                } else if l {
+                    *u = vel(i - 1, j).x as f64;
+                } else if r {
+                    *u = vel(i, j).x as f64;
                 }
-            });
-        self.v.par_chunks_mut(nx).enumerate().for_each(|(j, row)| {
+            }
+        });
+        rows_mut(&mut self.v, nx, vr).for_each(|(j, row)| {
             let j = j as isize;
             for (i, v) in row.iter_mut().enumerate() {
                 let i = i as isize;
@@ -885,30 +899,25 @@ impl FlipSolver {
         let out = self.outside();
         let kind = &self.kind;
         let ks = |i: isize, j: isize| kind_at(kind, nx, ny, out, i, j);
-        self.uvalid
-            .par_chunks_mut(nx + 1)
-            .enumerate()
-            .for_each(|(j, row)| {
-                let j = j as isize;
-                for (i, f) in row.iter_mut().enumerate() {
-                    let i = i as isize;
-                    if ks(i - 1, j) == SOLID || ks(i, j) == SOLID {
-                        *f = 1;
-                    }
+        let (ur, vr) = self.face_rows();
+        rows_mut(&mut self.uvalid, nx + 1, ur).for_each(|(j, row)| {
+            let j = j as isize;
+            for (i, f) in row.iter_mut().enumerate() {
+                let i = i as isize;
+                if ks(i - 1, j) == SOLID || ks(i, j) == SOLID {
+                    *f = 1;
                 }
-            });
-        self.vvalid
-            .par_chunks_mut(nx)
-            .enumerate()
-            .for_each(|(j, row)| {
-                let j = j as isize;
-                for (i, f) in row.iter_mut().enumerate() {
-                    let i = i as isize;
-                    if ks(i, j - 1) == SOLID || ks(i, j) == SOLID {
-                        *f = 1;
-                    }
+            }
+        });
+        rows_mut(&mut self.vvalid, nx, vr).for_each(|(j, row)| {
+            let j = j as isize;
+            for (i, f) in row.iter_mut().enumerate() {
+                let i = i as isize;
+                if ks(i, j - 1) == SOLID || ks(i, j) == SOLID {
+                    *f = 1;
                 }
-            });
+            }
+        });
     }
 
     /// Fills faces without a value from their valid neighbours, two layers
@@ -920,20 +929,21 @@ impl FlipSolver {
             TransferKernel::Quadratic => 3,
         };
         let (nx, ny) = (self.nx, self.ny);
+        let (ur, vr) = self.face_rows();
         for _ in 0..layers {
             extrapolate_layer(
                 &mut self.u,
                 &mut self.uvalid,
-                nx + 1,
-                ny,
+                (nx + 1, ny),
+                ur,
                 &mut self.tmp,
                 &mut self.tmp_valid,
             );
             extrapolate_layer(
                 &mut self.v,
                 &mut self.vvalid,
-                nx,
-                ny + 1,
+                (nx, ny + 1),
+                vr,
                 &mut self.tmp,
                 &mut self.tmp_valid,
             );
@@ -959,16 +969,14 @@ impl FlipSolver {
             1.0 - t * t * (3.0 - 2.0 * t)
         };
         let acc = push.map(|p| p.1).unwrap_or(Vec2::ZERO);
-        self.u
-            .par_chunks_mut(nx + 1)
-            .enumerate()
-            .for_each(|(j, row)| {
-                for (i, u) in row.iter_mut().enumerate() {
-                    let x = origin + Vec2::new(i as f32, j as f32 + 0.5) * h;
-                    *u += ((g.x + acc.x * falloff(x)) * dt) as f64;
-                }
-            });
-        self.v.par_chunks_mut(nx).enumerate().for_each(|(j, row)| {
+        let (ur, vr) = self.face_rows();
+        rows_mut(&mut self.u, nx + 1, ur).for_each(|(j, row)| {
+            for (i, u) in row.iter_mut().enumerate() {
+                let x = origin + Vec2::new(i as f32, j as f32 + 0.5) * h;
+                *u += ((g.x + acc.x * falloff(x)) * dt) as f64;
+            }
+        });
+        rows_mut(&mut self.v, nx, vr).for_each(|(j, row)| {
             for (i, v) in row.iter_mut().enumerate() {
                 let x = origin + Vec2::new(i as f32 + 0.5, j as f32) * h;
                 *v += ((g.y + acc.y * falloff(x)) * dt) as f64;
@@ -1029,7 +1037,8 @@ impl FlipSolver {
     fn divergence_into(&self, out: &mut [f64]) {
         let nx = self.nx;
         let (u, v, kind) = (&self.u, &self.v, &self.kind);
-        out.par_chunks_mut(nx).enumerate().for_each(|(j, row)| {
+        zero_outside(out, nx, self.rows);
+        rows_mut(out, nx, self.rows).for_each(|(j, row)| {
             for (i, o) in row.iter_mut().enumerate() {
                 let c = j * nx + i;
                 *o = if kind[c] == FLUID {
@@ -1065,7 +1074,7 @@ impl FlipSolver {
             outside: self.outside(),
         }
         .flags(&mut self.flags);
-        self.coefs.build(&self.flags);
+        self.coefs.build(&self.flags, self.nx);
         let op = Op {
             flags: &self.flags,
             coefs: &self.coefs,
@@ -1113,8 +1122,9 @@ impl FlipSolver {
         let (nx, ny) = (self.nx, self.ny);
         let out = self.outside();
         let kind = &self.kind;
-        let mark = |valid: &mut [u8], fx: usize, axis: usize| {
-            valid.par_chunks_mut(fx).enumerate().for_each(|(j, row)| {
+        let (ur, vr) = self.face_rows();
+        let mark = |valid: &mut [u8], fx: usize, axis: usize, rows| {
+            rows_mut(valid, fx, rows).for_each(|(j, row)| {
                 let j = j as isize;
                 for (i, f) in row.iter_mut().enumerate() {
                     let i = i as isize;
@@ -1123,8 +1133,8 @@ impl FlipSolver {
                 }
             });
         };
-        mark(&mut self.uvalid, nx + 1, 0);
-        mark(&mut self.vvalid, nx, 1);
+        mark(&mut self.uvalid, nx + 1, 0, ur);
+        mark(&mut self.vvalid, nx, 1, vr);
         self.extrapolate();
     }
 
@@ -1144,7 +1154,12 @@ impl FlipSolver {
             }
         };
         let face = |a: u8, b: u8| a != SOLID && b != SOLID && (a == FLUID || b == FLUID);
-        u.par_chunks_mut(nx + 1).enumerate().for_each(|(j, row)| {
+        let (ur, vr) = self.face_rows();
+        if !velocity {
+            zero_outside(u, nx + 1, ur);
+            zero_outside(v, nx, vr);
+        }
+        rows_mut(u, nx + 1, ur).for_each(|(j, row)| {
             let j = j as isize;
             for (i, u) in row.iter_mut().enumerate() {
                 let i = i as isize;
@@ -1157,7 +1172,7 @@ impl FlipSolver {
                 }
             }
         });
-        v.par_chunks_mut(nx).enumerate().for_each(|(j, row)| {
+        rows_mut(v, nx, vr).for_each(|(j, row)| {
             let j = j as isize;
             for (i, v) in row.iter_mut().enumerate() {
                 let i = i as isize;
@@ -1184,8 +1199,13 @@ impl FlipSolver {
     fn g2p_k<const QUAD: bool>(&mut self, dt: f32) {
         let (ug, vg) = (self.u_grid(), self.v_grid());
         let (u, v, u0, v0) = (&self.u, &self.v, &self.u0, &self.v0);
-        let (origin, inv, h) = (self.origin, 1.0 / self.h, self.h);
+        let (origin, inv) = (self.origin, 1.0 / self.h);
         let pos = &self.particles.pos;
+        // With the hat kernel the new grid velocity at the particle is the
+        // advection's first stage: kept (in the sort's scratch) for `advect`.
+        self.sv.resize(pos.len(), Vec2::ZERO);
+        self.k1_ready = !QUAD;
+        let k1 = &mut self.sv;
         match self.params.transfer {
             Transfer::PicFlip => {
                 // `flipness` is the FLIP share per 1/60 s: the PIC share
@@ -1195,14 +1215,17 @@ impl FlipSolver {
                 self.particles
                     .vel
                     .par_iter_mut()
+                    .zip(k1.par_iter_mut())
                     .with_min_len(512)
                     .enumerate()
-                    .for_each(|(p, vel)| {
+                    .for_each(|(p, (vel, k1))| {
                         let g = (pos[p] - origin) * inv;
-                        let new = Vec2::new(ug.value::<QUAD>(u, g), vg.value::<QUAD>(v, g));
-                        let old = Vec2::new(ug.value::<QUAD>(u0, g), vg.value::<QUAD>(v0, g));
+                        let (a, a0) = ug.value2::<QUAD>(u, u0, g);
+                        let (b, b0) = vg.value2::<QUAD>(v, v0, g);
+                        let (new, old) = (Vec2::new(a, b), Vec2::new(a0, b0));
                         let flipped = *vel + new - old;
                         *vel = new + (flipped - new) * flip;
+                        *k1 = new;
                     });
             }
             Transfer::Apic => {
@@ -1210,18 +1233,19 @@ impl FlipSolver {
                     .vel
                     .par_iter_mut()
                     .zip(self.cx.par_iter_mut().zip(self.cy.par_iter_mut()))
+                    .zip(k1.par_iter_mut())
                     .with_min_len(512)
                     .enumerate()
-                    .for_each(|(p, (vel, (cx, cy)))| {
+                    .for_each(|(p, ((vel, (cx, cy)), k1))| {
                         let g = (pos[p] - origin) * inv;
                         let (a, ga) = ug.sample::<QUAD>(u, g);
                         let (b, gb) = vg.sample::<QUAD>(v, g);
                         *vel = Vec2::new(a, b);
+                        *k1 = *vel;
                         // C = Σ u ∇wᵀ for both kernels (the D⁻¹ moment form
                         // with the quadratic kernel gained energy when sloshing).
                         *cx = ga * inv;
                         *cy = gb * inv;
-                        let _ = h;
                     });
             }
         }
@@ -1229,6 +1253,7 @@ impl FlipSolver {
 
     // ---- advection ------------------------------------------------------
 
+    #[inline]
     fn velocity_at(&self, p: Vec2) -> Vec2 {
         let g = (p - self.origin) / self.h;
         Vec2::new(
@@ -1255,7 +1280,7 @@ impl FlipSolver {
 
     /// Moves every particle from `x0` to `target(self, x0)` over a substep of
     /// `dt`, resolved against the walls (continuous collision) and the container.
-    fn move_particles(&mut self, dt: f32, target: impl Fn(&Self, Vec2) -> Vec2 + Sync) {
+    fn move_particles(&mut self, dt: f32, target: impl Fn(&Self, usize, Vec2) -> Vec2 + Sync) {
         let mut parts = std::mem::take(&mut self.particles);
         let this = &*self;
         parts
@@ -1263,9 +1288,10 @@ impl FlipSolver {
             .par_iter_mut()
             .zip(parts.vel.par_iter_mut())
             .with_min_len(512)
-            .for_each(|(pos, vel)| {
+            .enumerate()
+            .for_each(|(i, (pos, vel))| {
                 let x0 = *pos;
-                let (x, v) = this.boundaries.resolve(x0, target(this, x0), *vel, dt);
+                let (x, v) = this.boundaries.resolve(x0, target(this, i, x0), *vel, dt);
                 (*pos, *vel) = this.contain(x, v);
             });
         self.particles = parts;
@@ -1273,8 +1299,13 @@ impl FlipSolver {
 
     fn advect(&mut self, dt: f32) {
         let scheme = self.params.advection;
-        self.move_particles(dt, |this, x0| {
-            let k1 = this.velocity_at(x0);
+        let ready = std::mem::take(&mut self.k1_ready);
+        self.move_particles(dt, |this, i, x0| {
+            let k1 = if ready {
+                this.sv[i]
+            } else {
+                this.velocity_at(x0)
+            };
             match scheme {
                 Advection::Euler => x0 + k1 * dt,
                 Advection::Rk2 => {
@@ -1302,37 +1333,47 @@ impl FlipSolver {
         {
             let (pos, start) = (&self.particles.pos, &self.cell_start);
             self.tmp_valid.resize(nx * ny, 0);
+            // Bands of rows, each scattering the particles that can reach it
+            // (in sorted order, so the sums do not depend on the threads).
             self.weight
-                .par_chunks_mut(nx)
-                .zip(self.tmp_valid.par_chunks_mut(nx))
+                .par_chunks_mut(BAND * nx)
+                .zip(self.tmp_valid.par_chunks_mut(BAND * nx))
                 .enumerate()
-                .for_each(|(j, (row, occ))| {
-                    row.iter_mut().for_each(|w| *w = 0.0);
+                .for_each(|(b, (w, occ))| {
+                    w.iter_mut().for_each(|w| *w = 0.0);
                     occ.iter_mut().for_each(|o| *o = 0);
-                    let y0 = j.saturating_sub(1 + margin);
-                    let y1 = (j + 1 + margin).min(ny - 1);
-                    let fy = j as f32 + 0.5;
+                    let r0 = b * BAND;
+                    let rows = w.len() / nx;
+                    let y0 = r0.saturating_sub(1 + margin);
+                    let y1 = (r0 + rows + margin).min(ny - 1);
                     for &p in &pos[start[y0 * nx] as usize..start[(y1 + 1) * nx] as usize] {
                         let g = (p - origin) * inv;
-                        if (g.y.max(0.0) as usize).min(ny - 1) == j {
+                        let row = (g.y.max(0.0) as usize).min(ny - 1).wrapping_sub(r0);
+                        if row < rows {
                             let c = (g.x.max(0.0) as usize).min(nx - 1);
-                            occ[c] = occ[c].saturating_add(1);
-                        }
-                        let wy = 1.0 - (g.y - fy).abs();
-                        if wy <= 0.0 {
-                            continue;
+                            let o = &mut occ[row * nx + c];
+                            *o = o.saturating_add(1);
                         }
                         // Cell centres at i + 0.5; no clamping at the edges
                         // (the ghost weights stand for what lies beyond).
-                        let x = g.x - 0.5;
-                        let i0 = x.floor();
-                        let f = x - i0;
-                        let i0 = i0 as isize;
-                        if i0 >= 0 && (i0 as usize) < nx {
-                            row[i0 as usize] += wy * (1.0 - f);
-                        }
-                        if i0 + 1 >= 0 && ((i0 + 1) as usize) < nx {
-                            row[(i0 + 1) as usize] += wy * f;
+                        // (x + 2) truncated is the floor for x > −2 (particles
+                        // stay within the box), without a libm call.
+                        let (x, y) = (g.x - 0.5, g.y - 0.5);
+                        let (i0, j0) = ((x + 2.0) as isize - 2, (y + 2.0) as isize - 2);
+                        let (fx, fy) = (x - i0 as f32, y - j0 as f32);
+                        let j0 = j0 - r0 as isize;
+                        for (dj, wy) in [(0, 1.0 - fy), (1, fy)] {
+                            let r = j0 + dj;
+                            if r < 0 || r >= rows as isize {
+                                continue;
+                            }
+                            let line = &mut w[r as usize * nx..][..nx];
+                            for (di, wx) in [(0, 1.0 - fx), (1, fx)] {
+                                let i = i0 + di;
+                                if i >= 0 && (i as usize) < nx {
+                                    line[i as usize] += wy * wx;
+                                }
+                            }
                         }
                     }
                 });
@@ -1349,7 +1390,13 @@ impl FlipSolver {
             .with_min_len(4096)
             .enumerate()
             .for_each(|(c, w)| {
-                *w = if kind[c] == SOLID { 0.0 } else { *w + ghost[c] };
+                // Ghost weight only where there is fluid (an air cell by a
+                // wall holds no volume).
+                *w = match kind[c] {
+                    SOLID => 0.0,
+                    FLUID => *w + ghost[c],
+                    _ => *w,
+                };
             });
     }
 
@@ -1364,7 +1411,8 @@ impl FlipSolver {
         let (ny, out) = (self.ny, self.outside());
         let (kind, weight, rest) = (&self.kind, &self.weight, self.rest_weight);
         let mut rhs = std::mem::take(&mut self.rhs);
-        rhs.par_chunks_mut(nx).enumerate().for_each(|(j, row)| {
+        zero_outside(&mut rhs, nx, self.rows);
+        rows_mut(&mut rhs, nx, self.rows).for_each(|(j, row)| {
             for (i, b) in row.iter_mut().enumerate() {
                 let c = j * nx + i;
                 if kind[c] != FLUID {
@@ -1387,7 +1435,7 @@ impl FlipSolver {
             outside: out,
         }
         .flags(&mut self.flags);
-        self.coefs.build(&self.flags);
+        self.coefs.build(&self.flags, self.nx);
         let op = Op {
             flags: &self.flags,
             coefs: &self.coefs,
@@ -1416,7 +1464,7 @@ impl FlipSolver {
         self.psi = psi;
         let (ug, vg) = (self.u_grid(), self.v_grid());
         let (origin, inv, h) = (self.origin, 1.0 / self.h, self.h);
-        self.move_particles(dt, |_, x0| {
+        self.move_particles(dt, |_, _, x0| {
             let g = (x0 - origin) * inv;
             let d = Vec2::new(ug.value::<false>(&du, g), vg.value::<false>(&dv, g)) * h;
             x0 + d.clamp_length_max(0.5 * h)
@@ -1501,6 +1549,24 @@ impl FlipSolver {
     }
 }
 
+/// Rows `[lo, hi)` of a `width`-wide buffer with their row index.
+fn rows_mut<T: Send>(
+    buf: &mut [T],
+    width: usize,
+    (lo, hi): (usize, usize),
+) -> impl IndexedParallelIterator<Item = (usize, &mut [T])> {
+    buf[lo * width..hi * width]
+        .par_chunks_mut(width)
+        .enumerate()
+        .map(move |(k, row)| (lo + k, row))
+}
+
+/// Zeroes the rows of a `width`-wide buffer outside `[lo, hi)`.
+fn zero_outside<T: Copy + Default>(buf: &mut [T], width: usize, (lo, hi): (usize, usize)) {
+    buf[..lo * width].fill(T::default());
+    buf[hi * width..].fill(T::default());
+}
+
 /// Kind of cell `(i, j)`; outside the grid, the edge's kind.
 #[inline]
 fn kind_at(kind: &[u8], nx: usize, ny: usize, outside: [u8; 4], i: isize, j: isize) -> u8 {
@@ -1576,17 +1642,24 @@ fn masked_neighbours(
 fn extrapolate_layer(
     field: &mut Vec<f64>,
     valid: &mut Vec<u8>,
-    fx: usize,
-    fy: usize,
+    (fx, fy): (usize, usize),
+    (lo, hi): (usize, usize),
     tmp: &mut Vec<f64>,
     tmp_valid: &mut Vec<u8>,
 ) {
     tmp.resize(field.len(), 0.0);
     tmp_valid.resize(field.len(), 0);
+    // Rows outside `[lo, hi)` keep their values (in both buffers).
+    tmp[..lo * fx].copy_from_slice(&field[..lo * fx]);
+    tmp[hi * fx..].copy_from_slice(&field[hi * fx..]);
+    tmp_valid[..lo * fx].copy_from_slice(&valid[..lo * fx]);
+    tmp_valid[hi * fx..].copy_from_slice(&valid[hi * fx..]);
     let (src, ok) = (&*field, &*valid);
-    tmp.par_chunks_mut(fx)
-        .zip(tmp_valid.par_chunks_mut(fx))
+    tmp[lo * fx..hi * fx]
+        .par_chunks_mut(fx)
+        .zip(tmp_valid[lo * fx..hi * fx].par_chunks_mut(fx))
         .enumerate()
+        .map(|(k, r)| (lo + k, r))
         .for_each(|(j, (row, vrow))| {
             for i in 0..fx {
                 let f = j * fx + i;

@@ -64,15 +64,18 @@ pub(crate) struct Coefs {
     wu: Vec<f64>,
     dg: Vec<f64>,
     inv: Vec<f64>,
+    /// Per row, the columns `[first, last + 1)` holding fluid (empty: 0, 0):
+    /// the sweeps skip the air and solid around the fluid.
+    span: Vec<(u32, u32)>,
 }
 
 impl Coefs {
     pub fn memory_bytes(&self) -> usize {
-        6 * self.wl.capacity() * 8
+        6 * self.wl.capacity() * 8 + self.span.capacity() * 8
     }
 
-    /// From the flags.
-    pub fn build(&mut self, flags: &[u8]) {
+    /// From the flags of an `nx`-wide grid.
+    pub fn build(&mut self, flags: &[u8], nx: usize) {
         let n = flags.len();
         for v in [
             &mut self.wl,
@@ -91,7 +94,18 @@ impl Coefs {
             wu,
             dg,
             inv,
+            span,
         } = self;
+        span.clear();
+        span.extend(flags.chunks(nx).map(|row| {
+            match (
+                row.iter().position(|&f| f & SELF != 0),
+                row.iter().rposition(|&f| f & SELF != 0),
+            ) {
+                (Some(a), Some(b)) => (a as u32, b as u32 + 1),
+                _ => (0, 0),
+            }
+        }));
         wl.par_iter_mut()
             .zip(wr.par_iter_mut())
             .zip(wd.par_iter_mut().zip(wu.par_iter_mut()))
@@ -184,31 +198,42 @@ pub(crate) struct Op<'a> {
 }
 
 impl Op<'_> {
-    /// `out[c] = combine(c, Σ_fluid x_n)` for every cell: the interior rows
+    /// `out[c] = combine(c, Σ_fluid x_n)` on every row's fluid span and 0
+    /// elsewhere (what `combine` gives off the fluid): the interior rows
     /// through the coefficient slices (vectorised), the first and last rows
     /// through the flags.
     #[inline(always)]
     fn pass(&self, x: &[f64], out: &mut [f64], combine: impl Fn(usize, f64) -> f64 + Sync) {
-        let (nx, n, flags, co) = (self.nx, x.len(), self.flags, self.coefs);
-        out.par_chunks_mut(ROWS_MIN)
+        let (nx, flags, co) = (self.nx, self.flags, self.coefs);
+        let rows = x.len() / nx;
+        let per_task = (ROWS_MIN / nx).max(1);
+        out.par_chunks_mut(per_task * nx)
             .enumerate()
             .for_each(|(k, chunk)| {
-                let base = k * ROWS_MIN;
-                let end = base + chunk.len();
-                let lo = base.max(nx).min(end);
-                let hi = end.min(n.saturating_sub(nx)).max(lo);
-                for c in (base..lo).chain(hi..end) {
-                    chunk[c - base] = combine(c, neighbours(x, c, nx, flags[c]));
-                }
-                let len = hi - lo;
-                let (xl, xr) = (&x[lo - 1..][..len], &x[lo + 1..][..len]);
-                let (xd, xu) = (&x[lo - nx..][..len], &x[lo + nx..][..len]);
-                let (wl, wr) = (&co.wl[lo..][..len], &co.wr[lo..][..len]);
-                let (wd, wu) = (&co.wd[lo..][..len], &co.wu[lo..][..len]);
-                let o = &mut chunk[lo - base..][..len];
-                for i in 0..len {
-                    let s = wl[i] * xl[i] + wr[i] * xr[i] + wd[i] * xd[i] + wu[i] * xu[i];
-                    o[i] = combine(lo + i, s);
+                for (r, line) in chunk.chunks_mut(nx).enumerate() {
+                    let j = k * per_task + r;
+                    let (lo, hi) = co.span[j];
+                    let (lo, hi) = (lo as usize, hi as usize);
+                    line[..lo].iter_mut().for_each(|o| *o = 0.0);
+                    line[hi..].iter_mut().for_each(|o| *o = 0.0);
+                    let base = j * nx;
+                    if j == 0 || j + 1 == rows {
+                        for i in lo..hi {
+                            let c = base + i;
+                            line[i] = combine(c, neighbours(x, c, nx, flags[c]));
+                        }
+                        continue;
+                    }
+                    let (lo, len) = (base + lo, hi - lo);
+                    let (xl, xr) = (&x[lo - 1..][..len], &x[lo + 1..][..len]);
+                    let (xd, xu) = (&x[lo - nx..][..len], &x[lo + nx..][..len]);
+                    let (wl, wr) = (&co.wl[lo..][..len], &co.wr[lo..][..len]);
+                    let (wd, wu) = (&co.wd[lo..][..len], &co.wu[lo..][..len]);
+                    let o = &mut line[lo - base..][..len];
+                    for i in 0..len {
+                        let s = wl[i] * xl[i] + wr[i] * xr[i] + wd[i] * xd[i] + wu[i] * xu[i];
+                        o[i] = combine(lo + i, s);
+                    }
                 }
             });
     }

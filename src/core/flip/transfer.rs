@@ -4,33 +4,30 @@
 //! quadratic B-spline `k`. The gather (particle → face) and the interpolation
 //! (face → particle) use the same `k`, so they are each other's transpose.
 
+#[cfg(test)]
 use super::params::TransferKernel;
 
-/// One-axis kernel `k(r)`, `r` in cells.
+/// First node and weights of the kernel at node coordinate `p` (no
+/// clamping): the hat covers nodes `first, first + 1` (third weight 0), the
+/// quadratic B-spline `first ..= first + 2`. Valid for `p > −2`.
 #[inline(always)]
-pub(crate) fn kernel(kind: TransferKernel, r: f32) -> f32 {
-    let a = r.abs();
-    match kind {
-        TransferKernel::Linear => (1.0 - a).max(0.0),
-        TransferKernel::Quadratic => {
-            if a < 0.5 {
-                0.75 - a * a
-            } else if a < 1.5 {
-                let t = 1.5 - a;
-                0.5 * t * t
-            } else {
-                0.0
-            }
-        }
-    }
-}
-
-/// Support radius of `k` (cells).
-#[inline]
-pub(crate) fn support(kind: TransferKernel) -> f32 {
-    match kind {
-        TransferKernel::Linear => 1.0,
-        TransferKernel::Quadratic => 1.5,
+pub(crate) fn taps<const QUAD: bool>(p: f32) -> (isize, [f32; 3]) {
+    // (p + 2) truncated is the floor for p > −2, without a libm call.
+    if QUAD {
+        let c = (p + 2.5) as isize - 2;
+        let s = p - c as f32;
+        (
+            c - 1,
+            [
+                0.5 * (0.5 - s) * (0.5 - s),
+                0.75 - s * s,
+                0.5 * (0.5 + s) * (0.5 + s),
+            ],
+        )
+    } else {
+        let i = (p + 2.0) as isize - 2;
+        let f = p - i as f32;
+        (i, [1.0 - f, f, 0.0])
     }
 }
 
@@ -107,9 +104,59 @@ impl Staggered {
         (val, grad)
     }
 
+    /// The hat kernel's cell `(i0, j0)` (its first node's index) and
+    /// fractions: the bilinear stencil, with the clamps of [`Stencil::new`].
+    #[inline(always)]
+    fn bilinear(&self, g: glam::Vec2) -> (usize, f32, f32) {
+        let p = (g - self.offset).max(glam::Vec2::ZERO);
+        let i0 = (p.x as usize).min(self.nx - 2);
+        let j0 = (p.y as usize).min(self.ny - 2);
+        let fx = (p.x - i0 as f32).min(1.0);
+        let fy = (p.y - j0 as f32).min(1.0);
+        (j0 * self.nx + i0, fx, fy)
+    }
+
+    /// Interpolated values of two fields on this lattice (one stencil).
+    #[inline(always)]
+    pub fn value2<const QUAD: bool>(&self, f: &[f64], g_: &[f64], g: glam::Vec2) -> (f32, f32) {
+        if !QUAD {
+            let (c, fx, fy) = self.bilinear(g);
+            let lerp2 = |v: &[f64]| {
+                let (r0, r1) = (&v[c..c + 2], &v[c + self.nx..c + self.nx + 2]);
+                let a = (1.0 - fx) * r0[0] as f32 + fx * r0[1] as f32;
+                let b = (1.0 - fx) * r1[0] as f32 + fx * r1[1] as f32;
+                (1.0 - fy) * a + fy * b
+            };
+            return (lerp2(f), lerp2(g_));
+        }
+        let p = g - self.offset;
+        let sx = Stencil::new::<QUAD>(p.x, self.nx);
+        let sy = Stencil::new::<QUAD>(p.y, self.ny);
+        let taps = if QUAD { 3 } else { 2 };
+        let (mut a, mut b) = (0.0, 0.0);
+        for t in 0..taps {
+            let row = sy.idx[t] * self.nx;
+            let (mut ra, mut rb) = (0.0, 0.0);
+            for q in 0..taps {
+                ra += sx.w[q] * f[row + sx.idx[q]] as f32;
+                rb += sx.w[q] * g_[row + sx.idx[q]] as f32;
+            }
+            a += sy.w[t] * ra;
+            b += sy.w[t] * rb;
+        }
+        (a, b)
+    }
+
     /// Interpolated value only.
     #[inline(always)]
     pub fn value<const QUAD: bool>(&self, field: &[f64], g: glam::Vec2) -> f32 {
+        if !QUAD {
+            let (c, fx, fy) = self.bilinear(g);
+            let (r0, r1) = (&field[c..c + 2], &field[c + self.nx..c + self.nx + 2]);
+            let a = (1.0 - fx) * r0[0] as f32 + fx * r0[1] as f32;
+            let b = (1.0 - fx) * r1[0] as f32 + fx * r1[1] as f32;
+            return (1.0 - fy) * a + fy * b;
+        }
         let p = g - self.offset;
         let sx = Stencil::new::<QUAD>(p.x, self.nx);
         let sy = Stencil::new::<QUAD>(p.y, self.ny);
@@ -158,10 +205,14 @@ mod tests {
                     (grad - glam::Vec2::new(0.5, -0.25)).length() < 1e-4,
                     "{grad}"
                 );
-                let w: f32 = (-3..=3)
-                    .map(|k| kernel(kind, p.x - (p.x.round() + k as f32)))
-                    .sum();
-                assert!((w - 1.0).abs() < 1e-6);
+                let (first, w) = match kind {
+                    TransferKernel::Linear => taps::<false>(p.x),
+                    TransferKernel::Quadratic => taps::<true>(p.x),
+                };
+                assert!((w.iter().sum::<f32>() - 1.0).abs() < 1e-6);
+                // The weights reproduce the position (first moment).
+                let m: f32 = (0..3).map(|k| w[k] * (first + k as isize) as f32).sum();
+                assert!((m - p.x).abs() < 1e-5, "{kind:?}: {m} vs {}", p.x);
             }
         }
     }

@@ -38,7 +38,7 @@ use glam::Vec2;
 use pressure::{Coefs, Op, Poisson, PoissonScratch};
 use rayon::prelude::*;
 use std::time::Instant;
-use transfer::{Staggered, taps};
+use transfer::{Staggered, floor_i, taps};
 
 /// Stage names in run order.
 pub const STAGES: [&str; 11] = [
@@ -77,8 +77,9 @@ pub const FLIP_RATE: f64 = 60.0;
 /// Largest grid the solver accepts.
 pub const MAX_CELLS: usize = 1 << 24;
 
-/// Cell rows per task of the banded particle → grid loops.
-const BAND: usize = 16;
+/// Fewest cell rows in a band of the particle → grid loops (each band also
+/// reads the particles of a few rows around it).
+const MIN_BAND: usize = 4;
 
 /// The pointer pushing the fluid: everything within the radius is
 /// accelerated along the pointer's motion.
@@ -154,6 +155,8 @@ pub struct FlipSolver {
     alive: usize,
     // `sv` holds the advection's first stage (set by `g2p`).
     k1_ready: bool,
+    // Rows the advection moved particles at most since the sort.
+    moved_rows: usize,
     // Cell rows `[lo, hi)` the grid passes cover: the fluid's rows and a
     // margin for the kernels, the extrapolation and one substep's motion.
     // Faces beyond are never read.
@@ -245,6 +248,7 @@ impl FlipSolver {
             alive: 0,
             k1_ready: false,
             rows: (0, 0),
+            moved_rows: 0,
             kind: vec![AIR; cells],
             static_solid: vec![false; cells],
             solid_vel: vec![Vec2::ZERO; cells],
@@ -794,11 +798,9 @@ impl FlipSolver {
         // Bands of face rows: each scatters the particles of the cell rows
         // within the support into its own accumulators, in sorted order, so
         // the sums do not depend on the thread count.
-        out.par_chunks_mut(BAND * fx)
-            .zip(valid.par_chunks_mut(BAND * fx))
-            .enumerate()
-            .for_each(|(b, (out, valid))| {
-                let r0 = b * BAND;
+        bands(start, nx, out, valid, fx)
+            .into_par_iter()
+            .for_each(|(r0, out, valid)| {
                 let rows = out.len() / fx;
                 let y0 = ((r0 as f32 - s + g.offset.y).max(0.0) as usize).min(ny - 1);
                 let y1 = (((r0 + rows - 1) as f32 + s + g.offset.y) as usize).min(ny - 1);
@@ -1280,27 +1282,36 @@ impl FlipSolver {
 
     /// Moves every particle from `x0` to `target(self, x0)` over a substep of
     /// `dt`, resolved against the walls (continuous collision) and the container.
-    fn move_particles(&mut self, dt: f32, target: impl Fn(&Self, usize, Vec2) -> Vec2 + Sync) {
+    /// Returns the largest vertical move in cells (a maximum: the same for
+    /// any thread count).
+    fn move_particles(
+        &mut self,
+        dt: f32,
+        target: impl Fn(&Self, usize, Vec2) -> Vec2 + Sync,
+    ) -> f32 {
         let mut parts = std::mem::take(&mut self.particles);
         let this = &*self;
-        parts
+        let moved = parts
             .pos
             .par_iter_mut()
             .zip(parts.vel.par_iter_mut())
             .with_min_len(512)
             .enumerate()
-            .for_each(|(i, (pos, vel))| {
+            .map(|(i, (pos, vel))| {
                 let x0 = *pos;
                 let (x, v) = this.boundaries.resolve(x0, target(this, i, x0), *vel, dt);
                 (*pos, *vel) = this.contain(x, v);
-            });
+                (pos.y - x0.y).abs()
+            })
+            .reduce(|| 0.0, f32::max);
         self.particles = parts;
+        moved / self.h
     }
 
     fn advect(&mut self, dt: f32) {
         let scheme = self.params.advection;
         let ready = std::mem::take(&mut self.k1_ready);
-        self.move_particles(dt, |this, i, x0| {
+        let moved = self.move_particles(dt, |this, i, x0| {
             let k1 = if ready {
                 this.sv[i]
             } else {
@@ -1319,6 +1330,9 @@ impl FlipSolver {
                 }
             }
         });
+        // Whole rows a particle can have crossed (a wall or the container
+        // may push it beyond its velocity's reach).
+        self.moved_rows = moved.ceil() as usize;
     }
 
     // ---- volume preservation --------------------------------------------
@@ -1335,14 +1349,11 @@ impl FlipSolver {
             self.tmp_valid.resize(nx * ny, 0);
             // Bands of rows, each scattering the particles that can reach it
             // (in sorted order, so the sums do not depend on the threads).
-            self.weight
-                .par_chunks_mut(BAND * nx)
-                .zip(self.tmp_valid.par_chunks_mut(BAND * nx))
-                .enumerate()
-                .for_each(|(b, (w, occ))| {
+            bands(start, nx, &mut self.weight, &mut self.tmp_valid, nx)
+                .into_par_iter()
+                .for_each(|(r0, w, occ)| {
                     w.iter_mut().for_each(|w| *w = 0.0);
                     occ.iter_mut().for_each(|o| *o = 0);
-                    let r0 = b * BAND;
                     let rows = w.len() / nx;
                     let y0 = r0.saturating_sub(1 + margin);
                     let y1 = (r0 + rows + margin).min(ny - 1);
@@ -1356,10 +1367,8 @@ impl FlipSolver {
                         }
                         // Cell centres at i + 0.5; no clamping at the edges
                         // (the ghost weights stand for what lies beyond).
-                        // (x + 2) truncated is the floor for x > −2 (particles
-                        // stay within the box), without a libm call.
                         let (x, y) = (g.x - 0.5, g.y - 0.5);
-                        let (i0, j0) = ((x + 2.0) as isize - 2, (y + 2.0) as isize - 2);
+                        let (i0, j0) = (floor_i(x), floor_i(y));
                         let (fx, fy) = (x - i0 as f32, y - j0 as f32);
                         let j0 = j0 - r0 as isize;
                         for (dj, wy) in [(0, 1.0 - fy), (1, fy)] {
@@ -1404,10 +1413,10 @@ impl FlipSolver {
     /// density excess `e` (interior cells both ways, surface cells only when
     /// compressed) and moves particles by `∇ψ` (at most half a cell).
     fn correct(&mut self, dt: f32) {
-        // The sort is from before the advection, which moved particles at
-        // most `cfl` cells.
+        // The sort is from before the advection, which moved particles up
+        // to `moved_rows` rows.
         let nx = self.nx;
-        self.cell_weights(self.params.cfl.ceil() as usize);
+        self.cell_weights(self.moved_rows);
         let (ny, out) = (self.ny, self.outside());
         let (kind, weight, rest) = (&self.kind, &self.weight, self.rest_weight);
         let mut rhs = std::mem::take(&mut self.rhs);
@@ -1547,6 +1556,46 @@ impl FlipSolver {
         self.stats.potential_energy = -m * par::sum(pos.len(), |i| g.dot(pos[i]) as f64);
         self.stats.max_speed = self.max_particle_speed();
     }
+}
+
+/// Splits two `width`-wide row buffers into bands of rows holding about the
+/// same number of particles (by the sort's `start` over `nx`-wide cell
+/// rows), so the threads get even shares however the fluid lies. Returns
+/// each band's first row and its rows of both buffers. A face row's sum
+/// does not depend on the banding: whichever band holds it adds the same
+/// particles in sorted order.
+fn bands<'a, A: Send, B: Send>(
+    start: &[u32],
+    nx: usize,
+    mut a: &'a mut [A],
+    mut b: &'a mut [B],
+    width: usize,
+) -> Vec<(usize, &'a mut [A], &'a mut [B])> {
+    let rows = a.len() / width;
+    let cell_rows = (start.len() - 1) / nx;
+    let count = |r: usize| {
+        if r < cell_rows {
+            (start[(r + 1) * nx] - start[r * nx]) as usize
+        } else {
+            0
+        }
+    };
+    let total = start[cell_rows * nx] as usize;
+    let per = (total / (4 * rayon::current_num_threads())).max(2048);
+    let mut out = Vec::new();
+    let (mut r0, mut acc) = (0, 0);
+    for r in 0..rows {
+        acc += count(r);
+        if r + 1 == rows || (acc >= per && r + 1 - r0 >= MIN_BAND) {
+            let n = (r + 1 - r0) * width;
+            let (ha, ta) = std::mem::take(&mut a).split_at_mut(n);
+            let (hb, tb) = std::mem::take(&mut b).split_at_mut(n);
+            (a, b) = (ta, tb);
+            out.push((r0, ha, hb));
+            (r0, acc) = (r + 1, 0);
+        }
+    }
+    out
 }
 
 /// Rows `[lo, hi)` of a `width`-wide buffer with their row index.

@@ -206,6 +206,7 @@ impl Op<'_> {
     fn pass(&self, x: &[f64], out: &mut [f64], combine: impl Fn(usize, f64) -> f64 + Sync) {
         let (nx, flags, co) = (self.nx, self.flags, self.coefs);
         let rows = x.len() / nx;
+        // Small tasks: the fluid may fill only a few rows.
         let per_task = (ROWS_MIN / nx).max(1);
         out.par_chunks_mut(per_task * nx)
             .enumerate()

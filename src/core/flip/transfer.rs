@@ -7,14 +7,24 @@
 #[cfg(test)]
 use super::params::TransferKernel;
 
+/// `⌊x⌋` exactly, without a libm call (no SSE4.1 `roundss` in the
+/// baseline target): truncate, then step down for negative fractions.
+/// (Adding an offset before truncating rounds values just below an integer
+/// up to it, and would put a particle into the next cell.)
+#[inline(always)]
+pub(crate) fn floor_i(x: f32) -> isize {
+    let t = x as isize;
+    t - ((t as f32) > x) as isize
+}
+
 /// First node and weights of the kernel at node coordinate `p` (no
 /// clamping): the hat covers nodes `first, first + 1` (third weight 0), the
-/// quadratic B-spline `first ..= first + 2`. Valid for `p > −2`.
+/// quadratic B-spline `first ..= first + 2`.
 #[inline(always)]
 pub(crate) fn taps<const QUAD: bool>(p: f32) -> (isize, [f32; 3]) {
-    // (p + 2) truncated is the floor for p > −2, without a libm call.
     if QUAD {
-        let c = (p + 2.5) as isize - 2;
+        // Nearest node: ⌊p + ½⌋.
+        let c = floor_i(p + 0.5);
         let s = p - c as f32;
         (
             c - 1,
@@ -25,7 +35,7 @@ pub(crate) fn taps<const QUAD: bool>(p: f32) -> (isize, [f32; 3]) {
             ],
         )
     } else {
-        let i = (p + 2.0) as isize - 2;
+        let i = floor_i(p);
         let f = p - i as f32;
         (i, [1.0 - f, f, 0.0])
     }
@@ -177,6 +187,13 @@ impl Staggered {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn floor_is_exact_next_to_integers() {
+        for x in [62.999996f32, -0.5, -1e-7, 0.0, 3.0, -2.0, 1e6 - 0.0625] {
+            assert_eq!(floor_i(x), x.floor() as isize, "{x}");
+        }
+    }
 
     #[test]
     fn stencils_are_partitions_of_unity_and_reproduce_linear_fields() {

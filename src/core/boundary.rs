@@ -239,7 +239,17 @@ impl Boundaries {
     /// Resolves one particle's substep motion `x0 → x` (velocity `v`, substep
     /// `dt`) against all walls. Returns the corrected position and velocity.
     #[inline]
-    pub fn resolve(&self, x0: Vec2, mut x: Vec2, mut v: Vec2, dt: f32) -> (Vec2, Vec2) {
+    pub fn resolve(&self, x0: Vec2, x: Vec2, v: Vec2, dt: f32) -> (Vec2, Vec2) {
+        // Without colliders only the box remains (the common fluid-in-a-tank
+        // case, inlined into the particle loops).
+        if self.colliders.is_empty() {
+            return self.clamp_domain(x, v);
+        }
+        self.resolve_colliders(x0, x, v, dt)
+    }
+
+    #[inline(never)]
+    fn resolve_colliders(&self, x0: Vec2, mut x: Vec2, mut v: Vec2, dt: f32) -> (Vec2, Vec2) {
         let lo = x0.min(x);
         let hi = x0.max(x);
         for c in &self.colliders {

@@ -38,7 +38,7 @@ use glam::Vec2;
 use pressure::{Coefs, Op, Poisson, PoissonScratch};
 use rayon::prelude::*;
 use std::time::Instant;
-use transfer::{Staggered, floor_i, taps};
+use transfer::{Staggered, cell_index, floor_i, taps};
 
 /// Stage names in run order.
 pub const STAGES: [&str; 11] = [
@@ -605,8 +605,8 @@ impl FlipSolver {
                     DEAD
                 } else {
                     let g = (p - origin) * inv;
-                    let x = (g.x.max(0.0) as usize).min(nx - 1);
-                    let y = (g.y.max(0.0) as usize).min(ny - 1);
+                    let x = cell_index(g.x, nx - 1);
+                    let y = cell_index(g.y, ny - 1);
                     (y * nx + x) as u32
                 };
             });
@@ -1270,8 +1270,8 @@ impl FlipSolver {
         if let Container::Circle { centre, radius } = self.params.container {
             let d = x - centre;
             let r = radius - self.skin();
-            let len = d.length();
-            if len > r {
+            if d.length_squared() > r * r {
+                let len = d.length();
                 let n = d / len;
                 let vn = v.dot(n);
                 return (centre + n * r, if vn > 0.0 { v - n * vn } else { v });
@@ -1352,38 +1352,40 @@ impl FlipSolver {
             bands(start, nx, &mut self.weight, &mut self.tmp_valid, nx)
                 .into_par_iter()
                 .for_each(|(r0, w, occ)| {
-                    w.iter_mut().for_each(|w| *w = 0.0);
-                    occ.iter_mut().for_each(|o| *o = 0);
                     let rows = w.len() / nx;
                     let y0 = r0.saturating_sub(1 + margin);
                     let y1 = (r0 + rows + margin).min(ny - 1);
+                    // Band-local sums with guard rows and columns: a particle
+                    // of the band's range lands in them when it reaches no
+                    // row of the band, so the taps carry no branches.
+                    let guard = 2 + 2 * margin;
+                    let stride = nx + 3;
+                    let mut lw = vec![0.0f32; (rows + 2 * guard) * stride];
+                    let mut lo = vec![0u8; (rows + 2 * guard) * stride];
+                    let top = (rows + 2 * guard - 2) as isize;
                     for &p in &pos[start[y0 * nx] as usize..start[(y1 + 1) * nx] as usize] {
                         let g = (p - origin) * inv;
-                        let row = (g.y.max(0.0) as usize).min(ny - 1).wrapping_sub(r0);
-                        if row < rows {
-                            let c = (g.x.max(0.0) as usize).min(nx - 1);
-                            let o = &mut occ[row * nx + c];
-                            *o = o.saturating_add(1);
-                        }
+                        let rel = |j: isize| (j - r0 as isize + guard as isize).clamp(0, top);
+                        let (cx, cy) = (cell_index(g.x, nx - 1), floor_i(g.y));
+                        let o = &mut lo[rel(cy.min(ny as isize - 1)) as usize * stride + cx + 1];
+                        *o = o.saturating_add(1);
                         // Cell centres at i + 0.5; no clamping at the edges
                         // (the ghost weights stand for what lies beyond).
-                        let (x, y) = (g.x - 0.5, g.y - 0.5);
+                        let x = (g.x - 0.5).clamp(-1.0, nx as f32);
+                        let y = g.y - 0.5;
                         let (i0, j0) = (floor_i(x), floor_i(y));
                         let (fx, fy) = (x - i0 as f32, y - j0 as f32);
-                        let j0 = j0 - r0 as isize;
-                        for (dj, wy) in [(0, 1.0 - fy), (1, fy)] {
-                            let r = j0 + dj;
-                            if r < 0 || r >= rows as isize {
-                                continue;
-                            }
-                            let line = &mut w[r as usize * nx..][..nx];
-                            for (di, wx) in [(0, 1.0 - fx), (1, fx)] {
-                                let i = i0 + di;
-                                if i >= 0 && (i as usize) < nx {
-                                    line[i as usize] += wy * wx;
-                                }
-                            }
-                        }
+                        let at = rel(j0) as usize * stride + (i0 + 1) as usize;
+                        let (a, b) = lw[at..].split_at_mut(stride);
+                        a[0] += (1.0 - fy) * (1.0 - fx);
+                        a[1] += (1.0 - fy) * fx;
+                        b[0] += fy * (1.0 - fx);
+                        b[1] += fy * fx;
+                    }
+                    for r in 0..rows {
+                        let src = (r + guard) * stride + 1;
+                        w[r * nx..][..nx].copy_from_slice(&lw[src..][..nx]);
+                        occ[r * nx..][..nx].copy_from_slice(&lo[src..][..nx]);
                     }
                 });
         }

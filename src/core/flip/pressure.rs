@@ -40,6 +40,9 @@ pub(crate) struct PoissonScratch {
     s: Vec<f64>,
     q: Vec<f64>,
     precon: Vec<f64>,
+    x32: Vec<f32>,
+    z32: Vec<f32>,
+    b32: Vec<f32>,
 }
 
 impl PoissonScratch {
@@ -50,54 +53,105 @@ impl PoissonScratch {
             + self.q.capacity()
             + self.precon.capacity())
             * 8
+            + (self.x32.capacity() + self.z32.capacity() + self.b32.capacity()) * 4
     }
 }
 
-/// The operator's coefficients as f64 arrays (1 where the neighbour is
-/// fluid, else 0; the diagonal and its inverse), so the sweeps over the
-/// interior rows are plain slice arithmetic the compiler vectorises.
+/// The neighbour weights (1 where the neighbour is fluid, else 0) as
+/// arrays, so the sweeps over the interior rows are plain slice arithmetic
+/// the compiler vectorises.
 #[derive(Debug, Clone, Default)]
-pub(crate) struct Coefs {
-    wl: Vec<f64>,
-    wr: Vec<f64>,
-    wd: Vec<f64>,
-    wu: Vec<f64>,
-    dg: Vec<f64>,
-    inv: Vec<f64>,
-    /// Per row, the columns `[first, last + 1)` holding fluid (empty: 0, 0):
-    /// the sweeps skip the air and solid around the fluid.
-    span: Vec<(u32, u32)>,
+struct Weights<T> {
+    wl: Vec<T>,
+    wr: Vec<T>,
+    wd: Vec<T>,
+    wu: Vec<T>,
+    /// `1/d` for the diagonal `d` (0 off the fluid).
+    inv: Vec<T>,
 }
 
-impl Coefs {
-    pub fn memory_bytes(&self) -> usize {
-        6 * self.wl.capacity() * 8 + self.span.capacity() * 8
-    }
+/// f64 or f32 for the operator's passes.
+pub(crate) trait Real:
+    Copy + Send + Sync + Default + std::ops::Add<Output = Self> + std::ops::Mul<Output = Self>
+{
+    fn from_f64(x: f64) -> Self;
+}
 
-    /// From the flags of an `nx`-wide grid.
-    pub fn build(&mut self, flags: &[u8], nx: usize) {
-        let n = flags.len();
+impl Real for f64 {
+    #[inline(always)]
+    fn from_f64(x: f64) -> Self {
+        x
+    }
+}
+
+impl Real for f32 {
+    #[inline(always)]
+    fn from_f64(x: f64) -> Self {
+        x as f32
+    }
+}
+
+impl<T: Real> Weights<T> {
+    fn resize(&mut self, n: usize) {
         for v in [
             &mut self.wl,
             &mut self.wr,
             &mut self.wd,
             &mut self.wu,
-            &mut self.dg,
             &mut self.inv,
         ] {
-            v.resize(n, 0.0);
+            v.resize(n, T::default());
         }
-        let Coefs {
-            wl,
-            wr,
-            wd,
-            wu,
-            dg,
-            inv,
-            span,
-        } = self;
-        span.clear();
-        span.extend(flags.chunks(nx).map(|row| {
+    }
+
+    /// Fills cells `[lo, hi)` from their flags.
+    fn fill(&mut self, flags: &[u8], lo: usize, hi: usize) {
+        for c in lo..hi {
+            let f = flags[c];
+            let bit = |b: u8| T::from_f64(((f >> b) & 1) as f64);
+            self.wl[c] = bit(0);
+            self.wr[c] = bit(1);
+            self.wd[c] = bit(2);
+            self.wu[c] = bit(3);
+            self.inv[c] = T::from_f64(INV_DIAG[(f >> 4) as usize & 7]);
+        }
+    }
+
+    fn capacity_bytes(&self) -> usize {
+        5 * self.wl.capacity() * std::mem::size_of::<T>()
+    }
+}
+
+/// The operator's coefficients: neighbour weights in f64 (PCG, SOR,
+/// residuals) and f32 (the fixed-sweep Jacobi), the diagonal, and each
+/// row's fluid span.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Coefs {
+    w64: Weights<f64>,
+    w32: Weights<f32>,
+    dg: Vec<f64>,
+    /// Per row, the columns `[first, last + 1)` holding fluid (empty: 0, 0):
+    /// the sweeps skip the air and solid around the fluid. Coefficients
+    /// outside the spans are stale and never read.
+    span: Vec<(u32, u32)>,
+}
+
+impl Coefs {
+    pub fn memory_bytes(&self) -> usize {
+        self.w64.capacity_bytes()
+            + self.w32.capacity_bytes()
+            + self.dg.capacity() * 8
+            + self.span.capacity() * 8
+    }
+
+    /// From the flags of an `nx`-wide grid.
+    pub fn build(&mut self, flags: &[u8], nx: usize) {
+        let n = flags.len();
+        self.w64.resize(n);
+        self.w32.resize(n);
+        self.dg.resize(n, 0.0);
+        self.span.clear();
+        self.span.extend(flags.chunks(nx).map(|row| {
             match (
                 row.iter().position(|&f| f & SELF != 0),
                 row.iter().rposition(|&f| f & SELF != 0),
@@ -106,19 +160,14 @@ impl Coefs {
                 _ => (0, 0),
             }
         }));
-        wl.par_iter_mut()
-            .zip(wr.par_iter_mut())
-            .zip(wd.par_iter_mut().zip(wu.par_iter_mut()))
-            .zip(dg.par_iter_mut().zip(inv.par_iter_mut()))
-            .with_min_len(ROWS_MIN)
-            .enumerate()
-            .for_each(|(c, (((l, r), (d, u)), (g, i)))| {
-                let f = flags[c];
-                let bit = |b: u8| ((f >> b) & 1) as f64;
-                (*l, *r, *d, *u) = (bit(0), bit(1), bit(2), bit(3));
-                *g = diag(f);
-                *i = INV_DIAG[(f >> 4) as usize & 7];
-            });
+        for (j, &(lo, hi)) in self.span.iter().enumerate() {
+            let (lo, hi) = (j * nx + lo as usize, j * nx + hi as usize);
+            self.w64.fill(flags, lo, hi);
+            self.w32.fill(flags, lo, hi);
+            for c in lo..hi {
+                self.dg[c] = diag(flags[c]);
+            }
+        }
     }
 }
 
@@ -173,9 +222,9 @@ impl Poisson<'_> {
 /// `Σ` of the fluid neighbours of cell `c` (flags `f`), branch-free: a
 /// missing neighbour reads a clamped index and is multiplied by 0.
 #[inline(always)]
-fn neighbours(x: &[f64], c: usize, nx: usize, f: u8) -> f64 {
+fn neighbours<T: Real>(x: &[T], c: usize, nx: usize, f: u8) -> T {
     let last = x.len() - 1;
-    let m = |bit: u8| ((f >> bit) & 1) as f64;
+    let m = |bit: u8| T::from_f64(((f >> bit) & 1) as f64);
     m(0) * x[c.wrapping_sub(1).min(last)]
         + m(1) * x[(c + 1).min(last)]
         + m(2) * x[c.wrapping_sub(nx).min(last)]
@@ -203,10 +252,15 @@ impl Op<'_> {
     /// through the coefficient slices (vectorised), the first and last rows
     /// through the flags.
     #[inline(always)]
-    fn pass(&self, x: &[f64], out: &mut [f64], combine: impl Fn(usize, f64) -> f64 + Sync) {
+    fn pass<T: Real>(
+        &self,
+        w: &Weights<T>,
+        x: &[T],
+        out: &mut [T],
+        combine: impl Fn(usize, T) -> T + Sync,
+    ) {
         let (nx, flags, co) = (self.nx, self.flags, self.coefs);
         let rows = x.len() / nx;
-        // Small tasks: the fluid may fill only a few rows.
         let per_task = (ROWS_MIN / nx).max(1);
         out.par_chunks_mut(per_task * nx)
             .enumerate()
@@ -215,8 +269,8 @@ impl Op<'_> {
                     let j = k * per_task + r;
                     let (lo, hi) = co.span[j];
                     let (lo, hi) = (lo as usize, hi as usize);
-                    line[..lo].iter_mut().for_each(|o| *o = 0.0);
-                    line[hi..].iter_mut().for_each(|o| *o = 0.0);
+                    line[..lo].iter_mut().for_each(|o| *o = T::default());
+                    line[hi..].iter_mut().for_each(|o| *o = T::default());
                     let base = j * nx;
                     if j == 0 || j + 1 == rows {
                         for i in lo..hi {
@@ -228,8 +282,8 @@ impl Op<'_> {
                     let (lo, len) = (base + lo, hi - lo);
                     let (xl, xr) = (&x[lo - 1..][..len], &x[lo + 1..][..len]);
                     let (xd, xu) = (&x[lo - nx..][..len], &x[lo + nx..][..len]);
-                    let (wl, wr) = (&co.wl[lo..][..len], &co.wr[lo..][..len]);
-                    let (wd, wu) = (&co.wd[lo..][..len], &co.wu[lo..][..len]);
+                    let (wl, wr) = (&w.wl[lo..][..len], &w.wr[lo..][..len]);
+                    let (wd, wu) = (&w.wd[lo..][..len], &w.wu[lo..][..len]);
                     let o = &mut line[lo - base..][..len];
                     for i in 0..len {
                         let s = wl[i] * xl[i] + wr[i] * xr[i] + wd[i] * xd[i] + wu[i] * xu[i];
@@ -242,29 +296,47 @@ impl Op<'_> {
     fn apply(&self, x: &[f64], out: &mut [f64]) {
         let dg = &self.coefs.dg;
         // Non-fluid cells have no neighbours and a zero diagonal: 0.
-        self.pass(x, out, |c, s| dg[c] * x[c] - s);
+        self.pass(&self.coefs.w64, x, out, |c, s| dg[c] * x[c] - s);
     }
 
     fn dot(&self, a: &[f64], b: &[f64]) -> f64 {
         par::sum(a.len(), |i| a[i] * b[i])
     }
 
-    /// Fixed sweeps of Jacobi on `Aφ = b` from the given `φ`.
+    /// Fixed sweeps of Jacobi on `Aφ = b` from the given `φ`, in f32: a
+    /// fixed sweep count leaves errors far above f32 rounding, and half the
+    /// bytes per sweep is what bounds the sweeps' speed.
     pub fn jacobi(
         &self,
         b: &[f64],
-        phi: &mut Vec<f64>,
+        phi: &mut [f64],
         sweeps: u32,
         scratch: &mut PoissonScratch,
     ) -> SolveReport {
         let n = self.flags.len();
-        let inv = &self.coefs.inv;
-        scratch.z.resize(n, 0.0);
+        let w = &self.coefs.w32;
+        let PoissonScratch { x32, z32, b32, .. } = scratch;
+        for v in [&mut *x32, &mut *z32, &mut *b32] {
+            v.resize(n, 0.0);
+        }
+        x32.par_iter_mut()
+            .zip(phi.par_iter())
+            .with_min_len(ROWS_MIN)
+            .for_each(|(x, p)| *x = *p as f32);
+        b32.par_iter_mut()
+            .zip(b.par_iter())
+            .with_min_len(ROWS_MIN)
+            .for_each(|(x, p)| *x = *p as f32);
+        let (inv, b32) = (&w.inv, &*b32);
         for _ in 0..sweeps {
             // φ_c = (b_c + Σ_fluid φ_n) / d; 0 off the fluid (b and 1/d are 0 there).
-            self.pass(phi, &mut scratch.z, |c, s| (b[c] + s) * inv[c]);
-            std::mem::swap(phi, &mut scratch.z);
+            self.pass(w, x32, z32, |c, s| (b32[c] + s) * inv[c]);
+            std::mem::swap(x32, z32);
         }
+        phi.par_iter_mut()
+            .zip(x32.par_iter())
+            .with_min_len(ROWS_MIN)
+            .for_each(|(p, x)| *p = *x as f64);
         SolveReport {
             iterations: sweeps,
             residual: self.residual(b, phi, scratch),
@@ -281,7 +353,7 @@ impl Op<'_> {
         omega: f64,
         scratch: &mut PoissonScratch,
     ) -> SolveReport {
-        let (nx, flags, inv) = (self.nx, self.flags, &self.coefs.inv);
+        let (nx, flags, inv) = (self.nx, self.flags, &self.coefs.w64.inv);
         let n = flags.len();
         let rows = n / nx;
         struct Shared(*mut f64);
@@ -439,7 +511,9 @@ impl Op<'_> {
             return SolveReport::default();
         }
         let bnorm = bb.sqrt();
-        let PoissonScratch { r, z, s, q, precon } = scratch;
+        let PoissonScratch {
+            r, z, s, q, precon, ..
+        } = scratch;
         for v in [&mut *r, &mut *z, &mut *s, &mut *q] {
             v.resize(n, 0.0);
         }

@@ -13,8 +13,15 @@ use super::params::TransferKernel;
 /// up to it, and would put a particle into the next cell.)
 #[inline(always)]
 pub(crate) fn floor_i(x: f32) -> isize {
-    let t = x as isize;
-    t - ((t as f32) > x) as isize
+    // Through i32: one instruction each way (usize conversions are not).
+    let t = x as i32;
+    (t - ((t as f32) > x) as i32) as isize
+}
+
+/// `min(⌊x⌋, hi)` for `x ≥ 0` (clamped to 0 below), through i32.
+#[inline(always)]
+pub(crate) fn cell_index(x: f32, hi: usize) -> usize {
+    (x.max(0.0) as i32).min(hi as i32) as usize
 }
 
 /// First node and weights of the kernel at node coordinate `p` (no
@@ -58,7 +65,7 @@ impl Stencil {
         // Coordinates are ≥ −0.5 (particles stay in the box), so truncation
         // after `max(0)` is the floor (no libm call without SSE4.1).
         if QUAD {
-            let c = ((g + 0.5).max(0.0) as usize).min(n - 1);
+            let c = cell_index(g + 0.5, n - 1);
             let s = g - c as f32;
             let lo = c.saturating_sub(1);
             let hi = (c + 1).min(n - 1);
@@ -72,7 +79,7 @@ impl Stencil {
                 dw: [-(0.5 - s), -2.0 * s, 0.5 + s],
             }
         } else {
-            let i0 = (g.max(0.0) as usize).min(n.saturating_sub(2));
+            let i0 = cell_index(g, n.saturating_sub(2));
             let f = (g - i0 as f32).clamp(0.0, 1.0);
             Self {
                 idx: [i0, (i0 + 1).min(n - 1), i0],
@@ -118,11 +125,11 @@ impl Staggered {
     /// fractions: the bilinear stencil, with the clamps of [`Stencil::new`].
     #[inline(always)]
     fn bilinear(&self, g: glam::Vec2) -> (usize, f32, f32) {
-        let p = (g - self.offset).max(glam::Vec2::ZERO);
-        let i0 = (p.x as usize).min(self.nx - 2);
-        let j0 = (p.y as usize).min(self.ny - 2);
-        let fx = (p.x - i0 as f32).min(1.0);
-        let fy = (p.y - j0 as f32).min(1.0);
+        let p = g - self.offset;
+        let i0 = cell_index(p.x, self.nx - 2);
+        let j0 = cell_index(p.y, self.ny - 2);
+        let fx = (p.x - i0 as i32 as f32).clamp(0.0, 1.0);
+        let fy = (p.y - j0 as i32 as f32).clamp(0.0, 1.0);
         (j0 * self.nx + i0, fx, fy)
     }
 

@@ -1460,7 +1460,7 @@ impl FlipSolver {
         }
         // Jacobi for either pressure solver: the correction only removes the
         // drift the projection leaves, and the warm start carries it over steps.
-        op.jacobi(
+        op.jacobi_sweeps(
             &rhs,
             &mut psi,
             self.params.correction_iterations,

@@ -104,9 +104,13 @@ impl<T: Real> Weights<T> {
         }
     }
 
-    /// Fills cells `[lo, hi)` from their flags.
-    fn fill(&mut self, flags: &[u8], lo: usize, hi: usize) {
-        for c in lo..hi {
+    /// Fills the cells of every row's span from their flags.
+    fn fill(&mut self, flags: &[u8], nx: usize, span: &[(u32, u32)]) {
+        for c in span
+            .iter()
+            .enumerate()
+            .flat_map(|(j, &(lo, hi))| j * nx + lo as usize..j * nx + hi as usize)
+        {
             let f = flags[c];
             let bit = |b: u8| T::from_f64(((f >> b) & 1) as f64);
             self.wl[c] = bit(0);
@@ -160,14 +164,22 @@ impl Coefs {
                 _ => (0, 0),
             }
         }));
-        for (j, &(lo, hi)) in self.span.iter().enumerate() {
-            let (lo, hi) = (j * nx + lo as usize, j * nx + hi as usize);
-            self.w64.fill(flags, lo, hi);
-            self.w32.fill(flags, lo, hi);
-            for c in lo..hi {
-                self.dg[c] = diag(flags[c]);
-            }
-        }
+        let Coefs { w64, w32, dg, span } = self;
+        rayon::join(
+            || w64.fill(flags, nx, span),
+            || {
+                rayon::join(
+                    || w32.fill(flags, nx, span),
+                    || {
+                        for (j, &(lo, hi)) in span.iter().enumerate() {
+                            for c in j * nx + lo as usize..j * nx + hi as usize {
+                                dg[c] = diag(flags[c]);
+                            }
+                        }
+                    },
+                )
+            },
+        );
     }
 }
 
@@ -313,6 +325,21 @@ impl Op<'_> {
         sweeps: u32,
         scratch: &mut PoissonScratch,
     ) -> SolveReport {
+        self.jacobi_sweeps(b, phi, sweeps, scratch);
+        SolveReport {
+            iterations: sweeps,
+            residual: self.residual(b, phi, scratch),
+        }
+    }
+
+    /// [`Self::jacobi`] without the final residual.
+    pub fn jacobi_sweeps(
+        &self,
+        b: &[f64],
+        phi: &mut [f64],
+        sweeps: u32,
+        scratch: &mut PoissonScratch,
+    ) {
         let n = self.flags.len();
         let w = &self.coefs.w32;
         let PoissonScratch { x32, z32, b32, .. } = scratch;
@@ -337,10 +364,6 @@ impl Op<'_> {
             .zip(x32.par_iter())
             .with_min_len(ROWS_MIN)
             .for_each(|(p, x)| *p = *x as f64);
-        SolveReport {
-            iterations: sweeps,
-            residual: self.residual(b, phi, scratch),
-        }
     }
 
     /// Red-black SOR sweeps on `Aφ = b` from the given `φ`: cells with

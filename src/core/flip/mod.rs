@@ -77,6 +77,10 @@ pub const FLIP_RATE: f64 = 60.0;
 /// Largest grid the solver accepts.
 pub const MAX_CELLS: usize = 1 << 24;
 
+/// Rows per rayon task in the row-parallel grid loops (a task per row costs
+/// more to hand out than the row's work).
+const ROWS_PER_TASK: usize = 8;
+
 /// Fewest cell rows in a band of the particle → grid loops (each band also
 /// reads the particles of a few rows around it).
 const MIN_BAND: usize = 4;
@@ -647,6 +651,7 @@ impl FlipSolver {
         self.kind
             .par_chunks_mut(nx)
             .zip(self.solid_vel.par_chunks_mut(nx))
+            .with_min_len(ROWS_PER_TASK)
             .enumerate()
             .for_each(|(j, (krow, vrow))| {
                 for i in 0..nx {
@@ -1057,7 +1062,7 @@ impl FlipSolver {
         let mut rhs = std::mem::take(&mut self.rhs);
         self.divergence_into(&mut rhs);
         let before = par::sum(rhs.len(), |i| rhs[i] * rhs[i]).sqrt();
-        rhs.par_iter_mut().for_each(|b| *b = -*b);
+        rhs.par_iter_mut().with_min_len(4096).for_each(|b| *b = -*b);
         // Warm start: φ scales with the substep length for the same pressure.
         let scale = if self.phi_dt > 0.0 {
             (dt / self.phi_dt) as f64
@@ -1068,6 +1073,7 @@ impl FlipSolver {
         self.phi
             .par_iter_mut()
             .zip(kind.par_iter())
+            .with_min_len(4096)
             .for_each(|(p, &k)| *p = if k == FLUID { *p * scale } else { 0.0 });
         Poisson {
             kind: &self.kind,
@@ -1390,11 +1396,15 @@ impl FlipSolver {
                 });
         }
         let occ = &self.tmp_valid;
-        self.kind.par_iter_mut().enumerate().for_each(|(c, k)| {
-            if *k != SOLID {
-                *k = if occ[c] > 0 { FLUID } else { AIR };
-            }
-        });
+        self.kind
+            .par_iter_mut()
+            .with_min_len(4096)
+            .enumerate()
+            .for_each(|(c, k)| {
+                if *k != SOLID {
+                    *k = if occ[c] > 0 { FLUID } else { AIR };
+                }
+            });
         let (kind, ghost) = (&self.kind, &self.ghost);
         self.weight
             .par_iter_mut()
@@ -1608,6 +1618,7 @@ fn rows_mut<T: Send>(
 ) -> impl IndexedParallelIterator<Item = (usize, &mut [T])> {
     buf[lo * width..hi * width]
         .par_chunks_mut(width)
+        .with_min_len(ROWS_PER_TASK)
         .enumerate()
         .map(move |(k, row)| (lo + k, row))
 }
@@ -1709,6 +1720,7 @@ fn extrapolate_layer(
     tmp[lo * fx..hi * fx]
         .par_chunks_mut(fx)
         .zip(tmp_valid[lo * fx..hi * fx].par_chunks_mut(fx))
+        .with_min_len(ROWS_PER_TASK)
         .enumerate()
         .map(|(k, r)| (lo + k, r))
         .for_each(|(j, (row, vrow))| {

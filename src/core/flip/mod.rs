@@ -819,7 +819,7 @@ impl FlipSolver {
                     let (iy, wy) = taps::<QUAD>(p.y);
                     let v = vel[k][axis];
                     let a = if APIC { aff[k] * h } else { Vec2::ZERO };
-                    for t in 0..taps_n {
+                    for (t, &wt) in wy.iter().enumerate().take(taps_n) {
                         let r = iy + t as isize - r0 as isize;
                         if r < 0 || r >= rows as isize {
                             continue;
@@ -827,7 +827,7 @@ impl FlipSolver {
                         let base = r as usize * stride + (ix + 2) as usize;
                         let (lw, lm) = (&mut sw[base..][..3], &mut sm[base..][..3]);
                         for q in 0..taps_n {
-                            let w = wx[q] * wy[t];
+                            let w = wx[q] * wt;
                             let mut m = v;
                             if APIC {
                                 // The affine term at the face, `C·(x_face − x_p)`.

@@ -285,9 +285,9 @@ impl Op<'_> {
                     line[hi..].iter_mut().for_each(|o| *o = T::default());
                     let base = j * nx;
                     if j == 0 || j + 1 == rows {
-                        for i in lo..hi {
+                        for (i, o) in line.iter_mut().enumerate().take(hi).skip(lo) {
                             let c = base + i;
-                            line[i] = combine(c, neighbours(x, c, nx, flags[c]));
+                            *o = combine(c, neighbours(x, c, nx, flags[c]));
                         }
                         continue;
                     }
@@ -313,6 +313,16 @@ impl Op<'_> {
 
     fn dot(&self, a: &[f64], b: &[f64]) -> f64 {
         par::sum(a.len(), |i| a[i] * b[i])
+    }
+
+    /// The cells of every row's fluid span, in grid order.
+    fn fluid_cells(&self) -> impl DoubleEndedIterator<Item = usize> + '_ {
+        let nx = self.nx;
+        self.coefs
+            .span
+            .iter()
+            .enumerate()
+            .flat_map(move |(j, &(lo, hi))| j * nx + lo as usize..j * nx + hi as usize)
     }
 
     /// Fixed sweeps of Jacobi on `Aφ = b` from the given `φ`, in f32: a
@@ -456,7 +466,7 @@ impl Op<'_> {
         let (nx, flags) = (self.nx, self.flags);
         precon.clear();
         precon.resize(flags.len(), 0.0);
-        for c in 0..flags.len() {
+        for c in self.fluid_cells() {
             let f = flags[c];
             let a = diag(f);
             if f & SELF == 0 || a == 0.0 {
@@ -484,7 +494,9 @@ impl Op<'_> {
     /// `z = M⁻¹ r` with the MIC(0) factor (two triangular sweeps).
     fn apply_mic0(&self, precon: &[f64], r: &[f64], q: &mut [f64], z: &mut [f64]) {
         let (nx, flags) = (self.nx, self.flags);
-        for c in 0..flags.len() {
+        // Over the fluid spans only: outside them `z` stays 0 (zeroed by
+        // `pcg`) and nothing reads `q`.
+        for c in self.fluid_cells() {
             let f = flags[c];
             if f & SELF == 0 || precon[c] == 0.0 {
                 q[c] = 0.0;
@@ -499,7 +511,7 @@ impl Op<'_> {
             }
             q[c] = t * precon[c];
         }
-        for c in (0..flags.len()).rev() {
+        for c in self.fluid_cells().rev() {
             let f = flags[c];
             if f & SELF == 0 || precon[c] == 0.0 {
                 z[c] = 0.0;
@@ -540,6 +552,8 @@ impl Op<'_> {
         for v in [&mut *r, &mut *z, &mut *s, &mut *q] {
             v.resize(n, 0.0);
         }
+        // The preconditioner writes `z` on the fluid spans only.
+        z.fill(0.0);
         // Unknowns off the fluid are 0 (warm starts may carry stale values).
         phi.par_iter_mut()
             .zip(flags.par_iter())

@@ -753,8 +753,7 @@ impl FlipSolver {
         let mut v = std::mem::take(&mut self.v);
         let mut uvalid = std::mem::take(&mut self.uvalid);
         let mut vvalid = std::mem::take(&mut self.vvalid);
-        self.gather(0, ug, &mut u, &mut uvalid);
-        self.gather(1, vg, &mut v, &mut vvalid);
+        self.gather(ug, vg, (&mut u, &mut uvalid), (&mut v, &mut vvalid));
         self.u = u;
         self.v = v;
         self.uvalid = uvalid;
@@ -766,92 +765,69 @@ impl FlipSolver {
         self.v0.copy_from_slice(&self.v);
     }
 
-    /// Face velocities of component `axis` as weighted averages of the
-    /// particles within the kernel's support (a gather per face).
-    fn gather(&self, axis: usize, g: Staggered, out: &mut [f64], valid: &mut [u8]) {
+    /// Face velocities as weighted averages of the particles within the
+    /// kernel's support (both components in one pass over the particles).
+    fn gather(&self, ug: Staggered, vg: Staggered, u: FacesMut, v: FacesMut) {
         // Monomorphised per kernel and transfer: the inner loops carry no
-        // branches and vectorise.
+        // branches.
         let apic = !self.cx.is_empty();
         match (self.params.kernel, apic) {
-            (TransferKernel::Linear, false) => self.gather_k::<false, false>(axis, g, out, valid),
-            (TransferKernel::Linear, true) => self.gather_k::<false, true>(axis, g, out, valid),
-            (TransferKernel::Quadratic, false) => self.gather_k::<true, false>(axis, g, out, valid),
-            (TransferKernel::Quadratic, true) => self.gather_k::<true, true>(axis, g, out, valid),
+            (TransferKernel::Linear, false) => self.gather_k::<false, false>(ug, vg, u, v),
+            (TransferKernel::Linear, true) => self.gather_k::<false, true>(ug, vg, u, v),
+            (TransferKernel::Quadratic, false) => self.gather_k::<true, false>(ug, vg, u, v),
+            (TransferKernel::Quadratic, true) => self.gather_k::<true, true>(ug, vg, u, v),
         }
     }
 
     fn gather_k<const QUAD: bool, const APIC: bool>(
         &self,
-        axis: usize,
-        g: Staggered,
-        out: &mut [f64],
-        valid: &mut [u8],
+        ug: Staggered,
+        vg: Staggered,
+        (u, uvalid): FacesMut,
+        (v, vvalid): FacesMut,
     ) {
         let s = if QUAD { 1.5 } else { 1.0 };
-        let taps_n = if QUAD { 3 } else { 2 };
         let (nx, ny, h) = (self.nx, self.ny, self.h);
         let inv = 1.0 / h;
         let pos = &self.particles.pos;
         let vel = &self.particles.vel;
-        let aff: &[Vec2] = if axis == 0 { &self.cx } else { &self.cy };
+        let (cx, cy) = (&self.cx, &self.cy);
         let start = &self.cell_start;
         let origin = self.origin;
-        let fx = g.nx;
-        // Guard columns (two left, three right): taps past the ends land there
-        // and are dropped (the box walls are solid), with no branch per tap.
-        let stride = fx + 5;
         // Bands of face rows: each scatters the particles of the cell rows
         // within the support into its own accumulators, in sorted order, so
-        // the sums do not depend on the thread count.
-        bands(start, nx, out, valid, fx)
-            .into_par_iter()
-            .for_each(|(r0, out, valid)| {
-                let rows = out.len() / fx;
-                let y0 = ((r0 as f32 - s + g.offset.y).max(0.0) as usize).min(ny - 1);
-                let y1 = (((r0 + rows - 1) as f32 + s + g.offset.y) as usize).min(ny - 1);
-                let mut sw = vec![0.0f32; rows * stride];
-                let mut sm = vec![0.0f32; rows * stride];
+        // the sums do not depend on the thread count. `v` has one row more
+        // (the top faces), which goes to the last band.
+        let bounds = band_bounds(start, nx, ny);
+        let last = bounds.len() - 1;
+        let ub = split_rows(u, ug.nx, &bounds, false);
+        let ubv = split_rows(uvalid, ug.nx, &bounds, false);
+        let vb = split_rows(v, vg.nx, &bounds, true);
+        let vbv = split_rows(vvalid, vg.nx, &bounds, true);
+        bounds
+            .par_iter()
+            .zip(ub.into_par_iter().zip(ubv))
+            .zip(vb.into_par_iter().zip(vbv))
+            .enumerate()
+            .for_each(|(b, ((&(r0, r1), (uo, uok)), (vo, vok)))| {
+                let r1v = if b == last { r1 + 1 } else { r1 };
+                let y0 = ((r0 as f32 - s).max(0.0) as usize).min(ny - 1);
+                let y1 = (((r1v - 1) as f32 + s + 0.5) as usize).min(ny - 1);
+                let mut ua = BandSums::new(r0, r1 - r0, ug.nx);
+                let mut va = BandSums::new(r0, r1v - r0, vg.nx);
                 for k in start[y0 * nx] as usize..start[(y1 + 1) * nx] as usize {
-                    let mut p = (pos[k] - origin) * inv - g.offset;
-                    // The grid may end up to half a cell short of the domain.
-                    p.x = p.x.clamp(-1.0, fx as f32);
-                    let (ix, wx) = taps::<QUAD>(p.x);
-                    let (iy, wy) = taps::<QUAD>(p.y);
-                    let v = vel[k][axis];
-                    let a = if APIC { aff[k] * h } else { Vec2::ZERO };
-                    for (t, &wt) in wy.iter().enumerate().take(taps_n) {
-                        let r = iy + t as isize - r0 as isize;
-                        if r < 0 || r >= rows as isize {
-                            continue;
-                        }
-                        let base = r as usize * stride + (ix + 2) as usize;
-                        let (lw, lm) = (&mut sw[base..][..3], &mut sm[base..][..3]);
-                        for q in 0..taps_n {
-                            let w = wx[q] * wt;
-                            let mut m = v;
-                            if APIC {
-                                // The affine term at the face, `C·(x_face − x_p)`.
-                                m += a.x * ((ix + q as isize) as f32 - p.x)
-                                    + a.y * ((iy + t as isize) as f32 - p.y);
-                            }
-                            lw[q] += w;
-                            lm[q] += w * m;
-                        }
-                    }
+                    let g = (pos[k] - origin) * inv;
+                    let vk = vel[k];
+                    let (au, av) = if APIC {
+                        (cx[k] * h, cy[k] * h)
+                    } else {
+                        (Vec2::ZERO, Vec2::ZERO)
+                    };
+                    ua.add::<QUAD, APIC>(g - ug.offset, vk.x, au);
+                    va.add::<QUAD, APIC>(g - vg.offset, vk.y, av);
                 }
-                for r in 0..rows {
-                    let (lw, lm) = (&sw[r * stride + 2..][..fx], &sm[r * stride + 2..][..fx]);
-                    let (o, ok) = (&mut out[r * fx..][..fx], &mut valid[r * fx..][..fx]);
-                    for i in 0..fx {
-                        if lw[i] > 0.0 {
-                            o[i] = (lm[i] / lw[i]) as f64;
-                            ok[i] = 1;
-                        } else {
-                            o[i] = 0.0;
-                            ok[i] = 0;
-                        }
-                    }
-                }
+                ua.finish(uo, uok);
+                va.finish(vo, vok);
             });
     }
 
@@ -1355,7 +1331,7 @@ impl FlipSolver {
             self.tmp_valid.resize(nx * ny, 0);
             // Bands of rows, each scattering the particles that can reach it
             // (in sorted order, so the sums do not depend on the threads).
-            bands(start, nx, &mut self.weight, &mut self.tmp_valid, nx)
+            bands(start, nx, &mut self.weight, &mut self.tmp_valid)
                 .into_par_iter()
                 .for_each(|(r0, w, occ)| {
                     let rows = w.len() / nx;
@@ -1570,42 +1546,141 @@ impl FlipSolver {
     }
 }
 
-/// Splits two `width`-wide row buffers into bands of rows holding about the
-/// same number of particles (by the sort's `start` over `nx`-wide cell
-/// rows), so the threads get even shares however the fluid lies. Returns
-/// each band's first row and its rows of both buffers. A face row's sum
-/// does not depend on the banding: whichever band holds it adds the same
-/// particles in sorted order.
-fn bands<'a, A: Send, B: Send>(
+/// Splits two `nx`-wide cell-row buffers into bands of rows holding about
+/// the same number of particles (by the sort's `start`), so the threads get
+/// even shares however the fluid lies. Returns each band's first row and its
+/// rows of both buffers. A row's sum does not depend on the banding:
+/// whichever band holds it adds the same particles in sorted order.
+fn bands<'a, A, B>(
     start: &[u32],
     nx: usize,
-    mut a: &'a mut [A],
-    mut b: &'a mut [B],
-    width: usize,
+    a: &'a mut [A],
+    b: &'a mut [B],
 ) -> Vec<(usize, &'a mut [A], &'a mut [B])> {
-    let rows = a.len() / width;
-    let cell_rows = (start.len() - 1) / nx;
-    let count = |r: usize| {
-        if r < cell_rows {
-            (start[(r + 1) * nx] - start[r * nx]) as usize
-        } else {
-            0
+    let bounds = band_bounds(start, nx, a.len() / nx);
+    let (sa, sb) = (
+        split_rows(a, nx, &bounds, false),
+        split_rows(b, nx, &bounds, false),
+    );
+    bounds
+        .iter()
+        .zip(sa.into_iter().zip(sb))
+        .map(|(&(r0, _), (a, b))| (r0, a, b))
+        .collect()
+}
+
+/// A face component's `(values, valid flags)`.
+type FacesMut<'a> = (&'a mut [f64], &'a mut [u8]);
+
+/// A band's weight and momentum sums of one face component, with guard
+/// columns (two left, three right) where taps past the ends land and are
+/// dropped (the box walls are solid), so the taps carry no branches.
+struct BandSums {
+    r0: usize,
+    rows: usize,
+    fx: usize,
+    w: Vec<f32>,
+    m: Vec<f32>,
+}
+
+impl BandSums {
+    const STRIDE_EXTRA: usize = 5;
+
+    fn new(r0: usize, rows: usize, fx: usize) -> Self {
+        let n = rows * (fx + Self::STRIDE_EXTRA);
+        Self {
+            r0,
+            rows,
+            fx,
+            w: vec![0.0; n],
+            m: vec![0.0; n],
         }
-    };
-    let total = start[cell_rows * nx] as usize;
+    }
+
+    /// Adds a particle at node coordinates `p` carrying `value` (and the
+    /// affine term `a · (x_face − x_p)` in cells for APIC).
+    #[inline(always)]
+    fn add<const QUAD: bool, const APIC: bool>(&mut self, mut p: Vec2, value: f32, a: Vec2) {
+        let taps_n = if QUAD { 3 } else { 2 };
+        let stride = self.fx + Self::STRIDE_EXTRA;
+        // The grid may end up to half a cell short of the domain.
+        p.x = p.x.clamp(-1.0, self.fx as f32);
+        let (ix, wx) = taps::<QUAD>(p.x);
+        let (iy, wy) = taps::<QUAD>(p.y);
+        for (t, &wt) in wy.iter().enumerate().take(taps_n) {
+            let r = iy + t as isize - self.r0 as isize;
+            if r < 0 || r >= self.rows as isize {
+                continue;
+            }
+            let base = r as usize * stride + (ix + 2) as usize;
+            let (lw, lm) = (&mut self.w[base..][..3], &mut self.m[base..][..3]);
+            for q in 0..taps_n {
+                let w = wx[q] * wt;
+                let mut m = value;
+                if APIC {
+                    m += a.x * ((ix + q as isize) as f32 - p.x)
+                        + a.y * ((iy + t as isize) as f32 - p.y);
+                }
+                lw[q] += w;
+                lm[q] += w * m;
+            }
+        }
+    }
+
+    /// Writes the averages (0 and invalid where no particle reached).
+    fn finish(&self, out: &mut [f64], valid: &mut [u8]) {
+        let (fx, stride) = (self.fx, self.fx + Self::STRIDE_EXTRA);
+        for r in 0..self.rows {
+            let (lw, lm) = (
+                &self.w[r * stride + 2..][..fx],
+                &self.m[r * stride + 2..][..fx],
+            );
+            let (o, ok) = (&mut out[r * fx..][..fx], &mut valid[r * fx..][..fx]);
+            for i in 0..fx {
+                if lw[i] > 0.0 {
+                    o[i] = (lm[i] / lw[i]) as f64;
+                    ok[i] = 1;
+                } else {
+                    o[i] = 0.0;
+                    ok[i] = 0;
+                }
+            }
+        }
+    }
+}
+
+/// Row bands `[r0, r1)` covering the `rows` cell rows, holding about the
+/// same number of particles each (by the sort's `start`).
+fn band_bounds(start: &[u32], nx: usize, rows: usize) -> Vec<(usize, usize)> {
+    let count = |r: usize| (start[(r + 1) * nx] - start[r * nx]) as usize;
+    let total = start[rows * nx] as usize;
     let per = (total / (4 * rayon::current_num_threads())).max(2048);
     let mut out = Vec::new();
     let (mut r0, mut acc) = (0, 0);
     for r in 0..rows {
         acc += count(r);
         if r + 1 == rows || (acc >= per && r + 1 - r0 >= MIN_BAND) {
-            let n = (r + 1 - r0) * width;
-            let (ha, ta) = std::mem::take(&mut a).split_at_mut(n);
-            let (hb, tb) = std::mem::take(&mut b).split_at_mut(n);
-            (a, b) = (ta, tb);
-            out.push((r0, ha, hb));
+            out.push((r0, r + 1));
             (r0, acc) = (r + 1, 0);
         }
+    }
+    out
+}
+
+/// Splits a `width`-wide row buffer at the bands (the last band takes
+/// one row more when `extra` is set).
+fn split_rows<'a, T>(
+    mut buf: &'a mut [T],
+    width: usize,
+    bounds: &[(usize, usize)],
+    extra: bool,
+) -> Vec<&'a mut [T]> {
+    let mut out = Vec::with_capacity(bounds.len());
+    for (k, &(r0, r1)) in bounds.iter().enumerate() {
+        let rows = r1 - r0 + (extra && k + 1 == bounds.len()) as usize;
+        let (head, tail) = std::mem::take(&mut buf).split_at_mut(rows * width);
+        out.push(head);
+        buf = tail;
     }
     out
 }

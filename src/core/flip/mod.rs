@@ -654,6 +654,21 @@ impl FlipSolver {
             .with_min_len(ROWS_PER_TASK)
             .enumerate()
             .for_each(|(j, (krow, vrow))| {
+                if colliders.is_empty() {
+                    // The container and the box only (no per-cell geometry).
+                    for (i, k) in krow.iter_mut().enumerate() {
+                        let c = j * nx + i;
+                        *k = if stat[c] {
+                            SOLID
+                        } else if start[c + 1] > start[c] {
+                            FLUID
+                        } else {
+                            AIR
+                        };
+                    }
+                    vrow.fill(Vec2::ZERO);
+                    return;
+                }
                 for i in 0..nx {
                     let c = j * nx + i;
                     let x = origin + Vec2::new(i as f32 + 0.5, j as f32 + 0.5) * h;
@@ -1056,6 +1071,7 @@ impl FlipSolver {
             nx: self.nx,
             ny: self.ny,
             outside: self.outside(),
+            rows: self.rows,
         }
         .flags(&mut self.flags);
         self.coefs.build(&self.flags, self.nx);
@@ -1430,6 +1446,7 @@ impl FlipSolver {
             nx,
             ny,
             outside: out,
+            rows: self.rows,
         }
         .flags(&mut self.flags);
         self.coefs.build(&self.flags, self.nx);

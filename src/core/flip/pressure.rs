@@ -22,6 +22,8 @@ pub(crate) struct Poisson<'a> {
     pub ny: usize,
     /// Kind of the outside beyond left, right, bottom, top.
     pub outside: [u8; 4],
+    /// Rows `[lo, hi)` that can hold fluid (the flags are 0 elsewhere).
+    pub rows: (usize, usize),
 }
 
 /// What a solve did.
@@ -199,10 +201,15 @@ impl Poisson<'_> {
     /// The operator's flags for every cell.
     pub fn flags(&self, out: &mut Vec<u8>) {
         let nx = self.nx;
+        let (lo, hi) = self.rows;
         out.resize(nx * self.ny, 0);
-        out.par_chunks_mut(nx)
-            .with_min_len(ROWS_MIN / nx.max(1) + 1)
+        out[..lo * nx].fill(0);
+        out[hi * nx..].fill(0);
+        out[lo * nx..hi * nx]
+            .par_chunks_mut(nx)
+            .with_min_len(8)
             .enumerate()
+            .map(|(k, row)| (lo + k, row))
             .for_each(|(j, row)| {
                 let jj = j as isize;
                 for (i, o) in row.iter_mut().enumerate() {

@@ -7,7 +7,7 @@
 //! |---|---|
 //! | `sort` | counting sort of the particles by cell (cell ranges are contiguous) |
 //! | `classify` | cells become solid (box, container, colliders with their velocity), fluid (hold a particle) or air |
-//! | `p2g` | face velocities gathered from nearby particles (linear or quadratic B-spline; APIC adds the affine term), extrapolated two faces out, kept as the FLIP reference |
+//! | `p2g` | face velocities averaged from nearby particles (linear or quadratic B-spline; APIC adds the affine term), extrapolated two faces out, kept as the FLIP reference |
 //! | `forces` | gravity and the pointer push; solid faces take the solid's velocity |
 //! | `viscosity` | implicit diffusion (Jacobi), skipped when ν = 0 |
 //! | `projection` | pressure Poisson solve (Jacobi, red-black SOR or MIC(0)-PCG), free surface `p = 0`, velocity update, divergence measured |
@@ -17,9 +17,12 @@
 //! | `measure` | once per update: fluid volume, kinetic energy, speeds |
 //! | `reseed` | once per update: particles move from crowded cells into empty interior ones (count conserved) |
 //!
-//! Every parallel loop is a gather over rows of faces or cells, or over
-//! particles, writing only its own element; reductions are fixed-chunk sums;
-//! the sort, the MIC(0) sweeps and the reseeding are serial. Results are
+//! Every parallel loop writes only its own elements: rows of faces or cells,
+//! particles, or bands of rows that sum the particles within reach in sorted
+//! order (P2G and the cell weights: a row's sum does not depend on the
+//! banding); reductions are fixed-chunk sums or maxima; the counting sort,
+//! the MIC(0) sweeps and the reseeding are serial. Grid passes cover the
+//! fluid's rows, Poisson sweeps each row's fluid span. Results are
 //! bit-identical for any thread count.
 
 pub mod params;

@@ -1069,15 +1069,7 @@ impl FlipSolver {
             .zip(kind.par_iter())
             .with_min_len(4096)
             .for_each(|(p, &k)| *p = if k == FLUID { *p * scale } else { 0.0 });
-        Poisson {
-            kind: &self.kind,
-            nx: self.nx,
-            ny: self.ny,
-            outside: self.outside(),
-            rows: self.rows,
-        }
-        .flags(&mut self.flags);
-        self.coefs.build(&self.flags, self.nx);
+        self.build_poisson();
         let op = Op {
             flags: &self.flags,
             coefs: &self.coefs,
@@ -1085,9 +1077,7 @@ impl FlipSolver {
         };
         // A warm start worse than zero (the flow changed a lot since the last
         // step) would make a few Jacobi sweeps add divergence: start cold then.
-        if op.residual(&rhs, &self.phi, &mut self.scratch) >= 1.0 {
-            self.phi.iter_mut().for_each(|p| *p = 0.0);
-        }
+        op.cold_if_worse_than_zero(&rhs, &mut self.phi, &mut self.scratch);
         let report = match self.params.pressure {
             FlipPressure::Jacobi => op.jacobi(
                 &rhs,
@@ -1139,6 +1129,20 @@ impl FlipSolver {
         mark(&mut self.uvalid, nx + 1, 0, ur);
         mark(&mut self.vvalid, nx, 1, vr);
         self.extrapolate();
+    }
+
+    /// Rebuilds the Poisson operator's flags and coefficients from the
+    /// current cell kinds.
+    fn build_poisson(&mut self) {
+        Poisson {
+            kind: &self.kind,
+            nx: self.nx,
+            ny: self.ny,
+            outside: self.outside(),
+            rows: self.rows,
+        }
+        .flags(&mut self.flags);
+        self.coefs.build(&self.flags, self.nx);
     }
 
     /// `u -= ∂φ` on faces between two non-solid cells with fluid on one side
@@ -1444,15 +1448,7 @@ impl FlipSolver {
                 *b = -(e as f64);
             }
         });
-        Poisson {
-            kind: &self.kind,
-            nx,
-            ny,
-            outside: out,
-            rows: self.rows,
-        }
-        .flags(&mut self.flags);
-        self.coefs.build(&self.flags, self.nx);
+        self.build_poisson();
         let op = Op {
             flags: &self.flags,
             coefs: &self.coefs,
@@ -1461,9 +1457,7 @@ impl FlipSolver {
         // Warm start from the last correction: a broad compression persists
         // over many steps, and a few cold sweeps would only ever fix its edges.
         let mut psi = std::mem::take(&mut self.psi);
-        if op.residual(&rhs, &psi, &mut self.scratch) >= 1.0 {
-            psi.iter_mut().for_each(|p| *p = 0.0);
-        }
+        op.cold_if_worse_than_zero(&rhs, &mut psi, &mut self.scratch);
         // Jacobi for either pressure solver: the correction only removes the
         // drift the projection leaves, and the warm start carries it over steps.
         op.jacobi_sweeps(

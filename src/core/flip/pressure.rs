@@ -450,6 +450,18 @@ impl Op<'_> {
         }
     }
 
+    /// Zeroes a warm start `φ` whose residual is not below that of zero.
+    pub fn cold_if_worse_than_zero(
+        &self,
+        b: &[f64],
+        phi: &mut [f64],
+        scratch: &mut PoissonScratch,
+    ) {
+        if self.residual(b, phi, scratch) >= 1.0 {
+            phi.fill(0.0);
+        }
+    }
+
     /// `‖b − Aφ‖ / ‖b‖`.
     pub fn residual(&self, b: &[f64], phi: &[f64], scratch: &mut PoissonScratch) -> f64 {
         let n = self.flags.len();

@@ -164,6 +164,9 @@ pub struct FlipSolver {
     k1_ready: bool,
     // Rows the advection moved particles at most since the sort.
     moved_rows: usize,
+    // The bands' local sums (P2G, cell weights), kept between substeps.
+    band_f32: Vec<f32>,
+    band_u8: Vec<u8>,
     // Cell rows `[lo, hi)` the grid passes cover: the fluid's rows and a
     // margin for the kernels, the extrapolation and one substep's motion.
     // Faces beyond are never read.
@@ -256,6 +259,8 @@ impl FlipSolver {
             k1_ready: false,
             rows: (0, 0),
             moved_rows: 0,
+            band_f32: Vec::new(),
+            band_u8: Vec::new(),
             kind: vec![AIR; cells],
             static_solid: vec![false; cells],
             solid_vel: vec![Vec2::ZERO; cells],
@@ -358,8 +363,12 @@ impl FlipSolver {
             + self.u0.capacity()
             + self.v0.capacity()
             + self.tmp.capacity();
-        let f32s = self.weight.capacity() + self.ghost.capacity() + self.cell_start.capacity();
-        let bytes = self.kind.capacity()
+        let f32s = self.weight.capacity()
+            + self.ghost.capacity()
+            + self.cell_start.capacity()
+            + self.band_f32.capacity();
+        let bytes = self.band_u8.capacity()
+            + self.kind.capacity()
             + self.static_solid.capacity()
             + self.uvalid.capacity()
             + self.vvalid.capacity()
@@ -771,7 +780,15 @@ impl FlipSolver {
         let mut v = std::mem::take(&mut self.v);
         let mut uvalid = std::mem::take(&mut self.uvalid);
         let mut vvalid = std::mem::take(&mut self.vvalid);
-        self.gather(ug, vg, (&mut u, &mut uvalid), (&mut v, &mut vvalid));
+        let mut sums = std::mem::take(&mut self.band_f32);
+        self.gather(
+            ug,
+            vg,
+            (&mut u, &mut uvalid),
+            (&mut v, &mut vvalid),
+            &mut sums,
+        );
+        self.band_f32 = sums;
         self.u = u;
         self.v = v;
         self.uvalid = uvalid;
@@ -785,15 +802,15 @@ impl FlipSolver {
 
     /// Face velocities as weighted averages of the particles within the
     /// kernel's support (both components in one pass over the particles).
-    fn gather(&self, ug: Staggered, vg: Staggered, u: FacesMut, v: FacesMut) {
+    fn gather(&self, ug: Staggered, vg: Staggered, u: FacesMut, v: FacesMut, sums: &mut Vec<f32>) {
         // Monomorphised per kernel and transfer: the inner loops carry no
         // branches.
         let apic = !self.cx.is_empty();
         match (self.params.kernel, apic) {
-            (TransferKernel::Linear, false) => self.gather_k::<false, false>(ug, vg, u, v),
-            (TransferKernel::Linear, true) => self.gather_k::<false, true>(ug, vg, u, v),
-            (TransferKernel::Quadratic, false) => self.gather_k::<true, false>(ug, vg, u, v),
-            (TransferKernel::Quadratic, true) => self.gather_k::<true, true>(ug, vg, u, v),
+            (TransferKernel::Linear, false) => self.gather_k::<false, false>(ug, vg, u, v, sums),
+            (TransferKernel::Linear, true) => self.gather_k::<false, true>(ug, vg, u, v, sums),
+            (TransferKernel::Quadratic, false) => self.gather_k::<true, false>(ug, vg, u, v, sums),
+            (TransferKernel::Quadratic, true) => self.gather_k::<true, true>(ug, vg, u, v, sums),
         }
     }
 
@@ -803,6 +820,7 @@ impl FlipSolver {
         vg: Staggered,
         (u, uvalid): FacesMut,
         (v, vvalid): FacesMut,
+        sums: &mut Vec<f32>,
     ) {
         let s = if QUAD { 1.5 } else { 1.0 };
         let (nx, ny, h) = (self.nx, self.ny, self.h);
@@ -822,17 +840,31 @@ impl FlipSolver {
         let ubv = split_rows(uvalid, ug.nx, &bounds, false);
         let vb = split_rows(v, vg.nx, &bounds, true);
         let vbv = split_rows(vvalid, vg.nx, &bounds, true);
+        // Each band's weight and momentum sums of u, then of v.
+        let (su, sv) = (BandSums::len(ug.nx), BandSums::len(vg.nx));
+        let band_len = |b: usize, (r0, r1): (usize, usize)| {
+            (r1 - r0) * su + (r1 - r0 + (b == last) as usize) * sv
+        };
+        let lens: Vec<usize> = bounds
+            .iter()
+            .enumerate()
+            .map(|(b, &r)| band_len(b, r))
+            .collect();
+        sums.resize(lens.iter().sum(), 0.0);
+        let sb = split_lens(sums, lens);
         bounds
             .par_iter()
             .zip(ub.into_par_iter().zip(ubv))
             .zip(vb.into_par_iter().zip(vbv))
+            .zip(sb)
             .enumerate()
-            .for_each(|(b, ((&(r0, r1), (uo, uok)), (vo, vok)))| {
+            .for_each(|(b, (((&(r0, r1), (uo, uok)), (vo, vok)), sb))| {
                 let r1v = if b == last { r1 + 1 } else { r1 };
+                let (sbu, sbv) = sb.split_at_mut((r1 - r0) * su);
                 let y0 = ((r0 as f32 - s).max(0.0) as usize).min(ny - 1);
                 let y1 = (((r1v - 1) as f32 + s + 0.5) as usize).min(ny - 1);
-                let mut ua = BandSums::new(r0, r1 - r0, ug.nx);
-                let mut va = BandSums::new(r0, r1v - r0, vg.nx);
+                let mut ua = BandSums::new(r0, r1 - r0, ug.nx, sbu);
+                let mut va = BandSums::new(r0, r1v - r0, vg.nx, sbv);
                 for k in start[y0 * nx] as usize..start[(y1 + 1) * nx] as usize {
                     let g = (pos[k] - origin) * inv;
                     let vk = vel[k];
@@ -1354,19 +1386,29 @@ impl FlipSolver {
             self.tmp_valid.resize(nx * ny, 0);
             // Bands of rows, each scattering the particles that can reach it
             // (in sorted order, so the sums do not depend on the threads).
-            bands(start, nx, &mut self.weight, &mut self.tmp_valid)
-                .into_par_iter()
-                .for_each(|(r0, w, occ)| {
+            // Band-local sums with guard rows and columns: a particle of the
+            // band's range lands in them when it reaches no row of the band,
+            // so the taps carry no branches.
+            let guard = 2 + 2 * margin;
+            let stride = nx + 3;
+            let bb = bands(start, nx, &mut self.weight, &mut self.tmp_valid);
+            let lens: Vec<usize> = bb
+                .iter()
+                .map(|(_, w, _)| (w.len() / nx + 2 * guard) * stride)
+                .collect();
+            let total = lens.iter().sum();
+            self.band_f32.resize(total, 0.0);
+            self.band_u8.resize(total, 0);
+            let lws = split_lens(&mut self.band_f32[..total], lens.iter().copied());
+            let los = split_lens(&mut self.band_u8[..total], lens);
+            bb.into_par_iter()
+                .zip(lws.into_par_iter().zip(los))
+                .for_each(|((r0, w, occ), (lw, lo))| {
+                    lw.fill(0.0);
+                    lo.fill(0);
                     let rows = w.len() / nx;
                     let y0 = r0.saturating_sub(1 + margin);
                     let y1 = (r0 + rows + margin).min(ny - 1);
-                    // Band-local sums with guard rows and columns: a particle
-                    // of the band's range lands in them when it reaches no
-                    // row of the band, so the taps carry no branches.
-                    let guard = 2 + 2 * margin;
-                    let stride = nx + 3;
-                    let mut lw = vec![0.0f32; (rows + 2 * guard) * stride];
-                    let mut lo = vec![0u8; (rows + 2 * guard) * stride];
                     let top = (rows + 2 * guard - 2) as isize;
                     for &p in &pos[start[y0 * nx] as usize..start[(y1 + 1) * nx] as usize] {
                         let g = (p - origin) * inv;
@@ -1589,26 +1631,27 @@ type FacesMut<'a> = (&'a mut [f64], &'a mut [u8]);
 /// A band's weight and momentum sums of one face component, with guard
 /// columns (two left, three right) where taps past the ends land and are
 /// dropped (the box walls are solid), so the taps carry no branches.
-struct BandSums {
+struct BandSums<'a> {
     r0: usize,
     rows: usize,
     fx: usize,
-    w: Vec<f32>,
-    m: Vec<f32>,
+    w: &'a mut [f32],
+    m: &'a mut [f32],
 }
 
-impl BandSums {
+impl<'a> BandSums<'a> {
     const STRIDE_EXTRA: usize = 5;
 
-    fn new(r0: usize, rows: usize, fx: usize) -> Self {
-        let n = rows * (fx + Self::STRIDE_EXTRA);
-        Self {
-            r0,
-            rows,
-            fx,
-            w: vec![0.0; n],
-            m: vec![0.0; n],
-        }
+    /// Floats per row of faces `fx` wide (weights and momenta).
+    fn len(fx: usize) -> usize {
+        2 * (fx + Self::STRIDE_EXTRA)
+    }
+
+    /// Zeroed sums over `buf` (`rows × len(fx)` floats).
+    fn new(r0: usize, rows: usize, fx: usize, buf: &'a mut [f32]) -> Self {
+        buf.fill(0.0);
+        let (w, m) = buf.split_at_mut(rows * (fx + Self::STRIDE_EXTRA));
+        Self { r0, rows, fx, w, m }
     }
 
     /// Adds a particle at node coordinates `p` carrying `value` (and the
@@ -1684,19 +1727,28 @@ fn band_bounds(start: &[u32], nx: usize, rows: usize) -> Vec<(usize, usize)> {
 /// Splits a `width`-wide row buffer at the bands (the last band takes
 /// one row more when `extra` is set).
 fn split_rows<'a, T>(
-    mut buf: &'a mut [T],
+    buf: &'a mut [T],
     width: usize,
     bounds: &[(usize, usize)],
     extra: bool,
 ) -> Vec<&'a mut [T]> {
-    let mut out = Vec::with_capacity(bounds.len());
-    for (k, &(r0, r1)) in bounds.iter().enumerate() {
-        let rows = r1 - r0 + (extra && k + 1 == bounds.len()) as usize;
-        let (head, tail) = std::mem::take(&mut buf).split_at_mut(rows * width);
-        out.push(head);
-        buf = tail;
-    }
-    out
+    let last = bounds.len() - 1;
+    let lens = bounds
+        .iter()
+        .enumerate()
+        .map(|(k, &(r0, r1))| (r1 - r0 + (extra && k == last) as usize) * width);
+    split_lens(buf, lens)
+}
+
+/// Consecutive pieces of `buf` of the given lengths.
+fn split_lens<T>(mut buf: &mut [T], lens: impl IntoIterator<Item = usize>) -> Vec<&mut [T]> {
+    lens.into_iter()
+        .map(|n| {
+            let (head, tail) = std::mem::take(&mut buf).split_at_mut(n);
+            buf = tail;
+            head
+        })
+        .collect()
 }
 
 /// Rows `[lo, hi)` of a `width`-wide buffer with their row index.

@@ -338,7 +338,7 @@ impl Boundaries {
     }
 
     /// Keeps `x` inside the domain's wall edges.
-    #[inline]
+    #[inline(always)]
     fn clamp_domain(&self, mut x: Vec2, mut v: Vec2) -> (Vec2, Vec2) {
         let d = &self.domain;
         let s = self.skin;

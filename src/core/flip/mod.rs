@@ -7,13 +7,13 @@
 //! |---|---|
 //! | `sort` | counting sort of the particles by cell (cell ranges are contiguous) |
 //! | `classify` | cells become solid (box, container, colliders with their velocity), fluid (hold a particle) or air |
+//! | `correction` | volume preservation: a second Poisson solve on the particle density (of the last advection's positions) gives displacements out of over-dense cells, applied with this substep's advection |
 //! | `p2g` | face velocities averaged from nearby particles (linear or quadratic B-spline; APIC adds the affine term), extrapolated two faces out, kept as the FLIP reference |
 //! | `forces` | gravity and the pointer push; solid faces take the solid's velocity |
 //! | `viscosity` | implicit diffusion (Jacobi), skipped when ν = 0 |
 //! | `projection` | pressure Poisson solve (Jacobi, red-black SOR or MIC(0)-PCG), free surface `p = 0`, velocity update, divergence measured |
 //! | `g2p` | PIC/FLIP blend or APIC (velocity + affine matrix) |
-//! | `advection` | RK1/2/3 through the grid velocity, then continuous collision with the walls and the container |
-//! | `correction` | volume preservation: a second Poisson solve on the particle density pushes particles out of over-dense cells |
+//! | `advection` | RK1/2/3 through the grid velocity plus the correction's displacement, then continuous collision with the walls and the container |
 //! | `measure` | once per update: fluid volume, kinetic energy, speeds |
 //! | `reseed` | once per update: particles move from crowded cells into empty interior ones (count conserved) |
 //!
@@ -38,7 +38,7 @@ use crate::core::par;
 use crate::core::particles::Particles;
 use crate::core::timing::StageTimes;
 use glam::Vec2;
-use pressure::{Coefs, Op, Poisson, PoissonScratch};
+use pressure::{Coefs, Op, Poisson, PoissonScratch, Real};
 use rayon::prelude::*;
 use std::time::Instant;
 use transfer::{Staggered, cell_index, floor_i, taps};
@@ -47,25 +47,25 @@ use transfer::{Staggered, cell_index, floor_i, taps};
 pub const STAGES: [&str; 11] = [
     "sort",
     "classify",
+    "correction",
     "p2g",
     "forces",
     "viscosity",
     "projection",
     "g2p",
     "advection",
-    "correction",
     "measure",
     "reseed",
 ];
 const SORT: usize = 0;
 const CLASSIFY: usize = 1;
-const P2G: usize = 2;
-const FORCES: usize = 3;
-const VISCOSITY: usize = 4;
-const PROJECTION: usize = 5;
-const G2P: usize = 6;
-const ADVECTION: usize = 7;
-const CORRECTION: usize = 8;
+const CORRECTION: usize = 2;
+const P2G: usize = 3;
+const FORCES: usize = 4;
+const VISCOSITY: usize = 5;
+const PROJECTION: usize = 6;
+const G2P: usize = 7;
+const ADVECTION: usize = 8;
 const MEASURE: usize = 9;
 const RESEED: usize = 10;
 
@@ -162,11 +162,12 @@ pub struct FlipSolver {
     alive: usize,
     // `sv` holds the advection's first stage (set by `g2p`).
     k1_ready: bool,
-    // Rows the advection moved particles at most since the sort.
-    moved_rows: usize,
+    // The correction's displacement per particle (set by `g2p`).
+    sd: Vec<Vec2>,
+    // The Poisson operator is built for this substep's cells (by the correction).
+    poisson_ready: bool,
     // The bands' local sums (P2G, cell weights), kept between substeps.
     band_f32: Vec<f32>,
-    band_u8: Vec<u8>,
     // Cell rows `[lo, hi)` the grid passes cover: the fluid's rows and a
     // margin for the kernels, the extrapolation and one substep's motion.
     // Faces beyond are never read.
@@ -181,6 +182,9 @@ pub struct FlipSolver {
     v: Vec<f64>,
     u0: Vec<f64>,
     v0: Vec<f64>,
+    // The correction's displacement (in cells) on the faces.
+    du: Vec<f32>,
+    dv: Vec<f32>,
     uvalid: Vec<u8>,
     vvalid: Vec<u8>,
     tmp: Vec<f64>,
@@ -257,16 +261,18 @@ impl FlipSolver {
             su: Vec::new(),
             alive: 0,
             k1_ready: false,
+            sd: Vec::new(),
             rows: (0, 0),
-            moved_rows: 0,
+            poisson_ready: false,
             band_f32: Vec::new(),
-            band_u8: Vec::new(),
             kind: vec![AIR; cells],
             static_solid: vec![false; cells],
             solid_vel: vec![Vec2::ZERO; cells],
             u: vec![0.0; (nx + 1) * ny],
             v: vec![0.0; nx * (ny + 1)],
             u0: vec![0.0; (nx + 1) * ny],
+            du: Vec::new(),
+            dv: Vec::new(),
             v0: vec![0.0; nx * (ny + 1)],
             uvalid: vec![0; (nx + 1) * ny],
             vvalid: vec![0; nx * (ny + 1)],
@@ -352,7 +358,8 @@ impl FlipSolver {
     /// Bytes held per particle (state, APIC, sort keys and permutation scratch).
     pub fn particle_bytes(&self) -> usize {
         self.particles.memory_bytes()
-            + (self.cx.capacity() + self.cy.capacity() + self.sv.capacity()) * 8
+            + (self.cx.capacity() + self.cy.capacity() + self.sv.capacity() + self.sd.capacity())
+                * 8
             + (self.cell_of.capacity() + self.order.capacity() + self.su.capacity()) * 4
     }
 
@@ -364,11 +371,12 @@ impl FlipSolver {
             + self.v0.capacity()
             + self.tmp.capacity();
         let f32s = self.weight.capacity()
+            + self.du.capacity()
+            + self.dv.capacity()
             + self.ghost.capacity()
             + self.cell_start.capacity()
             + self.band_f32.capacity();
-        let bytes = self.band_u8.capacity()
-            + self.kind.capacity()
+        let bytes = self.kind.capacity()
             + self.static_solid.capacity()
             + self.uvalid.capacity()
             + self.vvalid.capacity()
@@ -565,8 +573,14 @@ impl FlipSolver {
         self.sort();
         self.timers.add(SORT, t.elapsed());
         let t = Instant::now();
+        self.poisson_ready = false;
         self.classify(dt);
         self.timers.add(CLASSIFY, t.elapsed());
+        if p.density_correction {
+            let t = Instant::now();
+            self.correct();
+            self.timers.add(CORRECTION, t.elapsed());
+        }
         let t = Instant::now();
         self.p2g();
         self.timers.add(P2G, t.elapsed());
@@ -584,14 +598,10 @@ impl FlipSolver {
         let t = Instant::now();
         self.g2p(dt);
         self.timers.add(G2P, t.elapsed());
+
         let t = Instant::now();
         self.advect(dt);
         self.timers.add(ADVECTION, t.elapsed());
-        if p.density_correction {
-            let t = Instant::now();
-            self.correct(dt);
-            self.timers.add(CORRECTION, t.elapsed());
-        }
     }
 
     fn max_particle_speed(&self) -> f32 {
@@ -1101,7 +1111,9 @@ impl FlipSolver {
             .zip(kind.par_iter())
             .with_min_len(4096)
             .for_each(|(p, &k)| *p = if k == FLUID { *p * scale } else { 0.0 });
-        self.build_poisson();
+        if !std::mem::take(&mut self.poisson_ready) {
+            self.build_poisson();
+        }
         let op = Op {
             flags: &self.flags,
             coefs: &self.coefs,
@@ -1180,7 +1192,7 @@ impl FlipSolver {
     /// `u -= ∂φ` on faces between two non-solid cells with fluid on one side
     /// (`φ = 0` in air). With `velocity = false` the gradient is written to
     /// the faces instead (the correction's displacement field).
-    fn gradient_into(&self, phi: &[f64], u: &mut [f64], v: &mut [f64], velocity: bool) {
+    fn gradient_into<T: Real>(&self, phi: &[f64], u: &mut [T], v: &mut [T], velocity: bool) {
         let (nx, ny) = (self.nx, self.ny);
         let out = self.outside();
         let kind = &self.kind;
@@ -1205,9 +1217,10 @@ impl FlipSolver {
                 let active = face(ks(i - 1, j), ks(i, j));
                 let g = if active { ph(i, j) - ph(i - 1, j) } else { 0.0 };
                 if velocity {
-                    *u -= g;
+                    // x + (−g) is x − g exactly.
+                    *u = *u + T::from_f64(-g);
                 } else {
-                    *u = g;
+                    *u = T::from_f64(g);
                 }
             }
         });
@@ -1218,9 +1231,9 @@ impl FlipSolver {
                 let active = face(ks(i, j - 1), ks(i, j));
                 let g = if active { ph(i, j) - ph(i, j - 1) } else { 0.0 };
                 if velocity {
-                    *v -= g;
+                    *v = *v + T::from_f64(-g);
                 } else {
-                    *v = g;
+                    *v = T::from_f64(g);
                 }
             }
         });
@@ -1229,53 +1242,84 @@ impl FlipSolver {
     // ---- grid → particle ------------------------------------------------
 
     fn g2p(&mut self, dt: f32) {
-        match self.params.kernel {
-            TransferKernel::Linear => self.g2p_k::<false>(dt),
-            TransferKernel::Quadratic => self.g2p_k::<true>(dt),
+        match (self.params.kernel, self.params.density_correction) {
+            (TransferKernel::Linear, false) => self.g2p_k::<false, false>(dt),
+            (TransferKernel::Linear, true) => self.g2p_k::<false, true>(dt),
+            (TransferKernel::Quadratic, false) => self.g2p_k::<true, false>(dt),
+            (TransferKernel::Quadratic, true) => self.g2p_k::<true, true>(dt),
         }
     }
 
-    fn g2p_k<const QUAD: bool>(&mut self, dt: f32) {
+    /// `SHIFT`: also interpolates the correction's displacement (always with
+    /// the hat kernel, at most half a cell) for the advection.
+    fn g2p_k<const QUAD: bool, const SHIFT: bool>(&mut self, dt: f32) {
         let (ug, vg) = (self.u_grid(), self.v_grid());
         let (u, v, u0, v0) = (&self.u, &self.v, &self.u0, &self.v0);
-        let (origin, inv) = (self.origin, 1.0 / self.h);
+        let (du, dv) = (&self.du, &self.dv);
+        let (origin, inv, h) = (self.origin, 1.0 / self.h, self.h);
         let pos = &self.particles.pos;
+        let n = pos.len();
         // With the hat kernel the new grid velocity at the particle is the
         // advection's first stage: kept (in the sort's scratch) for `advect`.
-        self.sv.resize(pos.len(), Vec2::ZERO);
+        self.sv.resize(n, Vec2::ZERO);
+        self.sd.resize(if SHIFT { n } else { 0 }, Vec2::ZERO);
         self.k1_ready = !QUAD;
         let k1 = &mut self.sv;
+        let sd = &mut self.sd;
+        // The displacement on the hat stencils `su`, `sv` (the velocities'
+        // too with the hat kernel).
+        let shift =
+            |su, sv| (Vec2::new(ug.lerp(du, su), vg.lerp(dv, sv)) * h).clamp_length_max(0.5 * h);
         match self.params.transfer {
             Transfer::PicFlip => {
                 // `flipness` is the FLIP share per 1/60 s: the PIC share
                 // compounds per substep, so substepping does not add damping.
                 let pic = 1.0 - (self.params.flipness as f64).powf(dt as f64 * FLIP_RATE);
                 let flip = (1.0 - pic) as f32;
-                self.particles
+                #[inline(always)]
+                fn blend(vel: &mut Vec2, k1: &mut Vec2, new: Vec2, old: Vec2, flip: f32) {
+                    let flipped = *vel + new - old;
+                    *vel = new + (flipped - new) * flip;
+                    *k1 = new;
+                }
+                let one = |p: usize, vel: &mut Vec2, k1: &mut Vec2| {
+                    let g = (pos[p] - origin) * inv;
+                    let (a, a0) = ug.value2::<QUAD>(u, u0, g);
+                    let (b, b0) = vg.value2::<QUAD>(v, v0, g);
+                    blend(vel, k1, Vec2::new(a, b), Vec2::new(a0, b0), flip);
+                };
+                let one_shift = |p: usize, vel: &mut Vec2, k1: &mut Vec2| {
+                    let g = (pos[p] - origin) * inv;
+                    let (su, sv) = (ug.bilinear(g), vg.bilinear(g));
+                    let ((a, a0), (b, b0)) = if QUAD {
+                        (ug.value2::<QUAD>(u, u0, g), vg.value2::<QUAD>(v, v0, g))
+                    } else {
+                        (
+                            (ug.lerp(u, su), ug.lerp(u0, su)),
+                            (vg.lerp(v, sv), vg.lerp(v0, sv)),
+                        )
+                    };
+                    blend(vel, k1, Vec2::new(a, b), Vec2::new(a0, b0), flip);
+                    shift(su, sv)
+                };
+                let it = self
+                    .particles
                     .vel
                     .par_iter_mut()
                     .zip(k1.par_iter_mut())
                     .with_min_len(512)
-                    .enumerate()
-                    .for_each(|(p, (vel, k1))| {
-                        let g = (pos[p] - origin) * inv;
-                        let (a, a0) = ug.value2::<QUAD>(u, u0, g);
-                        let (b, b0) = vg.value2::<QUAD>(v, v0, g);
-                        let (new, old) = (Vec2::new(a, b), Vec2::new(a0, b0));
-                        let flipped = *vel + new - old;
-                        *vel = new + (flipped - new) * flip;
-                        *k1 = new;
-                    });
+                    .enumerate();
+                if SHIFT {
+                    it.zip(sd.par_iter_mut())
+                        .for_each(|((p, (vel, k1)), d)| *d = one_shift(p, vel, k1));
+                } else {
+                    it.for_each(|(p, (vel, k1))| one(p, vel, k1));
+                }
             }
             Transfer::Apic => {
-                self.particles
-                    .vel
-                    .par_iter_mut()
-                    .zip(self.cx.par_iter_mut().zip(self.cy.par_iter_mut()))
-                    .zip(k1.par_iter_mut())
-                    .with_min_len(512)
-                    .enumerate()
-                    .for_each(|(p, ((vel, (cx, cy)), k1))| {
+                let (cxs, cys) = (&mut self.cx, &mut self.cy);
+                let one =
+                    |p: usize, vel: &mut Vec2, cx: &mut Vec2, cy: &mut Vec2, k1: &mut Vec2| {
                         let g = (pos[p] - origin) * inv;
                         let (a, ga) = ug.sample::<QUAD>(u, g);
                         let (b, gb) = vg.sample::<QUAD>(v, g);
@@ -1285,7 +1329,28 @@ impl FlipSolver {
                         // with the quadratic kernel gained energy when sloshing).
                         *cx = ga * inv;
                         *cy = gb * inv;
+                        g
+                    };
+
+                let it = self
+                    .particles
+                    .vel
+                    .par_iter_mut()
+                    .zip(cxs.par_iter_mut().zip(cys.par_iter_mut()))
+                    .zip(k1.par_iter_mut())
+                    .with_min_len(512)
+                    .enumerate();
+                if SHIFT {
+                    it.zip(sd.par_iter_mut())
+                        .for_each(|((p, ((vel, (cx, cy)), k1)), d)| {
+                            let g = one(p, vel, cx, cy, k1);
+                            *d = shift(ug.bilinear(g), vg.bilinear(g))
+                        });
+                } else {
+                    it.for_each(|(p, ((vel, (cx, cy)), k1))| {
+                        one(p, vel, cx, cy, k1);
                     });
+                }
             }
         }
     }
@@ -1296,8 +1361,8 @@ impl FlipSolver {
     fn velocity_at(&self, p: Vec2) -> Vec2 {
         let g = (p - self.origin) / self.h;
         Vec2::new(
-            self.u_grid().value::<false>(&self.u, g),
-            self.v_grid().value::<false>(&self.v, g),
+            self.u_grid().value::<false, f64>(&self.u, g),
+            self.v_grid().value::<false, f64>(&self.v, g),
         )
     }
 
@@ -1319,42 +1384,43 @@ impl FlipSolver {
 
     /// Moves every particle from `x0` to `target(self, x0)` over a substep of
     /// `dt`, resolved against the walls (continuous collision) and the container.
-    /// Returns the largest vertical move in cells (a maximum: the same for
-    /// any thread count).
-    fn move_particles(
-        &mut self,
-        dt: f32,
-        target: impl Fn(&Self, usize, Vec2) -> Vec2 + Sync,
-    ) -> f32 {
+    fn move_particles(&mut self, dt: f32, target: impl Fn(&Self, usize, Vec2) -> Vec2 + Sync) {
         let mut parts = std::mem::take(&mut self.particles);
         let this = &*self;
-        let moved = parts
+        parts
             .pos
             .par_iter_mut()
             .zip(parts.vel.par_iter_mut())
             .with_min_len(512)
             .enumerate()
-            .map(|(i, (pos, vel))| {
+            .for_each(|(i, (pos, vel))| {
                 let x0 = *pos;
                 let (x, v) = this.boundaries.resolve(x0, target(this, i, x0), *vel, dt);
                 (*pos, *vel) = this.contain(x, v);
-                (pos.y - x0.y).abs()
-            })
-            .reduce(|| 0.0, f32::max);
+            });
         self.particles = parts;
-        moved / self.h
     }
 
+    /// Moves the particles through the grid velocity, plus the correction's
+    /// displacement (at most half a cell) when it is on.
     fn advect(&mut self, dt: f32) {
+        if self.params.density_correction {
+            self.advect_k::<true>(dt);
+        } else {
+            self.advect_k::<false>(dt);
+        }
+    }
+
+    fn advect_k<const SHIFT: bool>(&mut self, dt: f32) {
         let scheme = self.params.advection;
         let ready = std::mem::take(&mut self.k1_ready);
-        let moved = self.move_particles(dt, |this, i, x0| {
+        self.move_particles(dt, |this, i, x0| {
             let k1 = if ready {
                 this.sv[i]
             } else {
                 this.velocity_at(x0)
             };
-            match scheme {
+            let x = match scheme {
                 Advection::Euler => x0 + k1 * dt,
                 Advection::Rk2 => {
                     let k2 = this.velocity_at(x0 + k1 * (0.5 * dt));
@@ -1365,87 +1431,63 @@ impl FlipSolver {
                     let k3 = this.velocity_at(x0 + k2 * (0.75 * dt));
                     x0 + (k1 * (2.0 / 9.0) + k2 * (1.0 / 3.0) + k3 * (4.0 / 9.0)) * dt
                 }
-            }
+            };
+            if SHIFT { x + this.sd[i] } else { x }
         });
-        // Whole rows a particle can have crossed (a wall or the container
-        // may push it beyond its velocity's reach).
-        self.moved_rows = moved.ceil() as usize;
     }
 
     // ---- volume preservation --------------------------------------------
 
-    /// Particle weight of every cell (hat kernel to the cell centre) plus the
-    /// weight solid neighbours would add if they were full of fluid; cells
-    /// holding a particle become fluid, other non-solid cells air. The sort
-    /// may be stale by `margin` cell rows (particles moved since).
-    fn cell_weights(&mut self, margin: usize) {
+    /// Particle weight of every cell (hat kernel to the cell centre) from a
+    /// fresh sort, plus in fluid cells the weight solid neighbours would add
+    /// if they were full of fluid.
+    fn cell_weights(&mut self) {
         let (nx, ny) = (self.nx, self.ny);
         let (origin, inv) = (self.origin, 1.0 / self.h);
         {
             let (pos, start) = (&self.particles.pos, &self.cell_start);
-            self.tmp_valid.resize(nx * ny, 0);
             // Bands of rows, each scattering the particles that can reach it
             // (in sorted order, so the sums do not depend on the threads).
-            // Band-local sums with guard rows and columns: a particle of the
-            // band's range lands in them when it reaches no row of the band,
-            // so the taps carry no branches.
-            let guard = 2 + 2 * margin;
+            // Band-local sums with two guard rows each side and a guard
+            // column: a particle of the rows next to the band lands in them
+            // when it reaches no row of the band, so the taps carry no branches.
             let stride = nx + 3;
-            let bb = bands(start, nx, &mut self.weight, &mut self.tmp_valid);
+            let bb = bands(start, nx, &mut self.weight);
             let lens: Vec<usize> = bb
                 .iter()
-                .map(|(_, w, _)| (w.len() / nx + 2 * guard) * stride)
+                .map(|(_, w)| (w.len() / nx + 4) * stride)
                 .collect();
             let total = lens.iter().sum();
             self.band_f32.resize(total, 0.0);
-            self.band_u8.resize(total, 0);
-            let lws = split_lens(&mut self.band_f32[..total], lens.iter().copied());
-            let los = split_lens(&mut self.band_u8[..total], lens);
-            bb.into_par_iter()
-                .zip(lws.into_par_iter().zip(los))
-                .for_each(|((r0, w, occ), (lw, lo))| {
-                    lw.fill(0.0);
-                    lo.fill(0);
-                    let rows = w.len() / nx;
-                    let y0 = r0.saturating_sub(1 + margin);
-                    let y1 = (r0 + rows + margin).min(ny - 1);
-                    let top = (rows + 2 * guard - 2) as isize;
-                    for &p in &pos[start[y0 * nx] as usize..start[(y1 + 1) * nx] as usize] {
-                        let g = (p - origin) * inv;
-                        let rel = |j: isize| (j - r0 as isize + guard as isize).clamp(0, top);
-                        let (cx, cy) = (cell_index(g.x, nx - 1), floor_i(g.y));
-                        let o = &mut lo[rel(cy.min(ny as isize - 1)) as usize * stride + cx + 1];
-                        *o = o.saturating_add(1);
-                        // Cell centres at i + 0.5; no clamping at the edges
-                        // (the ghost weights stand for what lies beyond).
-                        let x = (g.x - 0.5).clamp(-1.0, nx as f32);
-                        let y = g.y - 0.5;
-                        let (i0, j0) = (floor_i(x), floor_i(y));
-                        let (fx, fy) = (x - i0 as f32, y - j0 as f32);
-                        let at = rel(j0) as usize * stride + (i0 + 1) as usize;
-                        let (a, b) = lw[at..].split_at_mut(stride);
-                        a[0] += (1.0 - fy) * (1.0 - fx);
-                        a[1] += (1.0 - fy) * fx;
-                        b[0] += fy * (1.0 - fx);
-                        b[1] += fy * fx;
-                    }
-                    for r in 0..rows {
-                        let src = (r + guard) * stride + 1;
-                        w[r * nx..][..nx].copy_from_slice(&lw[src..][..nx]);
-                        occ[r * nx..][..nx].copy_from_slice(&lo[src..][..nx]);
-                    }
-                });
-        }
-        let occ = &self.tmp_valid;
-        self.kind
-            .par_iter_mut()
-            .with_min_len(4096)
-            .enumerate()
-            .for_each(|(c, k)| {
-                if *k != SOLID {
-                    *k = if occ[c] > 0 { FLUID } else { AIR };
+            let lws = split_lens(&mut self.band_f32[..total], lens);
+            bb.into_par_iter().zip(lws).for_each(|((r0, w), lw)| {
+                lw.fill(0.0);
+                let rows = w.len() / nx;
+                // Cell centres at j + 0.5: rows r0 − 1 ..= r0 + rows reach the band.
+                let y0 = r0.saturating_sub(1);
+                let y1 = (r0 + rows).min(ny - 1);
+                let top = rows as isize + 2;
+                for &p in &pos[start[y0 * nx] as usize..start[(y1 + 1) * nx] as usize] {
+                    let g = (p - origin) * inv;
+                    // Cell centres at i + 0.5; no clamping at the edges
+                    // (the ghost weights stand for what lies beyond).
+                    let x = (g.x - 0.5).clamp(-1.0, nx as f32);
+                    let y = g.y - 0.5;
+                    let (i0, j0) = (floor_i(x), floor_i(y));
+                    let (fx, fy) = (x - i0 as f32, y - j0 as f32);
+                    let jr = (j0 - r0 as isize + 2).clamp(0, top) as usize;
+                    let at = jr * stride + (i0 + 1) as usize;
+                    let (a, b) = lw[at..].split_at_mut(stride);
+                    a[0] += (1.0 - fy) * (1.0 - fx);
+                    a[1] += (1.0 - fy) * fx;
+                    b[0] += fy * (1.0 - fx);
+                    b[1] += fy * fx;
+                }
+                for r in 0..rows {
+                    w[r * nx..][..nx].copy_from_slice(&lw[(r + 2) * stride + 1..][..nx]);
                 }
             });
+        }
         let (kind, ghost) = (&self.kind, &self.ghost);
         self.weight
             .par_iter_mut()
@@ -1462,14 +1504,14 @@ impl FlipSolver {
             });
     }
 
-    /// Pushes particles out of over-dense cells: solves `∇²ψ = e` with the
-    /// density excess `e` (interior cells both ways, surface cells only when
-    /// compressed) and moves particles by `∇ψ` (at most half a cell).
-    fn correct(&mut self, dt: f32) {
-        // The sort is from before the advection, which moved particles up
-        // to `moved_rows` rows.
+    /// Volume preservation, on the fresh sort and classification: solves
+    /// `∇²ψ = e` with the density excess `e` (interior cells both ways,
+    /// surface cells only when compressed). `ψ` gives the displacement that
+    /// this substep's advection adds (interpolated by `g2p`). The Poisson
+    /// operator built here serves the projection too (same cells).
+    fn correct(&mut self) {
         let nx = self.nx;
-        self.cell_weights(self.moved_rows);
+        self.cell_weights();
         let (ny, out) = (self.ny, self.outside());
         let (kind, weight, rest) = (&self.kind, &self.weight, self.rest_weight);
         let mut rhs = std::mem::take(&mut self.rhs);
@@ -1491,6 +1533,7 @@ impl FlipSolver {
             }
         });
         self.build_poisson();
+        self.poisson_ready = true;
         let op = Op {
             flags: &self.flags,
             coefs: &self.coefs,
@@ -1498,32 +1541,22 @@ impl FlipSolver {
         };
         // Warm start from the last correction: a broad compression persists
         // over many steps, and a few cold sweeps would only ever fix its edges.
-        let mut psi = std::mem::take(&mut self.psi);
-        op.cold_if_worse_than_zero(&rhs, &mut psi, &mut self.scratch);
+        op.cold_if_worse_than_zero(&rhs, &mut self.psi, &mut self.scratch);
         // Jacobi for either pressure solver: the correction only removes the
         // drift the projection leaves, and the warm start carries it over steps.
         op.jacobi_sweeps(
             &rhs,
-            &mut psi,
+            &mut self.psi,
             self.params.correction_iterations,
             &mut self.scratch,
         );
         self.rhs = rhs;
-        // Displacements (in cells) on the faces, written over the FLIP
-        // reference velocities (not needed again before the next `p2g`).
-        let mut du = std::mem::take(&mut self.u0);
-        let mut dv = std::mem::take(&mut self.v0);
-        self.gradient_into(&psi, &mut du, &mut dv, false);
-        self.psi = psi;
-        let (ug, vg) = (self.u_grid(), self.v_grid());
-        let (origin, inv, h) = (self.origin, 1.0 / self.h, self.h);
-        self.move_particles(dt, |_, _, x0| {
-            let g = (x0 - origin) * inv;
-            let d = Vec2::new(ug.value::<false>(&du, g), vg.value::<false>(&dv, g)) * h;
-            x0 + d.clamp_length_max(0.5 * h)
-        });
-        self.u0 = du;
-        self.v0 = dv;
+        let (mut du, mut dv) = (std::mem::take(&mut self.du), std::mem::take(&mut self.dv));
+        du.resize(self.u.len(), 0.0);
+        dv.resize(self.v.len(), 0.0);
+        self.gradient_into(&self.psi, &mut du, &mut dv, false);
+        self.du = du;
+        self.dv = dv;
     }
 
     /// Moves particles from cells holding more than twice the seeding count
@@ -1582,7 +1615,18 @@ impl FlipSolver {
 
     fn measure(&mut self) {
         self.sort();
-        self.cell_weights(0);
+        // Fluid cells from this sort (solids as classified).
+        let start = &self.cell_start;
+        self.kind
+            .par_iter_mut()
+            .with_min_len(4096)
+            .enumerate()
+            .for_each(|(c, k)| {
+                if *k != SOLID {
+                    *k = if start[c + 1] > start[c] { FLUID } else { AIR };
+                }
+            });
+        self.cell_weights();
         let (w, rest) = (&self.weight, self.rest_weight as f64);
         let h2 = (self.h * self.h) as f64;
         let volume = par::sum(w.len(), |c| (w[c] as f64 / rest).min(1.0)) * h2;
@@ -1602,26 +1646,17 @@ impl FlipSolver {
     }
 }
 
-/// Splits two `nx`-wide cell-row buffers into bands of rows holding about
+/// Splits an `nx`-wide cell-row buffer into bands of rows holding about
 /// the same number of particles (by the sort's `start`), so the threads get
 /// even shares however the fluid lies. Returns each band's first row and its
-/// rows of both buffers. A row's sum does not depend on the banding:
+/// rows. A row's sum does not depend on the banding:
 /// whichever band holds it adds the same particles in sorted order.
-fn bands<'a, A, B>(
-    start: &[u32],
-    nx: usize,
-    a: &'a mut [A],
-    b: &'a mut [B],
-) -> Vec<(usize, &'a mut [A], &'a mut [B])> {
+fn bands<'a, A>(start: &[u32], nx: usize, a: &'a mut [A]) -> Vec<(usize, &'a mut [A])> {
     let bounds = band_bounds(start, nx, a.len() / nx);
-    let (sa, sb) = (
-        split_rows(a, nx, &bounds, false),
-        split_rows(b, nx, &bounds, false),
-    );
     bounds
         .iter()
-        .zip(sa.into_iter().zip(sb))
-        .map(|(&(r0, _), (a, b))| (r0, a, b))
+        .zip(split_rows(a, nx, &bounds, false))
+        .map(|(&(r0, _), a)| (r0, a))
         .collect()
 }
 

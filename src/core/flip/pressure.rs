@@ -140,6 +140,10 @@ pub(crate) struct Coefs {
     /// the sweeps skip the air and solid around the fluid. Coefficients
     /// outside the spans are stale and never read.
     span: Vec<(u32, u32)>,
+    /// Consecutive row ranges covering the grid, each holding about the same
+    /// number of span cells: the passes' rayon tasks (even shares wherever
+    /// the fluid lies; a cell's result does not depend on them).
+    tasks: Vec<(usize, usize)>,
 }
 
 impl Coefs {
@@ -148,6 +152,7 @@ impl Coefs {
             + self.w32.capacity_bytes()
             + self.dg.capacity() * 8
             + self.span.capacity() * 8
+            + self.tasks.capacity() * 16
     }
 
     /// From the flags of an `nx`-wide grid.
@@ -166,7 +171,25 @@ impl Coefs {
                 _ => (0, 0),
             }
         }));
-        let Coefs { w64, w32, dg, span } = self;
+        // Tasks of at least `CELLS_PER_TASK` span cells (a row costs its
+        // span plus a little for the loop).
+        let rows = self.span.len();
+        let cost = |j: usize| (self.span[j].1 - self.span[j].0) as usize + 8;
+        let total: usize = (0..rows).map(cost).sum();
+        let count = (total / CELLS_PER_TASK).clamp(1, MAX_TASKS);
+        self.tasks.clear();
+        let (mut first, mut acc) = (0, 0);
+        for j in 0..rows {
+            acc += cost(j);
+            if acc * count >= total * (self.tasks.len() + 1) && self.tasks.len() + 1 < count {
+                self.tasks.push((first, j + 1));
+                first = j + 1;
+            }
+        }
+        self.tasks.push((first, rows));
+        let Coefs {
+            w64, w32, dg, span, ..
+        } = self;
         rayon::join(
             || w64.fill(flags, nx, span),
             || {
@@ -187,6 +210,9 @@ impl Coefs {
 
 /// Cells per rayon task in the grid loops (keeps task overhead below the work).
 const ROWS_MIN: usize = 4096;
+/// Span cells per task of the operator's passes, and the most tasks.
+const CELLS_PER_TASK: usize = 2048;
+const MAX_TASKS: usize = 16;
 
 /// Per-cell operator flags: bits 0–3 = left/right/down/up neighbour is
 /// fluid, bits 4–6 = the diagonal (non-solid neighbours), bit 7 = fluid.
@@ -266,56 +292,67 @@ pub(crate) struct Op<'a> {
 }
 
 impl Op<'_> {
-    /// `out[c] = combine(c, Σ_fluid x_n)` on every row's fluid span and 0
-    /// elsewhere (what `combine` gives off the fluid): the interior rows
-    /// through the coefficient slices (vectorised), the first and last rows
-    /// through the flags.
+    /// `out[c] = combine(c, Σ_fluid x_n)` on every row's fluid span, and 0
+    /// elsewhere (what `combine` gives off the fluid) when `full` (else
+    /// `out` must already be 0 there): the interior rows through the
+    /// coefficient slices (vectorised), the first and last rows through the
+    /// flags. Tasks are the coefficients' balanced row ranges.
     #[inline(always)]
     fn pass<T: Real>(
         &self,
         w: &Weights<T>,
         x: &[T],
         out: &mut [T],
+        full: bool,
         combine: impl Fn(usize, T) -> T + Sync,
     ) {
         let (nx, flags, co) = (self.nx, self.flags, self.coefs);
         let rows = x.len() / nx;
-        let per_task = (ROWS_MIN / nx).max(1);
-        out.par_chunks_mut(per_task * nx)
-            .enumerate()
-            .for_each(|(k, chunk)| {
-                for (r, line) in chunk.chunks_mut(nx).enumerate() {
-                    let j = k * per_task + r;
-                    let (lo, hi) = co.span[j];
-                    let (lo, hi) = (lo as usize, hi as usize);
+        let mut parts = Vec::with_capacity(co.tasks.len());
+        let mut rest = out;
+        for &(a, b) in &co.tasks {
+            let (head, tail) = rest.split_at_mut((b - a) * nx);
+            parts.push((a, head));
+            rest = tail;
+        }
+        parts.into_par_iter().for_each(|(first, chunk)| {
+            for (r, line) in chunk.chunks_mut(nx).enumerate() {
+                let j = first + r;
+                let (lo, hi) = co.span[j];
+                let (lo, hi) = (lo as usize, hi as usize);
+                if full {
                     line[..lo].iter_mut().for_each(|o| *o = T::default());
                     line[hi..].iter_mut().for_each(|o| *o = T::default());
-                    let base = j * nx;
-                    if j == 0 || j + 1 == rows {
-                        for (i, o) in line.iter_mut().enumerate().take(hi).skip(lo) {
-                            let c = base + i;
-                            *o = combine(c, neighbours(x, c, nx, flags[c]));
-                        }
-                        continue;
-                    }
-                    let (lo, len) = (base + lo, hi - lo);
-                    let (xl, xr) = (&x[lo - 1..][..len], &x[lo + 1..][..len]);
-                    let (xd, xu) = (&x[lo - nx..][..len], &x[lo + nx..][..len]);
-                    let (wl, wr) = (&w.wl[lo..][..len], &w.wr[lo..][..len]);
-                    let (wd, wu) = (&w.wd[lo..][..len], &w.wu[lo..][..len]);
-                    let o = &mut line[lo - base..][..len];
-                    for i in 0..len {
-                        let s = wl[i] * xl[i] + wr[i] * xr[i] + wd[i] * xd[i] + wu[i] * xu[i];
-                        o[i] = combine(lo + i, s);
-                    }
                 }
-            });
+                let base = j * nx;
+                if j == 0 || j + 1 == rows {
+                    for (i, o) in line.iter_mut().enumerate().take(hi).skip(lo) {
+                        let c = base + i;
+                        *o = combine(c, neighbours(x, c, nx, flags[c]));
+                    }
+                    continue;
+                }
+                if hi <= lo {
+                    continue;
+                }
+                let (lo, len) = (base + lo, hi - lo);
+                let (xl, xr) = (&x[lo - 1..][..len], &x[lo + 1..][..len]);
+                let (xd, xu) = (&x[lo - nx..][..len], &x[lo + nx..][..len]);
+                let (wl, wr) = (&w.wl[lo..][..len], &w.wr[lo..][..len]);
+                let (wd, wu) = (&w.wd[lo..][..len], &w.wu[lo..][..len]);
+                let o = &mut line[lo - base..][..len];
+                for i in 0..len {
+                    let s = wl[i] * xl[i] + wr[i] * xr[i] + wd[i] * xd[i] + wu[i] * xu[i];
+                    o[i] = combine(lo + i, s);
+                }
+            }
+        });
     }
 
     fn apply(&self, x: &[f64], out: &mut [f64]) {
         let dg = &self.coefs.dg;
         // Non-fluid cells have no neighbours and a zero diagonal: 0.
-        self.pass(&self.coefs.w64, x, out, |c, s| dg[c] * x[c] - s);
+        self.pass(&self.coefs.w64, x, out, true, |c, s| dg[c] * x[c] - s);
     }
 
     fn dot(&self, a: &[f64], b: &[f64]) -> f64 {
@@ -363,10 +400,13 @@ impl Op<'_> {
         for v in [&mut *x32, &mut *z32, &mut *b32] {
             v.resize(n, 0.0);
         }
+        // 0 off the fluid in both buffers: the sweeps write the spans only.
+        let flags = self.flags;
         x32.par_iter_mut()
-            .zip(phi.par_iter())
+            .zip(phi.par_iter().zip(flags.par_iter()))
             .with_min_len(ROWS_MIN)
-            .for_each(|(x, p)| *x = *p as f32);
+            .for_each(|(x, (p, &f))| *x = if f & SELF != 0 { *p as f32 } else { 0.0 });
+        z32.fill(0.0);
         b32.par_iter_mut()
             .zip(b.par_iter())
             .with_min_len(ROWS_MIN)
@@ -374,7 +414,7 @@ impl Op<'_> {
         let (inv, b32) = (&w.inv, &*b32);
         for _ in 0..sweeps {
             // φ_c = (b_c + Σ_fluid φ_n) / d; 0 off the fluid (b and 1/d are 0 there).
-            self.pass(w, x32, z32, |c, s| (b32[c] + s) * inv[c]);
+            self.pass(w, x32, z32, false, |c, s| (b32[c] + s) * inv[c]);
             std::mem::swap(x32, z32);
         }
         phi.par_iter_mut()

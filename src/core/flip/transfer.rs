@@ -90,6 +90,26 @@ impl Stencil {
     }
 }
 
+/// A field value read as `f32` (face velocities are f64, the correction's
+/// displacements f32).
+pub(crate) trait Sample: Copy {
+    fn f(self) -> f32;
+}
+
+impl Sample for f64 {
+    #[inline(always)]
+    fn f(self) -> f32 {
+        self as f32
+    }
+}
+
+impl Sample for f32 {
+    #[inline(always)]
+    fn f(self) -> f32 {
+        self
+    }
+}
+
 /// A staggered component: `nx × ny` values with node `(0, 0)` at `offset`
 /// (in cells from the grid origin).
 #[derive(Debug, Clone, Copy)]
@@ -124,7 +144,7 @@ impl Staggered {
     /// The hat kernel's cell `(i0, j0)` (its first node's index) and
     /// fractions: the bilinear stencil, with the clamps of [`Stencil::new`].
     #[inline(always)]
-    fn bilinear(&self, g: glam::Vec2) -> (usize, f32, f32) {
+    pub fn bilinear(&self, g: glam::Vec2) -> (usize, f32, f32) {
         let p = g - self.offset;
         let i0 = cell_index(p.x, self.nx - 2);
         let j0 = cell_index(p.y, self.ny - 2);
@@ -133,18 +153,22 @@ impl Staggered {
         (j0 * self.nx + i0, fx, fy)
     }
 
+    /// Bilinear value of `field` at the stencil `(c, fx, fy)` of
+    /// [`Self::bilinear`] (one stencil serves every field on the lattice).
+    #[inline(always)]
+    pub fn lerp<F: Sample>(&self, field: &[F], (c, fx, fy): (usize, f32, f32)) -> f32 {
+        let (r0, r1) = (&field[c..c + 2], &field[c + self.nx..c + self.nx + 2]);
+        let a = (1.0 - fx) * r0[0].f() + fx * r0[1].f();
+        let b = (1.0 - fx) * r1[0].f() + fx * r1[1].f();
+        (1.0 - fy) * a + fy * b
+    }
+
     /// Interpolated values of two fields on this lattice (one stencil).
     #[inline(always)]
     pub fn value2<const QUAD: bool>(&self, f: &[f64], g_: &[f64], g: glam::Vec2) -> (f32, f32) {
         if !QUAD {
-            let (c, fx, fy) = self.bilinear(g);
-            let lerp2 = |v: &[f64]| {
-                let (r0, r1) = (&v[c..c + 2], &v[c + self.nx..c + self.nx + 2]);
-                let a = (1.0 - fx) * r0[0] as f32 + fx * r0[1] as f32;
-                let b = (1.0 - fx) * r1[0] as f32 + fx * r1[1] as f32;
-                (1.0 - fy) * a + fy * b
-            };
-            return (lerp2(f), lerp2(g_));
+            let s = self.bilinear(g);
+            return (self.lerp(f, s), self.lerp(g_, s));
         }
         let p = g - self.offset;
         let sx = Stencil::new::<QUAD>(p.x, self.nx);
@@ -166,13 +190,9 @@ impl Staggered {
 
     /// Interpolated value only.
     #[inline(always)]
-    pub fn value<const QUAD: bool>(&self, field: &[f64], g: glam::Vec2) -> f32 {
+    pub fn value<const QUAD: bool, F: Sample>(&self, field: &[F], g: glam::Vec2) -> f32 {
         if !QUAD {
-            let (c, fx, fy) = self.bilinear(g);
-            let (r0, r1) = (&field[c..c + 2], &field[c + self.nx..c + self.nx + 2]);
-            let a = (1.0 - fx) * r0[0] as f32 + fx * r0[1] as f32;
-            let b = (1.0 - fx) * r1[0] as f32 + fx * r1[1] as f32;
-            return (1.0 - fy) * a + fy * b;
+            return self.lerp(field, self.bilinear(g));
         }
         let p = g - self.offset;
         let sx = Stencil::new::<QUAD>(p.x, self.nx);
@@ -183,7 +203,7 @@ impl Staggered {
             let row = sy.idx[b] * self.nx;
             let mut r = 0.0;
             for a in 0..taps {
-                r += sx.w[a] * field[row + sx.idx[a]] as f32;
+                r += sx.w[a] * field[row + sx.idx[a]].f();
             }
             val += sy.w[b] * r;
         }

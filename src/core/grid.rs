@@ -29,6 +29,7 @@ pub struct NeighbourGrid {
     cell_of: Vec<u32>,
     order: Vec<u32>,
     alive: usize,
+    sorter: CellSort,
 }
 
 impl NeighbourGrid {
@@ -77,8 +78,10 @@ impl NeighbourGrid {
                     (cy * nx + cx) as u32
                 };
             });
-        self.alive = count_cells(&self.cell_of, cells, &mut self.cell_start);
-        place_sorted(&self.cell_of, cells, &self.cell_start, &mut self.order);
+        self.alive = self
+            .sorter
+            .count(&self.cell_of, cells, &mut self.cell_start);
+        self.sorter.place(&self.cell_of, &mut self.order);
     }
 
     pub(crate) fn order_len(&self) -> usize {
@@ -162,6 +165,7 @@ impl NeighbourGrid {
     /// Bytes held by the grid's buffers.
     pub fn memory_bytes(&self) -> usize {
         (self.cell_start.capacity() + self.cell_of.capacity() + self.order.capacity()) * 4
+            + self.sorter.memory_bytes()
     }
 
     /// Cell width actually used (≥ the requested `h`).
@@ -170,35 +174,134 @@ impl NeighbourGrid {
     }
 }
 
-/// Key of a particle that [`count_cells`] and [`place_sorted`] drop (sorted last).
+/// Key of a particle that [`CellSort`] drops (sorted last).
 pub(crate) const DEAD: u32 = u32::MAX;
 
-/// First half of the counting sort (serial: deterministic, ~1 ns per key):
-/// `start[c]..start[c + 1]` will hold the keys of cell `c` (`start` gets
-/// `cells + 1` entries; `start[cells]` is where the dead keys begin).
-/// Returns the number of live keys.
-pub(crate) fn count_cells(keys: &[u32], cells: usize, start: &mut Vec<u32>) -> usize {
-    start.clear();
-    start.resize(cells + 2, 0);
-    for &c in keys {
-        let k = if c == DEAD { cells } else { c as usize };
-        start[k + 1] += 1;
-    }
-    for k in 0..cells + 1 {
-        start[k + 1] += start[k];
-    }
-    start.truncate(cells + 1);
-    start[cells] as usize
+/// Keys per chunk of the parallel counting sort, at least.
+const KEYS_PER_CHUNK: usize = 8192;
+/// Cells per block of the parallel prefix sum, at least.
+const CELLS_PER_BLOCK: usize = 4096;
+
+/// Stable counting sort of keys (cell indices) in two halves, parallel over
+/// contiguous chunks of keys: [`Self::count`] gives each cell's range,
+/// [`Self::place`] the order. A stable sort has one result, so the chunking
+/// (by thread count) does not change it.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct CellSort {
+    /// Key ranges of the chunks.
+    chunks: Vec<(usize, usize)>,
+    /// Per chunk, one entry per cell (and the dead bucket): the chunk's key
+    /// count, then (after `count`) the slot of its first key there.
+    cursors: Vec<u32>,
 }
 
-/// Second half: the stable order (`order[slot] = key index`), dead keys last.
-pub(crate) fn place_sorted(keys: &[u32], cells: usize, start: &[u32], order: &mut Vec<u32>) {
-    order.resize(keys.len(), 0);
-    let mut cursor: Vec<u32> = start[..cells + 1].to_vec();
-    for (i, &c) in keys.iter().enumerate() {
-        let k = if c == DEAD { cells } else { c as usize };
-        order[cursor[k] as usize] = i as u32;
-        cursor[k] += 1;
+impl CellSort {
+    /// First half: `start[c]..start[c + 1]` will hold the keys of cell `c`
+    /// (`start` gets `cells + 1` entries; `start[cells]` is where the dead
+    /// keys begin). Returns the number of live keys.
+    pub fn count(&mut self, keys: &[u32], cells: usize, start: &mut Vec<u32>) -> usize {
+        let k = (keys.len() / KEYS_PER_CHUNK).clamp(1, rayon::current_num_threads().max(1));
+        self.count_in(keys, cells, start, k)
+    }
+
+    fn count_in(&mut self, keys: &[u32], cells: usize, start: &mut Vec<u32>, k: usize) -> usize {
+        let n = keys.len();
+        let w = cells + 1;
+        self.chunks.clear();
+        self.chunks
+            .extend((0..k).map(|i| (i * n / k, (i + 1) * n / k)));
+        self.cursors.resize(k * w, 0);
+        self.cursors
+            .par_chunks_mut(w)
+            .zip(self.chunks.par_iter())
+            .for_each(|(hist, &(a, b))| {
+                hist.fill(0);
+                for &c in &keys[a..b] {
+                    hist[if c == DEAD { cells } else { c as usize }] += 1;
+                }
+            });
+        // Exclusive prefix over (cell, chunk): blocks of cells summed in
+        // parallel, the block offsets serially, then each block's slots.
+        start.clear();
+        start.resize(w, 0);
+        let blocks = w.div_ceil(CELLS_PER_BLOCK.max(w.div_ceil(4 * k)));
+        let bw = w.div_ceil(blocks);
+        let cur = &self.cursors;
+        let totals: Vec<u32> = (0..blocks)
+            .into_par_iter()
+            .map(|b| {
+                let (lo, hi) = (b * bw, ((b + 1) * bw).min(w));
+                (0..k)
+                    .map(|j| cur[j * w..][lo..hi].iter().sum::<u32>())
+                    .sum()
+            })
+            .collect();
+        let mut acc = 0;
+        let offsets: Vec<u32> = totals
+            .iter()
+            .map(|t| {
+                let o = acc;
+                acc += t;
+                o
+            })
+            .collect();
+        struct Shared(*mut u32);
+        // SAFETY: block `b` writes only the entries of its own cells (in
+        // every chunk's row and in `start`); the pointers outlive the loop.
+        unsafe impl Sync for Shared {}
+        let (cp, sp) = (
+            Shared(self.cursors.as_mut_ptr()),
+            Shared(start.as_mut_ptr()),
+        );
+        let (cp, sp) = (&cp, &sp);
+        (0..blocks).into_par_iter().for_each(|b| {
+            let (lo, hi) = (b * bw, ((b + 1) * bw).min(w));
+            let mut acc = offsets[b];
+            for c in lo..hi {
+                // SAFETY: see `Shared`; `c < w` and `j * w + c < k * w`.
+                unsafe {
+                    *sp.0.add(c) = acc;
+                    for j in 0..k {
+                        let e = cp.0.add(j * w + c);
+                        let v = *e;
+                        *e = acc;
+                        acc += v;
+                    }
+                }
+            }
+        });
+        start[cells] as usize
+    }
+
+    /// Second half, after [`Self::count`] on the same keys: the stable order
+    /// (`order[slot] = key index`), dead keys last.
+    pub fn place(&mut self, keys: &[u32], order: &mut Vec<u32>) {
+        order.resize(keys.len(), 0);
+        let w = self.cursors.len() / self.chunks.len().max(1);
+        let cells = w - 1;
+        struct Shared(*mut u32);
+        // SAFETY: the cursors hand every key its own slot (the chunks' slots
+        // of a cell are disjoint ranges), so no slot is written twice; the
+        // pointer outlives the loop.
+        unsafe impl Sync for Shared {}
+        let out = Shared(order.as_mut_ptr());
+        let out = &out;
+        self.cursors
+            .par_chunks_mut(w)
+            .zip(self.chunks.par_iter())
+            .for_each(|(cursor, &(a, b))| {
+                for (i, &c) in keys.iter().enumerate().take(b).skip(a) {
+                    let k = if c == DEAD { cells } else { c as usize };
+                    // SAFETY: see `Shared`; slots are < `keys.len()`.
+                    unsafe { *out.0.add(cursor[k] as usize) = i as u32 };
+                    cursor[k] += 1;
+                }
+            });
+    }
+
+    /// Bytes held.
+    pub fn memory_bytes(&self) -> usize {
+        self.cursors.capacity() * 4 + self.chunks.capacity() * 16
     }
 }
 
@@ -257,6 +360,39 @@ mod tests {
                 .filter(|&j| j != i && sorted[i].distance(sorted[j]) < h)
                 .count();
             assert_eq!(found, brute, "particle {i}");
+        }
+    }
+
+    #[test]
+    fn counting_sort_is_stable_and_the_same_for_any_chunking() {
+        // Nearly sorted keys (as after a substep) with dead ones mixed in.
+        let cells = 97;
+        let mut s = 7u32;
+        let keys: Vec<u32> = (0..20_000u32)
+            .map(|i| {
+                s ^= s << 13;
+                s ^= s >> 17;
+                s ^= s << 5;
+                if s.is_multiple_of(53) {
+                    DEAD
+                } else {
+                    ((i * cells as u32) / 20_000 + s % 3).min(cells as u32 - 1)
+                }
+            })
+            .collect();
+        // Reference: a stable sort of the indices by key.
+        let mut reference: Vec<u32> = (0..keys.len() as u32).collect();
+        reference.sort_by_key(|&i| keys[i as usize]);
+        let live = keys.iter().filter(|&&k| k != DEAD).count();
+        for k in 1..=5 {
+            let (mut sorter, mut start, mut order) = (CellSort::default(), Vec::new(), Vec::new());
+            assert_eq!(sorter.count_in(&keys, cells, &mut start, k), live);
+            sorter.place(&keys, &mut order);
+            assert_eq!(order, reference, "{k} chunks");
+            for c in 0..cells {
+                let n = keys.iter().filter(|&&x| x == c as u32).count() as u32;
+                assert_eq!(start[c + 1] - start[c], n, "cell {c}, {k} chunks");
+            }
         }
     }
 

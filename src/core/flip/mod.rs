@@ -33,7 +33,7 @@ pub use params::{Advection, Container, FlipParams, FlipPressure, Transfer, Trans
 
 use crate::core::boundary::{Boundaries, EdgeKind};
 use crate::core::error::ParamError;
-use crate::core::grid::{DEAD, count_cells, permute, place_sorted};
+use crate::core::grid::{CellSort, DEAD, permute};
 use crate::core::par;
 use crate::core::particles::Particles;
 use crate::core::timing::StageTimes;
@@ -157,6 +157,7 @@ pub struct FlipSolver {
     cell_of: Vec<u32>,
     order: Vec<u32>,
     cell_start: Vec<u32>,
+    sorter: CellSort,
     sv: Vec<Vec2>,
     su: Vec<u32>,
     alive: usize,
@@ -257,6 +258,7 @@ impl FlipSolver {
             cell_of: Vec::new(),
             order: Vec::new(),
             cell_start: vec![0; cells + 1],
+            sorter: CellSort::default(),
             sv: Vec::new(),
             su: Vec::new(),
             alive: 0,
@@ -376,7 +378,8 @@ impl FlipSolver {
             + self.ghost.capacity()
             + self.cell_start.capacity()
             + self.band_f32.capacity();
-        let bytes = self.kind.capacity()
+        let bytes = self.sorter.memory_bytes()
+            + self.kind.capacity()
             + self.static_solid.capacity()
             + self.uvalid.capacity()
             + self.vvalid.capacity()
@@ -638,7 +641,9 @@ impl FlipSolver {
             });
         self.stats.nonfinite_removed +=
             par::count(n, |i| !(pos[i].is_finite() && vel[i].is_finite())) as u64;
-        self.alive = count_cells(&self.cell_of, cells, &mut self.cell_start);
+        self.alive = self
+            .sorter
+            .count(&self.cell_of, cells, &mut self.cell_start);
         // Already in cell order (nothing moved across a cell since the last
         // sort): the permutation is the identity.
         let cell_of = &self.cell_of;
@@ -650,7 +655,7 @@ impl FlipSolver {
         {
             return;
         }
-        place_sorted(&self.cell_of, cells, &self.cell_start, &mut self.order);
+        self.sorter.place(&self.cell_of, &mut self.order);
         let (order, alive) = (&self.order, self.alive);
         permute(order, alive, &mut self.particles.pos, &mut self.sv);
         permute(order, alive, &mut self.particles.vel, &mut self.sv);

@@ -11,7 +11,8 @@
 //! which conserves momentum exactly and is independent of thread scheduling.
 
 use super::{
-    DENSITY, INTEGRATE, PRESSURE, SphSolver, VISCOSITY, WALLS, coincident_dir, density_stats,
+    DENSITY, INTEGRATE, NEIGHBOURS, PRESSURE, SphSolver, VISCOSITY, WALLS, coincident_dir,
+    density_stats,
 };
 use crate::core::grid::NeighbourGrid;
 use crate::core::par;
@@ -46,12 +47,26 @@ impl SphSolver {
         self.near_press.resize(n, 0.0);
         self.nbrs.resize(n, 0);
         self.dv.resize(n, Vec2::ZERO);
+        {
+            let (parts, lanes) = (&self.particles, &mut self.lanes);
+            self.timers.time(NEIGHBOURS, || {
+                fill_lanes(
+                    lanes,
+                    |i| {
+                        let (x, v) = (parts.pos[i], parts.vel[i]);
+                        [x.x, x.y, v.x, v.y]
+                    },
+                    n,
+                )
+            });
+        }
         let grid = &self.grid;
         let b = &self.boundaries;
         let walls = &self.clavet_walls;
         let pos = &self.particles.pos;
         let vel = &self.particles.vel;
         let ids = &self.particles.id;
+        let lanes = &mut self.lanes;
         // One fused neighbour pass: viscosity impulses (σ, β) and both densities.
         let (sigma, beta) = (p.clavet.linear_viscosity, p.clavet.quadratic_viscosity);
         let viscous = sigma > 0.0 || beta > 0.0;
@@ -70,6 +85,7 @@ impl SphSolver {
             let stage = if viscous { VISCOSITY } else { DENSITY };
             let (dv, dens, near, nbrs) =
                 (&mut self.dv, &mut self.dens, &mut self.near, &mut self.nbrs);
+            let lanes = &*lanes;
             self.timers.time(stage, || {
                 dv.par_iter_mut()
                     .zip(dens.par_iter_mut())
@@ -80,7 +96,7 @@ impl SphSolver {
                     .for_each(|(i, (((dvi, d), nr), nb))| {
                         let xi = pos[i];
                         let vi = vel[i];
-                        let l = Pass1::gather(grid, pos, vel, xi, vi, viscous, &c1);
+                        let l = Pass1::gather(grid, lanes, xi, vi, viscous, &c1);
                         let (mut acc, mut rho, mut rho_n, c, coinc) = l.sum();
                         rho -= 1.0;
                         rho_n -= 1.0;
@@ -118,6 +134,10 @@ impl SphSolver {
             self.timers.time(DENSITY, || {
                 par::gather(press, |i| k * (dens[i] - rest));
                 par::gather(near_press, |i| kn * near[i]);
+                // The pressures into the value lanes (positions stay).
+                let [_, _, a, b] = lanes;
+                par::gather(&mut a[..n], |i| press[i]);
+                par::gather(&mut b[..n], |i| near_press[i]);
             });
         }
         density_stats(&mut self.stats, &self.nbrs, &self.dens, rest);
@@ -126,6 +146,7 @@ impl SphSolver {
             let press = &self.press;
             let near_press = &self.near_press;
             let dv = &self.dv;
+            let lanes = &self.lanes;
             let out = &mut self.sv;
             out.resize(n, Vec2::ZERO);
             let dt2 = dt * dt;
@@ -134,7 +155,7 @@ impl SphSolver {
                 par::gather(out, |i| {
                     let xi = pos[i];
                     let (pi, pni) = (press[i], near_press[i]);
-                    let l = Pass2::gather(grid, pos, press, near_press, xi, pi, pni, &c2);
+                    let l = Pass2::gather(grid, lanes, xi, pi, pni, &c2);
                     let (mut dx, coinc) = l.sum();
                     if coinc > 1 {
                         grid.for_each_near(xi, |j| {
@@ -185,6 +206,76 @@ impl SphSolver {
 /// stay bit-identical whatever the thread count.
 const L: usize = 8;
 
+/// `lanes[..][i] = f(i)` for the `n` particles, and a chunk of padding.
+fn fill_lanes(lanes: &mut [Vec<f32>; 4], f: impl Fn(usize) -> [f32; 4] + Sync, n: usize) {
+    use rayon::prelude::*;
+    for l in lanes.iter_mut() {
+        l.resize(n + L, 0.0);
+    }
+    let [a, b, c, d] = lanes;
+    a[..n]
+        .par_iter_mut()
+        .zip(b[..n].par_iter_mut())
+        .zip(c[..n].par_iter_mut().zip(d[..n].par_iter_mut()))
+        .with_min_len(par::MIN_LEN)
+        .enumerate()
+        .for_each(|(i, ((a, b), (c, d)))| [*a, *b, *c, *d] = f(i));
+}
+
+/// `LIVE[n]`: the first `n` lanes all ones, the rest zero (a bit mask, so
+/// the selects below are exact and vectorise).
+const LIVE: [[u32; L]; L + 1] = {
+    let mut t = [[0u32; L]; L + 1];
+    let mut n = 0;
+    while n <= L {
+        let mut k = 0;
+        while k < n {
+            t[n][k] = u32::MAX;
+            k += 1;
+        }
+        n += 1;
+    }
+    t
+};
+
+/// `a` in the lanes of `m`, `b` elsewhere.
+#[inline(always)]
+fn select(m: u32, a: f32, b: f32) -> f32 {
+    f32::from_bits((a.to_bits() & m) | (b.to_bits() & !m))
+}
+
+/// The live-lane mask of the chunk from `base` of a row ending at `end`.
+#[inline(always)]
+fn live(base: usize, end: usize) -> &'static [u32; L] {
+    &LIVE[(end - base).min(L)]
+}
+
+/// The chunk of `L` lanes from `base` (in bounds: the lanes are padded).
+#[inline(always)]
+fn chunk(v: &[f32], base: usize) -> &[f32; L] {
+    v[base..base + L].try_into().expect("padded lanes")
+}
+
+/// Offsets to the candidates `base..min(base + L, end)`; lanes past `end`
+/// get `(far, 0)`, beyond `h`, so they contribute nothing.
+#[inline(always)]
+fn lane_offsets(
+    lx: &[f32],
+    ly: &[f32],
+    base: usize,
+    end: usize,
+    xi: Vec2,
+    far: f32,
+) -> ([f32; L], [f32; L]) {
+    let (xs, ys, m) = (chunk(lx, base), chunk(ly, base), live(base, end));
+    let (mut dx, mut dy) = ([0.0; L], [0.0; L]);
+    for k in 0..L {
+        dx[k] = select(m[k], xs[k] - xi.x, far);
+        dy[k] = select(m[k], ys[k] - xi.y, 0.0);
+    }
+    (dx, dy)
+}
+
 /// Per-pass constants of the lane kernels.
 #[derive(Clone, Copy)]
 struct Consts {
@@ -214,8 +305,7 @@ impl Pass1 {
     #[allow(clippy::too_many_arguments)]
     fn gather(
         grid: &NeighbourGrid,
-        pos: &[Vec2],
-        vel: &[Vec2],
+        lanes: &[Vec<f32>; 4],
         xi: Vec2,
         vi: Vec2,
         viscous: bool,
@@ -224,8 +314,7 @@ impl Pass1 {
         #[inline(always)]
         fn body(
             g: &NeighbourGrid,
-            pos: &[Vec2],
-            vel: &[Vec2],
+            lanes: &[Vec<f32>; 4],
             xi: Vec2,
             vi: Vec2,
             visc: bool,
@@ -234,9 +323,9 @@ impl Pass1 {
             let mut l = Pass1::default();
             for rg in g.near_ranges(xi) {
                 if visc {
-                    l.row::<true>(pos, vel, rg, xi, vi, c);
+                    l.row::<true>(lanes, rg, xi, vi, c);
                 } else {
-                    l.row::<false>(pos, vel, rg, xi, vi, c);
+                    l.row::<false>(lanes, rg, xi, vi, c);
                 }
             }
             l
@@ -245,21 +334,20 @@ impl Pass1 {
         #[target_feature(enable = "avx2")]
         fn wide(
             g: &NeighbourGrid,
-            pos: &[Vec2],
-            vel: &[Vec2],
+            lanes: &[Vec<f32>; 4],
             xi: Vec2,
             vi: Vec2,
             visc: bool,
             c: &Consts,
         ) -> Pass1 {
-            body(g, pos, vel, xi, vi, visc, c)
+            body(g, lanes, xi, vi, visc, c)
         }
         #[cfg(target_arch = "x86_64")]
         if crate::core::par::avx2() {
             // SAFETY: the CPU supports AVX2 (checked at run time).
-            return unsafe { wide(grid, pos, vel, xi, vi, viscous, c) };
+            return unsafe { wide(grid, lanes, xi, vi, viscous, c) };
         }
-        body(grid, pos, vel, xi, vi, viscous, c)
+        body(grid, lanes, xi, vi, viscous, c)
     }
 
     /// One candidate row. `q = max(1 − r/h, 0)` zeroes pairs beyond `h`; the
@@ -267,23 +355,20 @@ impl Pass1 {
     #[inline(always)]
     fn row<const VISC: bool>(
         &mut self,
-        pos: &[Vec2],
-        vel: &[Vec2],
+        [lx, ly, lvx, lvy]: &[Vec<f32>; 4],
         rg: Range<usize>,
         xi: Vec2,
         vi: Vec2,
         c: &Consts,
     ) {
-        let (xj, vj) = (&pos[rg.clone()], &vel[rg]);
-        for (xs, vs) in xj.chunks(L).zip(vj.chunks(L)) {
-            let (mut dx, mut dy) = ([c.far; L], [0.0; L]);
+        for base in rg.clone().step_by(L) {
+            let (dx, dy) = lane_offsets(lx, ly, base, rg.end, xi, c.far);
             let (mut ux, mut uy) = ([0.0; L], [0.0; L]);
-            for k in 0..xs.len() {
-                dx[k] = xs[k].x - xi.x;
-                dy[k] = xs[k].y - xi.y;
-                if VISC {
-                    ux[k] = vi.x - vs[k].x;
-                    uy[k] = vi.y - vs[k].y;
+            if VISC {
+                let (vx, vy, m) = (chunk(lvx, base), chunk(lvy, base), live(base, rg.end));
+                for k in 0..L {
+                    ux[k] = select(m[k], vi.x - vx[k], 0.0);
+                    uy[k] = select(m[k], vi.y - vy[k], 0.0);
                 }
             }
             for k in 0..L {
@@ -336,21 +421,16 @@ impl Pass2 {
     #[allow(clippy::too_many_arguments)]
     fn gather(
         grid: &NeighbourGrid,
-        pos: &[Vec2],
-        press: &[f32],
-        near: &[f32],
+        lanes: &[Vec<f32>; 4],
         xi: Vec2,
         pi: f32,
         pni: f32,
         c: &Consts,
     ) -> Self {
         #[inline(always)]
-        #[allow(clippy::too_many_arguments)]
         fn body(
             g: &NeighbourGrid,
-            pos: &[Vec2],
-            press: &[f32],
-            near: &[f32],
+            lanes: &[Vec<f32>; 4],
             xi: Vec2,
             pi: f32,
             pni: f32,
@@ -358,56 +438,48 @@ impl Pass2 {
         ) -> Pass2 {
             let mut l = Pass2::default();
             for rg in g.near_ranges(xi) {
-                l.row(pos, press, near, rg, xi, pi, pni, c);
+                l.row(lanes, rg, xi, pi, pni, c);
             }
             l
         }
         #[cfg(target_arch = "x86_64")]
         #[target_feature(enable = "avx2")]
-        #[allow(clippy::too_many_arguments)]
         fn wide(
             g: &NeighbourGrid,
-            pos: &[Vec2],
-            press: &[f32],
-            near: &[f32],
+            lanes: &[Vec<f32>; 4],
             xi: Vec2,
             pi: f32,
             pni: f32,
             c: &Consts,
         ) -> Pass2 {
-            body(g, pos, press, near, xi, pi, pni, c)
+            body(g, lanes, xi, pi, pni, c)
         }
         #[cfg(target_arch = "x86_64")]
         if crate::core::par::avx2() {
             // SAFETY: the CPU supports AVX2 (checked at run time).
-            return unsafe { wide(grid, pos, press, near, xi, pi, pni, c) };
+            return unsafe { wide(grid, lanes, xi, pi, pni, c) };
         }
-        body(grid, pos, press, near, xi, pi, pni, c)
+        body(grid, lanes, xi, pi, pni, c)
     }
 
     /// One candidate row of `Δx_i −= dt² [½(P_i+P_j) q + ½(Pn_i+Pn_j) q²] r̂_ij`.
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
     fn row(
         &mut self,
-        pos: &[Vec2],
-        press: &[f32],
-        near: &[f32],
+        [lx, ly, lp, lpn]: &[Vec<f32>; 4],
         rg: Range<usize>,
         xi: Vec2,
         pi: f32,
         pni: f32,
         c: &Consts,
     ) {
-        let (xj, pj, pnj) = (&pos[rg.clone()], &press[rg.clone()], &near[rg]);
-        for ((xs, ps), pns) in xj.chunks(L).zip(pj.chunks(L)).zip(pnj.chunks(L)) {
-            let (mut dx, mut dy) = ([c.far; L], [0.0; L]);
+        for base in rg.clone().step_by(L) {
+            let (dx, dy) = lane_offsets(lx, ly, base, rg.end, xi, c.far);
+            let (ps, pns, m) = (chunk(lp, base), chunk(lpn, base), live(base, rg.end));
             let (mut p, mut pn) = ([0.0; L], [0.0; L]);
-            for k in 0..xs.len() {
-                dx[k] = xs[k].x - xi.x;
-                dy[k] = xs[k].y - xi.y;
-                p[k] = ps[k];
-                pn[k] = pns[k];
+            for k in 0..L {
+                p[k] = select(m[k], ps[k], 0.0);
+                pn[k] = select(m[k], pns[k], 0.0);
             }
             for k in 0..L {
                 let r2 = dx[k] * dx[k] + dy[k] * dy[k];
@@ -459,6 +531,10 @@ mod tests {
             g.permute(&mut vel, &mut Vec::new());
             let press: Vec<f32> = (0..n).map(|_| rnd() * 10.0 - 3.0).collect();
             let near: Vec<f32> = (0..n).map(|_| rnd() * 5.0).collect();
+            let mut lanes1: [Vec<f32>; 4] = Default::default();
+            fill_lanes(&mut lanes1, |i| [pos[i].x, pos[i].y, vel[i].x, vel[i].y], n);
+            let mut lanes2: [Vec<f32>; 4] = Default::default();
+            fill_lanes(&mut lanes2, |i| [pos[i].x, pos[i].y, press[i], near[i]], n);
             let c = Consts {
                 inv_h: 1.0 / h,
                 far: 2.0 * h,
@@ -469,10 +545,8 @@ mod tests {
             };
             for i in 0..n {
                 let (xi, vi) = (pos[i], vel[i]);
-                let (acc, rho, rho_n, cnt, _) =
-                    Pass1::gather(&g, &pos, &vel, xi, vi, true, &c).sum();
-                let (dx, _) =
-                    Pass2::gather(&g, &pos, &press, &near, xi, press[i], near[i], &c).sum();
+                let (acc, rho, rho_n, cnt, _) = Pass1::gather(&g, &lanes1, xi, vi, true, &c).sum();
+                let (dx, _) = Pass2::gather(&g, &lanes2, xi, press[i], near[i], &c).sum();
                 let (mut e_acc, mut e_rho, mut e_rn, mut e_c, mut e_dx) =
                     (Vec2::ZERO, 0.0f32, 0.0f32, 0u32, Vec2::ZERO);
                 for j in (0..n).filter(|&j| j != i) {

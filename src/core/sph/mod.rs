@@ -106,6 +106,10 @@ pub struct SphSolver {
     near: Vec<f32>,
     near_press: Vec<f32>,
     dv: Vec<Vec2>,
+    /// Lane copies (structs of arrays, padded by a chunk of lanes) that the
+    /// neighbour kernels read eight at a time: x, y and two values
+    /// (velocity in the first pass, pressures in the second).
+    lanes: [Vec<f32>; 4],
     // Incompressible only.
     vadv: Vec<Vec2>,
     aii: Vec<f32>,
@@ -164,6 +168,7 @@ impl SphSolver {
             sv: Vec::new(),
             sf: Vec::new(),
             su: Vec::new(),
+            lanes: Default::default(),
             timers: StageTimes::new(&STAGES),
             stats: SphStats::default(),
         };
@@ -286,6 +291,7 @@ impl SphSolver {
             + f(&self.src)
             + f(&self.ap)
             + f(&self.sf)
+            + self.lanes.iter().map(f).sum::<usize>()
             + self.nbrs.capacity() * 2
             + self.su.capacity() * 4
     }

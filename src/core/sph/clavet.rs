@@ -302,7 +302,6 @@ struct Pass1 {
 
 impl Pass1 {
     /// All candidates of particle `xi`.
-    #[allow(clippy::too_many_arguments)]
     fn gather(
         grid: &NeighbourGrid,
         lanes: &[Vec<f32>; 4],
@@ -418,7 +417,6 @@ struct Pass2 {
 
 impl Pass2 {
     /// All candidates of particle `xi`.
-    #[allow(clippy::too_many_arguments)]
     fn gather(
         grid: &NeighbourGrid,
         lanes: &[Vec<f32>; 4],

@@ -42,7 +42,7 @@ fn kinetic(s: &SphSolver) -> f64 {
 }
 
 #[test]
-#[ignore = "known failure (issue 2 open): density passes; floor pressure +2.06 % (limit 2 %) and free-surface particles pop to ~0.2 m/s"]
+#[ignore = "known failure (issue 2 open): density and floor pressure (−1.4 %) pass; top-layer particles oscillate sideways up to 0.06 m/s (limit 0.022)"]
 fn hydrostatic_column_incompressible() {
     // 0.5 m of water in a 0.4 m wide tank, s = 1 cm.
     let (w, depth, s) = (0.4f32, 0.5f32, 0.01f32);
@@ -241,7 +241,6 @@ fn wall_dragged_at_50_m_per_s_leaves_no_particle_inside_clavet() {
 }
 
 #[test]
-#[ignore = "known failure (issue 2 open): IISPH diverges when a thin blade stacks particles at 50 m/s"]
 fn wall_dragged_at_50_m_per_s_leaves_no_particle_inside_incompressible() {
     wall_drag(PressureSolver::Incompressible);
 }

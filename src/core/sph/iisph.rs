@@ -1,7 +1,7 @@
 //! Implicit incompressible SPH (Ihmsen, Cornelis, Solenthaler, Horvath &
 //! Teschner 2014), in the matrix-free form of Koschier et al. 2019.
 //!
-//! The pressure Poisson equation `Δt² ∇·(∇p/ρ) = ρ₀ − ρ*` is solved per
+//! The pressure Poisson equation `Δt² ∇·(∇p/ρ) = min(ρ₀ − ρ*, 0)` is solved per
 //! particle by relaxed Jacobi with `p ≥ 0` (free surface). Walls contribute
 //! `ρ₀ V_b(d)` to the density and `−2 (p_i/ρ_i²) ρ₀ ∇V_b` to the pressure
 //! acceleration (pressure mirroring), with `V_b` the tabulated boundary volume
@@ -140,7 +140,12 @@ impl SphSolver {
                         let bi = bgrad[i] * rho0;
                         // Walls: only the velocity relative to the (moving) wall compresses.
                         let rho_star = dens[i] + dt * (m * div + vi.dot(bi) - rho0 * *s);
-                        *s = rho0 - rho_star;
+                        // Compression only (as SPlisHSPlasH clamps ρ* ≥ ρ₀):
+                        // `p ≥ 0` cannot pull an under-dense (surface,
+                        // expanding) particle back. Measured without it: a
+                        // blade stacking particles at 50 m/s diverged, and a
+                        // settled column's floor pressure was 2 % high.
+                        *s = (rho0 - rho_star).min(0.0);
                         let gi = gsum * m;
                         let ri2 = dens[i] * dens[i];
                         *a = -dt2 / ri2 * ((gi + bi * MIRROR).dot(gi + bi) + m * m * g2);

@@ -20,10 +20,11 @@
 //! Every parallel loop writes only its own elements: rows of faces or cells,
 //! particles, or bands of rows that sum the particles within reach in sorted
 //! order (P2G and the cell weights: a row's sum does not depend on the
-//! banding); reductions are fixed-chunk sums or maxima; the counting sort,
-//! the MIC(0) sweeps and the reseeding are serial. Grid passes cover the
-//! fluid's rows, Poisson sweeps each row's fluid span. Results are
-//! bit-identical for any thread count.
+//! banding); reductions are fixed-chunk sums or maxima; the counting sort
+//! runs over chunks of particles (a stable sort has one result for any
+//! chunking); the MIC(0) sweeps and the reseeding are serial. Grid passes
+//! cover the fluid's rows, Poisson sweeps each row's fluid span (on row tasks
+//! balanced by fluid cells). Results are bit-identical for any thread count.
 
 pub mod params;
 mod pressure;

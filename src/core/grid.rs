@@ -8,7 +8,7 @@
 //! After [`NeighbourGrid::build`] the caller reorders its particle arrays with
 //! [`NeighbourGrid::permute`]: particles of one cell are then contiguous, and a
 //! row of three cells is one contiguous index range (good for caches, no lists).
-//! The counting sort ([`CellSort`], shared with the FLIP solver) runs over
+//! The counting sort (`CellSort`, shared with the FLIP solver) runs over
 //! chunks of particles in parallel; being stable, its order is the same for
 //! any chunking, so for any thread count.
 

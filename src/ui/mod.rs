@@ -153,14 +153,20 @@ fn overlay(
                     ui.end_row();
                 }
             });
-            // Stacked history of stage times.
-            let names: Vec<&str> = profile.stages.iter().map(|s| s.name).collect();
+            // Stacked history of stage times (stages skipped in the last
+            // step are left out of the legend, which must fit the plot).
+            let stages: Vec<(&str, bool)> = profile.stages.iter().map(|s| (s.name, s.ran)).collect();
             Plot::new("stage_history")
-                .height(130.0)
-                .legend(Legend::default())
+                .height(170.0)
+                .legend(
+                    Legend::default()
+                        .text_style(egui::TextStyle::Small)
+                        .follow_insertion_order(true)
+                        .background_alpha(0.6),
+                )
                 .show(ui, |plot| {
                     let mut base = vec![0.0; state.history.len()];
-                    for (k, name) in names.iter().enumerate() {
+                    for (k, &(name, ran)) in stages.iter().enumerate() {
                         let pts: Vec<[f64; 2]> = state
                             .history
                             .iter()
@@ -170,7 +176,9 @@ fn overlay(
                                 [i as f64, base[i]]
                             })
                             .collect();
-                        plot.line(Line::new(*name, PlotPoints::from(pts)).fill(0.0));
+                        if ran {
+                            plot.line(Line::new(name, PlotPoints::from(pts)).fill(0.0));
+                        }
                     }
                 });
             ui.separator();

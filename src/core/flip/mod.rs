@@ -602,7 +602,6 @@ impl FlipSolver {
         let t = Instant::now();
         self.g2p(dt);
         self.timers.add(G2P, t.elapsed());
-
         let t = Instant::now();
         self.advect(dt);
         self.timers.add(ADVECTION, t.elapsed());
@@ -1753,11 +1752,23 @@ fn band_bounds(start: &[u32], nx: usize, rows: usize) -> Vec<(usize, usize)> {
     let count = |r: usize| (start[(r + 1) * nx] - start[r * nx]) as usize;
     let total = start[rows * nx] as usize;
     let per = (total / (4 * rayon::current_num_threads())).max(2048);
+    balanced_rows(rows, per, MIN_BAND, count)
+}
+
+/// Consecutive row ranges `[r0, r1)` covering `rows` rows, each closed once
+/// its `cost` reaches `per` and it holds at least `min_rows` rows (the last
+/// takes the rest): tasks of even work.
+fn balanced_rows(
+    rows: usize,
+    per: usize,
+    min_rows: usize,
+    cost: impl Fn(usize) -> usize,
+) -> Vec<(usize, usize)> {
     let mut out = Vec::new();
     let (mut r0, mut acc) = (0, 0);
     for r in 0..rows {
-        acc += count(r);
-        if r + 1 == rows || (acc >= per && r + 1 - r0 >= MIN_BAND) {
+        acc += cost(r);
+        if r + 1 == rows || (acc >= per && r + 1 - r0 >= min_rows) {
             out.push((r0, r + 1));
             (r0, acc) = (r + 1, 0);
         }

@@ -72,11 +72,13 @@ struct Weights<T> {
     inv: Vec<T>,
 }
 
-/// f64 or f32 for the operator's passes.
+/// f64 or f32 grid values (the operator's passes, face fields read by the
+/// interpolation).
 pub(crate) trait Real:
     Copy + Send + Sync + Default + std::ops::Add<Output = Self> + std::ops::Mul<Output = Self>
 {
     fn from_f64(x: f64) -> Self;
+    fn to_f32(self) -> f32;
 }
 
 impl Real for f64 {
@@ -84,12 +86,20 @@ impl Real for f64 {
     fn from_f64(x: f64) -> Self {
         x
     }
+    #[inline(always)]
+    fn to_f32(self) -> f32 {
+        self as f32
+    }
 }
 
 impl Real for f32 {
     #[inline(always)]
     fn from_f64(x: f64) -> Self {
         x as f32
+    }
+    #[inline(always)]
+    fn to_f32(self) -> f32 {
+        self
     }
 }
 
@@ -173,20 +183,11 @@ impl Coefs {
         }));
         // Tasks of at least `CELLS_PER_TASK` span cells (a row costs its
         // span plus a little for the loop).
-        let rows = self.span.len();
-        let cost = |j: usize| (self.span[j].1 - self.span[j].0) as usize + 8;
-        let total: usize = (0..rows).map(cost).sum();
-        let count = (total / CELLS_PER_TASK).clamp(1, MAX_TASKS);
-        self.tasks.clear();
-        let (mut first, mut acc) = (0, 0);
-        for j in 0..rows {
-            acc += cost(j);
-            if acc * count >= total * (self.tasks.len() + 1) && self.tasks.len() + 1 < count {
-                self.tasks.push((first, j + 1));
-                first = j + 1;
-            }
-        }
-        self.tasks.push((first, rows));
+        let span = &self.span;
+        let cost = |j: usize| (span[j].1 - span[j].0) as usize + 8;
+        let total: usize = (0..span.len()).map(cost).sum();
+        self.tasks =
+            super::balanced_rows(span.len(), (total / MAX_TASKS).max(CELLS_PER_TASK), 1, cost);
         let Coefs {
             w64, w32, dg, span, ..
         } = self;
@@ -210,7 +211,7 @@ impl Coefs {
 
 /// Cells per rayon task in the grid loops (keeps task overhead below the work).
 const ROWS_MIN: usize = 4096;
-/// Span cells per task of the operator's passes, and the most tasks.
+/// Span cells per task of the operator's passes, and about the most tasks.
 const CELLS_PER_TASK: usize = 2048;
 const MAX_TASKS: usize = 16;
 
@@ -308,45 +309,42 @@ impl Op<'_> {
     ) {
         let (nx, flags, co) = (self.nx, self.flags, self.coefs);
         let rows = x.len() / nx;
-        let mut parts = Vec::with_capacity(co.tasks.len());
-        let mut rest = out;
-        for &(a, b) in &co.tasks {
-            let (head, tail) = rest.split_at_mut((b - a) * nx);
-            parts.push((a, head));
-            rest = tail;
-        }
-        parts.into_par_iter().for_each(|(first, chunk)| {
-            for (r, line) in chunk.chunks_mut(nx).enumerate() {
-                let j = first + r;
-                let (lo, hi) = co.span[j];
-                let (lo, hi) = (lo as usize, hi as usize);
-                if full {
-                    line[..lo].iter_mut().for_each(|o| *o = T::default());
-                    line[hi..].iter_mut().for_each(|o| *o = T::default());
-                }
-                let base = j * nx;
-                if j == 0 || j + 1 == rows {
-                    for (i, o) in line.iter_mut().enumerate().take(hi).skip(lo) {
-                        let c = base + i;
-                        *o = combine(c, neighbours(x, c, nx, flags[c]));
+        let chunks = super::split_lens(out, co.tasks.iter().map(|&(a, b)| (b - a) * nx));
+        co.tasks
+            .par_iter()
+            .zip(chunks)
+            .for_each(|(&(first, _), chunk)| {
+                for (r, line) in chunk.chunks_mut(nx).enumerate() {
+                    let j = first + r;
+                    let (lo, hi) = co.span[j];
+                    let (lo, hi) = (lo as usize, hi as usize);
+                    if full {
+                        line[..lo].iter_mut().for_each(|o| *o = T::default());
+                        line[hi..].iter_mut().for_each(|o| *o = T::default());
                     }
-                    continue;
+                    let base = j * nx;
+                    if j == 0 || j + 1 == rows {
+                        for (i, o) in line.iter_mut().enumerate().take(hi).skip(lo) {
+                            let c = base + i;
+                            *o = combine(c, neighbours(x, c, nx, flags[c]));
+                        }
+                        continue;
+                    }
+                    if hi <= lo {
+                        continue;
+                    }
+                    let (lo, len) = (base + lo, hi - lo);
+                    let (xl, xr) = (&x[lo - 1..][..len], &x[lo + 1..][..len]);
+                    let (xd, xu) = (&x[lo - nx..][..len], &x[lo + nx..][..len]);
+                    let (wl, wr) = (&w.wl[lo..][..len], &w.wr[lo..][..len]);
+                    let (wd, wu) = (&w.wd[lo..][..len], &w.wu[lo..][..len]);
+                    let o = &mut line[lo - base..][..len];
+                    for i in 0..len {
+                        let s = wl[i] * xl[i] + wr[i] * xr[i] + wd[i] * xd[i] + wu[i] * xu[i];
+                        o[i] = combine(lo + i, s);
+                    }
                 }
-                if hi <= lo {
-                    continue;
-                }
-                let (lo, len) = (base + lo, hi - lo);
-                let (xl, xr) = (&x[lo - 1..][..len], &x[lo + 1..][..len]);
-                let (xd, xu) = (&x[lo - nx..][..len], &x[lo + nx..][..len]);
-                let (wl, wr) = (&w.wl[lo..][..len], &w.wr[lo..][..len]);
-                let (wd, wu) = (&w.wd[lo..][..len], &w.wu[lo..][..len]);
-                let o = &mut line[lo - base..][..len];
-                for i in 0..len {
-                    let s = wl[i] * xl[i] + wr[i] * xr[i] + wd[i] * xd[i] + wu[i] * xu[i];
-                    o[i] = combine(lo + i, s);
-                }
-            }
-        });
+            });
     }
 
     fn apply(&self, x: &[f64], out: &mut [f64]) {

@@ -6,6 +6,7 @@
 
 #[cfg(test)]
 use super::params::TransferKernel;
+use super::pressure::Real;
 
 /// `⌊x⌋` exactly, without a libm call (no SSE4.1 `roundss` in the
 /// baseline target): truncate, then step down for negative fractions.
@@ -90,26 +91,6 @@ impl Stencil {
     }
 }
 
-/// A field value read as `f32` (face velocities are f64, the correction's
-/// displacements f32).
-pub(crate) trait Sample: Copy {
-    fn f(self) -> f32;
-}
-
-impl Sample for f64 {
-    #[inline(always)]
-    fn f(self) -> f32 {
-        self as f32
-    }
-}
-
-impl Sample for f32 {
-    #[inline(always)]
-    fn f(self) -> f32 {
-        self
-    }
-}
-
 /// A staggered component: `nx × ny` values with node `(0, 0)` at `offset`
 /// (in cells from the grid origin).
 #[derive(Debug, Clone, Copy)]
@@ -156,10 +137,10 @@ impl Staggered {
     /// Bilinear value of `field` at the stencil `(c, fx, fy)` of
     /// [`Self::bilinear`] (one stencil serves every field on the lattice).
     #[inline(always)]
-    pub fn lerp<F: Sample>(&self, field: &[F], (c, fx, fy): (usize, f32, f32)) -> f32 {
+    pub fn lerp<F: Real>(&self, field: &[F], (c, fx, fy): (usize, f32, f32)) -> f32 {
         let (r0, r1) = (&field[c..c + 2], &field[c + self.nx..c + self.nx + 2]);
-        let a = (1.0 - fx) * r0[0].f() + fx * r0[1].f();
-        let b = (1.0 - fx) * r1[0].f() + fx * r1[1].f();
+        let a = (1.0 - fx) * r0[0].to_f32() + fx * r0[1].to_f32();
+        let b = (1.0 - fx) * r1[0].to_f32() + fx * r1[1].to_f32();
         (1.0 - fy) * a + fy * b
     }
 
@@ -190,7 +171,7 @@ impl Staggered {
 
     /// Interpolated value only.
     #[inline(always)]
-    pub fn value<const QUAD: bool, F: Sample>(&self, field: &[F], g: glam::Vec2) -> f32 {
+    pub fn value<const QUAD: bool, F: Real>(&self, field: &[F], g: glam::Vec2) -> f32 {
         if !QUAD {
             return self.lerp(field, self.bilinear(g));
         }
@@ -203,7 +184,7 @@ impl Staggered {
             let row = sy.idx[b] * self.nx;
             let mut r = 0.0;
             for a in 0..taps {
-                r += sx.w[a] * field[row + sx.idx[a]].f();
+                r += sx.w[a] * field[row + sx.idx[a]].to_f32();
             }
             val += sy.w[b] * r;
         }

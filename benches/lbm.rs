@@ -5,7 +5,8 @@
 //! buffers as large as the lattice's populations, and the roofline
 //! `bandwidth / 72 B` per node update (9 f32 read + 9 written).
 //!
-//! `cargo bench --bench lbm` (sizes: `LBM_BENCH_SIZES=64,256,1024,2048`).
+//! `cargo bench --bench lbm` (sizes: `LBM_BENCH_SIZES=64,256,1024,2048`;
+//! `LBM_BENCH_MODELS=ns_bgk,ns_trt,swe`, `LBM_BENCH_THREADS=1,2`).
 
 use bevy_fluid::core::lbm::{Collision, LbmEdge, LbmModel, LbmParams, LbmSolver, ShallowWater};
 use glam::Vec2;
@@ -73,16 +74,28 @@ fn main() {
         .ok()
         .map(|v| v.split(',').filter_map(|x| x.parse().ok()).collect())
         .unwrap_or(vec![64, 256, 1024, 2048]);
+    let list = |var: &str, all: &str| -> Vec<String> {
+        std::env::var(var)
+            .unwrap_or(all.into())
+            .split(',')
+            .map(str::to_string)
+            .collect()
+    };
+    let models = list("LBM_BENCH_MODELS", "ns_bgk,ns_trt,swe");
+    let thread_counts: Vec<usize> = list("LBM_BENCH_THREADS", "1,2")
+        .iter()
+        .filter_map(|t| t.parse().ok())
+        .collect();
     println!(
         "| model | lattice | threads | ms/step | MLUPS | copy GB/s | roofline MLUPS | % of roofline | bytes/node |"
     );
     println!("|---|---|---:|---:|---:|---:|---:|---:|---:|");
     for &n in &sizes {
         let pop_bytes = n * n * 9 * 4;
-        for threads in [1usize, 2] {
+        for &threads in &thread_counts {
             let bw = copy_bandwidth(pop_bytes, threads);
             let roof = bw * 1e9 / 72.0 / 1e6;
-            for kind in ["ns_bgk", "ns_trt", "swe"] {
+            for kind in models.iter().map(String::as_str) {
                 let pool = rayon::ThreadPoolBuilder::new()
                     .num_threads(threads)
                     .build()

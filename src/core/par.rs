@@ -78,6 +78,38 @@ pub fn count(n: usize, f: impl Fn(usize) -> bool + Sync + Send) -> usize {
         .count()
 }
 
+/// The widest vector instruction set the hot kernels can use on this CPU.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SimdLevel {
+    /// No AVX2 (or not x86-64): the portable build.
+    None,
+    /// AVX2.
+    Avx2,
+    /// AVX-512 F + VL (32 vector registers). The same arithmetic per lane as
+    /// the other levels: results are bit-identical whatever the level.
+    Avx512,
+}
+
+/// [`SimdLevel`] of this CPU, detected once.
+pub fn simd() -> SimdLevel {
+    #[cfg(target_arch = "x86_64")]
+    {
+        static LEVEL: std::sync::OnceLock<SimdLevel> = std::sync::OnceLock::new();
+        *LEVEL.get_or_init(|| {
+            if std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("avx512vl")
+            {
+                SimdLevel::Avx512
+            } else if std::is_x86_feature_detected!("avx2") {
+                SimdLevel::Avx2
+            } else {
+                SimdLevel::None
+            }
+        })
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    SimdLevel::None
+}
+
 /// True when the CPU runs the AVX2 builds of the hot kernels (checked once).
 /// The portable build is SSE2; both give identical results (no FMA
 /// contraction either way, the same lane order).

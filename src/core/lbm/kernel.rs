@@ -157,20 +157,72 @@ pub fn collide_lanes<const SWE: bool, const TRT: bool, const SMAG: bool, const N
     ux: &mut [f32; N],
     uy: &mut [f32; N],
 ) {
+    // Navier–Stokes without a body force drops every forcing term (most
+    // channel and cavity flows; about a third of the collision's work).
+    if !SWE && k.accel == [0.0; 2] {
+        lanes::<SWE, TRT, SMAG, false, N>(f, k, out, rho, ux, uy)
+    } else {
+        lanes::<SWE, TRT, SMAG, true, N>(f, k, out, rho, ux, uy)
+    }
+}
+
+/// `c · x` for a lattice constant `c ∈ {−1, 0, 1}` folded at compile time
+/// (`0.0 * x` is not 0 in IEEE arithmetic, so the compiler cannot drop it).
+#[inline(always)]
+fn cmul(c: f32, x: f32) -> f32 {
+    if c == 0.0 {
+        0.0
+    } else if c == 1.0 {
+        x
+    } else if c == -1.0 {
+        -x
+    } else {
+        c * x
+    }
+}
+
+/// `a + c · x` for a lattice constant `c`: no operation when `c = 0`.
+#[inline(always)]
+fn cmadd(a: f32, c: f32, x: f32) -> f32 {
+    if c == 0.0 { a } else { a + cmul(c, x) }
+}
+
+/// `c_x u_x + c_y u_y` for lattice constants (no multiplications).
+#[inline(always)]
+fn cdot(cx: f32, cy: f32, x: f32, y: f32) -> f32 {
+    if cx == 0.0 {
+        cmul(cy, y)
+    } else {
+        cmadd(cmul(cx, x), cy, y)
+    }
+}
+
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn lanes<const SWE: bool, const TRT: bool, const SMAG: bool, const FORCE: bool, const N: usize>(
+    f: &[[f32; N]; 9],
+    k: &Collide,
+    out: &mut [[f32; N]; 9],
+    rho: &mut [f32; N],
+    ux: &mut [f32; N],
+    uy: &mut [f32; N],
+) {
     let (mut drho, mut jx, mut jy) = ([0.0f32; N], [0.0f32; N], [0.0f32; N]);
     for_links!(q in [0, 1, 2, 3, 4, 5, 6, 7, 8] => {
         for l in 0..N {
             drho[l] += f[q][l];
-            jx[l] += CX[q] * f[q][l];
-            jy[l] += CY[q] * f[q][l];
+            jx[l] = cmadd(jx[l], CX[q], f[q][l]);
+            jy[l] = cmadd(jy[l], CY[q], f[q][l]);
         }
     });
     let (mut inv, mut fx, mut fy) = ([0.0f32; N], [0.0f32; N], [0.0f32; N]);
     for l in 0..N {
         rho[l] = k.rho_ref + drho[l];
         inv[l] = 1.0 / rho[l];
-        fx[l] = rho[l] * k.accel[0];
-        fy[l] = rho[l] * k.accel[1];
+        if FORCE {
+            fx[l] = rho[l] * k.accel[0];
+            fy[l] = rho[l] * k.accel[1];
+        }
     }
     if SWE {
         for l in 0..N {
@@ -188,8 +240,13 @@ pub fn collide_lanes<const SWE: bool, const TRT: bool, const SMAG: bool, const N
         }
     }
     for l in 0..N {
-        ux[l] = (jx[l] + 0.5 * fx[l]) * inv[l];
-        uy[l] = (jy[l] + 0.5 * fy[l]) * inv[l];
+        if FORCE {
+            ux[l] = (jx[l] + 0.5 * fx[l]) * inv[l];
+            uy[l] = (jy[l] + 0.5 * fy[l]) * inv[l];
+        } else {
+            ux[l] = jx[l] * inv[l];
+            uy[l] = jy[l] * inv[l];
+        }
     }
     if SWE && k.dry > 0.0 {
         for l in 0..N {
@@ -228,7 +285,7 @@ pub fn collide_lanes<const SWE: bool, const TRT: bool, const SMAG: bool, const N
         };
         feq[0][l] = W[0] * (dp0 - rho[l] * usq);
         for_links!(q in [1, 2, 3, 4, 5, 6, 7, 8] => {
-            let cu = CX[q] * ux[l] + CY[q] * uy[l];
+            let cu = cdot(CX[q], CY[q], ux[l], uy[l]);
             feq[q][l] = W[q] * (dp + rho[l] * (3.0 * cu + 4.5 * cu * cu - usq));
         });
     }
@@ -238,9 +295,9 @@ pub fn collide_lanes<const SWE: bool, const TRT: bool, const SMAG: bool, const N
             let (mut pxx, mut pyy, mut pxy) = (0.0f32, 0.0f32, 0.0f32);
             for_links!(q in [1, 2, 3, 4, 5, 6, 7, 8] => {
                 let d = f[q][l] - feq[q][l];
-                pxx += CX[q] * CX[q] * d;
-                pyy += CY[q] * CY[q] * d;
-                pxy += CX[q] * CY[q] * d;
+                pxx = cmadd(pxx, CX[q] * CX[q], d);
+                pyy = cmadd(pyy, CY[q] * CY[q], d);
+                pxy = cmadd(pxy, CX[q] * CY[q], d);
             });
             let pi = (pxx * pxx + pyy * pyy + 2.0 * pxy * pxy).sqrt();
             tau[l] = 0.5 * (tau[l] + (tau[l] * tau[l] + k.smag * pi * inv[l]).sqrt());
@@ -251,6 +308,16 @@ pub fn collide_lanes<const SWE: bool, const TRT: bool, const SMAG: bool, const N
             tau[l] = if rho[l] < k.dry { 1.0 } else { tau[l] };
         }
     }
+    if !TRT && !FORCE {
+        // Plain BGK: one relaxation per link.
+        for l in 0..N {
+            let wp = 1.0 / tau[l];
+            for_links!(q in [0, 1, 2, 3, 4, 5, 6, 7, 8] => {
+                out[q][l] = f[q][l] - wp * (f[q][l] - feq[q][l]);
+            });
+        }
+        return;
+    }
     for l in 0..N {
         let wp = 1.0 / tau[l];
         let wm = if TRT && tau[l] != 1.0 {
@@ -259,17 +326,26 @@ pub fn collide_lanes<const SWE: bool, const TRT: bool, const SMAG: bool, const N
             wp
         };
         let uf = ux[l] * fx[l] + uy[l] * fy[l];
-        out[0][l] = f[0][l] - wp * (f[0][l] - feq[0][l]) + (1.0 - 0.5 * wp) * W[0] * (-3.0 * uf);
+        out[0][l] = f[0][l] - wp * (f[0][l] - feq[0][l]);
+        if FORCE {
+            out[0][l] += (1.0 - 0.5 * wp) * W[0] * (-3.0 * uf);
+        }
         for_links!(q in [1, 2, 5, 6] => {
             let o = OPP[q];
             let (sp, sm) = (0.5 * (f[q][l] + f[o][l]), 0.5 * (f[q][l] - f[o][l]));
             let (ep, em) = (0.5 * (feq[q][l] + feq[o][l]), 0.5 * (feq[q][l] - feq[o][l]));
-            let cu = CX[q] * ux[l] + CY[q] * uy[l];
-            let cf = CX[q] * fx[l] + CY[q] * fy[l];
-            let s_plus = W[q] * (9.0 * cu * cf - 3.0 * uf);
-            let s_minus = W[q] * 3.0 * cf;
-            let relax_p = -wp * (sp - ep) + (1.0 - 0.5 * wp) * s_plus;
-            let relax_m = -wm * (sm - em) + (1.0 - 0.5 * wm) * s_minus;
+            let (relax_p, relax_m) = if FORCE {
+                let cu = cdot(CX[q], CY[q], ux[l], uy[l]);
+                let cf = cdot(CX[q], CY[q], fx[l], fy[l]);
+                let s_plus = W[q] * (9.0 * cu * cf - 3.0 * uf);
+                let s_minus = W[q] * 3.0 * cf;
+                (
+                    -wp * (sp - ep) + (1.0 - 0.5 * wp) * s_plus,
+                    -wm * (sm - em) + (1.0 - 0.5 * wm) * s_minus,
+                )
+            } else {
+                (-wp * (sp - ep), -wm * (sm - em))
+            };
             out[q][l] = f[q][l] + relax_p + relax_m;
             out[o][l] = f[o][l] + relax_p - relax_m;
         });

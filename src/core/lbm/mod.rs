@@ -685,12 +685,19 @@ impl LbmSolver {
         k: &Collide,
         fixed: [bool; 2],
     ) -> Vec<NodeStats> {
-        let (wp, w, h) = (self.wp, self.params.width, self.params.height);
-        let f = &self.f;
-        let solid = &self.solid;
-        let link_node = &self.link_node;
-        let (wux, wuy) = (&self.wall_ux, &self.wall_uy);
-        let ref_rho = self.params.initial_value;
+        let (wp, h) = (self.wp, self.params.height);
+        // Field by field (not `self.sources`): `g` and the macroscopic
+        // fields are borrowed mutably beside it.
+        let src = Sources {
+            f: &self.f,
+            solid: &self.solid,
+            link_node: &self.link_node,
+            wall: (&self.wall_ux, &self.wall_uy),
+            wp,
+            w: self.params.width,
+            ref_rho: self.params.initial_value,
+            fixed,
+        };
         let g_rows = &mut self.g[9 * wp..9 * wp * (h + 1)];
         let rho = self.rho[wp..wp * (h + 1)].par_chunks_mut(wp);
         let ux = self.ux[wp..wp * (h + 1)].par_chunks_mut(wp);
@@ -700,43 +707,25 @@ impl LbmSolver {
             .zip(rho.zip(ux).zip(uy))
             .enumerate()
             .map(|(r, (out, ((rho_o, ux_o), uy_o)))| {
-                let y = r + 1;
-                // Source slices: lane q of node x pulls from (x − cx, y − cy).
-                let src: [&[f32]; 9] = std::array::from_fn(|q| {
-                    let (cx, cy) = C[q];
-                    let sy = (y as i32 - cy) as usize;
-                    let o = at(wp, sy, q, 1).wrapping_sub(cx as isize as usize);
-                    &f[o..o + w]
-                });
-                let own: [&[f32]; 9] = std::array::from_fn(|q| {
-                    let o = at(wp, y, q, 1);
-                    &f[o..o + w]
-                });
-                let mask: [&[u8]; 9] = std::array::from_fn(|q| {
-                    let (cx, cy) = C[q];
-                    let o = ((y as i32 - cy) as usize * wp + 1).wrapping_sub(cx as isize as usize);
-                    &solid[o..o + w]
-                });
-                let wall: [(&[f32], &[f32]); 9] = std::array::from_fn(|q| {
-                    let (cx, cy) = C[q];
-                    let o = ((y as i32 - cy) as usize * wp + 1).wrapping_sub(cx as isize as usize);
-                    (&wux[o..o + w], &wuy[o..o + w])
-                });
-                let me = &solid[y * wp + 1..y * wp + 1 + w];
-                let linked = &link_node[y * wp + 1..y * wp + 1 + w];
-                let inp = RowIn {
-                    src,
-                    own,
-                    mask,
-                    wall,
-                    me,
-                    linked,
-                    ref_rho,
-                    fixed,
-                };
+                let inp = src.row(r + 1);
                 row_kernel::<SWE, TRT, SMAG, MOVING>(&inp, out, wp, rho_o, ux_o, uy_o, k)
             })
             .collect()
+    }
+
+    /// What the row kernel reads (populations A, masks, wall velocities).
+    #[cfg(test)]
+    fn sources(&self, fixed: [bool; 2]) -> Sources<'_> {
+        Sources {
+            f: &self.f,
+            solid: &self.solid,
+            link_node: &self.link_node,
+            wall: (&self.wall_ux, &self.wall_uy),
+            wp: self.wp,
+            w: self.params.width,
+            ref_rho: self.params.initial_value,
+            fixed,
+        }
     }
 
     /// Lattice momentum per step → N (NS: per metre of depth, with
@@ -1167,7 +1156,9 @@ impl LbmSolver {
     }
 }
 
-/// Nodes per chunk of the row kernel.
+/// Nodes per chunk of the row kernel: one AVX-512 register of f32, or two
+/// AVX2 registers (the AVX2 build runs 8-node chunks: 16 would spill).
+const L512: usize = 16;
 const L: usize = 8;
 
 /// The input slices of one output row (all `width` long, already shifted so
@@ -1183,6 +1174,69 @@ struct RowIn<'a> {
     ref_rho: f32,
     /// Edge columns (left, right) that a fix-up rewrites: left out of the stats.
     fixed: [bool; 2],
+}
+
+/// The read-only state every output row pulls from.
+struct Sources<'a> {
+    f: &'a [f32],
+    solid: &'a [u8],
+    link_node: &'a [u8],
+    wall: (&'a [f32], &'a [f32]),
+    wp: usize,
+    w: usize,
+    ref_rho: f32,
+    fixed: [bool; 2],
+}
+
+impl<'a> Sources<'a> {
+    /// The input slices of output row `y` (1 ..= height).
+    fn row(&self, y: usize) -> RowIn<'a> {
+        let (wp, w, f, solid) = (self.wp, self.w, self.f, self.solid);
+        // Source slices: lane q of node x pulls from (x − cx, y − cy).
+        let shifted = |q: usize| {
+            let (cx, cy) = C[q];
+            ((y as i32 - cy) as usize * wp + 1).wrapping_sub(cx as isize as usize)
+        };
+        RowIn {
+            src: std::array::from_fn(|q| {
+                let (cx, cy) = C[q];
+                let sy = (y as i32 - cy) as usize;
+                let o = at(wp, sy, q, 1).wrapping_sub(cx as isize as usize);
+                &f[o..o + w]
+            }),
+            own: std::array::from_fn(|q| {
+                let o = at(wp, y, q, 1);
+                &f[o..o + w]
+            }),
+            mask: std::array::from_fn(|q| &solid[shifted(q)..shifted(q) + w]),
+            wall: std::array::from_fn(|q| {
+                let o = shifted(q);
+                (&self.wall.0[o..o + w], &self.wall.1[o..o + w])
+            }),
+            me: &solid[y * wp + 1..y * wp + 1 + w],
+            linked: &self.link_node[y * wp + 1..y * wp + 1 + w],
+            ref_rho: self.ref_rho,
+            fixed: self.fixed,
+        }
+    }
+}
+
+impl RowIn<'_> {
+    /// No solid source, no solid or linked node in `base..base + n`: the
+    /// chunk is a plain pull (masks read eight bytes at a time; `n` is a
+    /// multiple of 8).
+    #[inline(always)]
+    fn clean(&self, base: usize, n: usize) -> bool {
+        let mut any = 0u64;
+        for b in (base..base + n).step_by(8) {
+            let word = |s: &[u8]| u64::from_le_bytes(s[b..b + 8].try_into().unwrap());
+            any |= word(self.me) | word(self.linked);
+            for m in &self.mask {
+                any |= word(m);
+            }
+        }
+        any == 0
+    }
 }
 
 /// Running statistics of fluid nodes, added in a fixed order.
@@ -1319,30 +1373,66 @@ fn row_kernel<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: 
     k: &Collide,
 ) -> NodeStats {
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    #[allow(clippy::too_many_arguments)]
-    fn wide<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: bool>(
-        inp: &RowIn,
-        out: &mut [f32],
-        wp: usize,
-        rho: &mut [f32],
-        ux: &mut [f32],
-        uy: &mut [f32],
-        k: &Collide,
-    ) -> NodeStats {
-        row_body::<SWE, TRT, SMAG, MOVING>(inp, out, wp, rho, ux, uy, k)
+    {
+        use crate::core::par::{SimdLevel, simd};
+        match simd() {
+            // SAFETY: the CPU supports AVX-512F/VL (checked at run time).
+            SimdLevel::Avx512 => {
+                return unsafe {
+                    row_avx512::<SWE, TRT, SMAG, MOVING>(inp, out, wp, rho, ux, uy, k)
+                };
+            }
+            // SAFETY: the CPU supports AVX2 (checked at run time).
+            SimdLevel::Avx2 => {
+                return unsafe { row_avx2::<SWE, TRT, SMAG, MOVING>(inp, out, wp, rho, ux, uy, k) };
+            }
+            SimdLevel::None => {}
+        }
     }
-    #[cfg(target_arch = "x86_64")]
-    if crate::core::par::avx2() {
-        // SAFETY: the CPU supports AVX2 (checked at run time).
-        return unsafe { wide::<SWE, TRT, SMAG, MOVING>(inp, out, wp, rho, ux, uy, k) };
-    }
-    row_body::<SWE, TRT, SMAG, MOVING>(inp, out, wp, rho, ux, uy, k)
+    row_body::<SWE, TRT, SMAG, MOVING, L>(inp, out, wp, rho, ux, uy, k)
+}
+
+#[cfg(target_arch = "x86_64")]
+/// [`row_body`] in the AVX2 build.
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+fn row_avx2<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: bool>(
+    inp: &RowIn,
+    out: &mut [f32],
+    wp: usize,
+    rho: &mut [f32],
+    ux: &mut [f32],
+    uy: &mut [f32],
+    k: &Collide,
+) -> NodeStats {
+    row_body::<SWE, TRT, SMAG, MOVING, L>(inp, out, wp, rho, ux, uy, k)
+}
+/// [`row_body`] in the AVX-512 build: 32 vector registers keep the nine
+/// populations of a 16-node chunk (≈ 25 % faster than AVX2 at 128²).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,avx512f,avx512vl")]
+#[allow(clippy::too_many_arguments)]
+fn row_avx512<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: bool>(
+    inp: &RowIn,
+    out: &mut [f32],
+    wp: usize,
+    rho: &mut [f32],
+    ux: &mut [f32],
+    uy: &mut [f32],
+    k: &Collide,
+) -> NodeStats {
+    row_body::<SWE, TRT, SMAG, MOVING, L512>(inp, out, wp, rho, ux, uy, k)
 }
 
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn row_body<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: bool>(
+fn row_body<
+    const SWE: bool,
+    const TRT: bool,
+    const SMAG: bool,
+    const MOVING: bool,
+    const L: usize,
+>(
     inp: &RowIn,
     out: &mut [f32],
     wp: usize,
@@ -1356,7 +1446,9 @@ fn row_body<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: bo
     if w < L {
         let mut lanes = LaneStats::<1>::new();
         for i in 0..w {
-            chunk::<SWE, TRT, SMAG, MOVING, 1>(inp, out, wp, rho, ux, uy, k, i, i, &mut lanes);
+            chunk::<SWE, TRT, SMAG, MOVING, false, 1>(
+                inp, out, wp, rho, ux, uy, k, i, i, &mut lanes,
+            );
         }
         lanes.fold(&mut st);
         return st;
@@ -1365,7 +1457,18 @@ fn row_body<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: bo
     let mut i0 = 0;
     while i0 < w {
         let base = i0.min(w - L);
-        chunk::<SWE, TRT, SMAG, MOVING, L>(inp, out, wp, rho, ux, uy, k, base, i0, &mut lanes);
+        // Most chunks see no solid node among the nine sources: they skip
+        // the bounce-back selects (and their per-lane mask extraction).
+        let edge = (inp.fixed[0] & (base == 0)) | (inp.fixed[1] & (base + L == w));
+        if base == i0 && !edge && inp.clean(base, L) {
+            chunk::<SWE, TRT, SMAG, MOVING, true, L>(
+                inp, out, wp, rho, ux, uy, k, base, i0, &mut lanes,
+            );
+        } else {
+            chunk::<SWE, TRT, SMAG, MOVING, false, L>(
+                inp, out, wp, rho, ux, uy, k, base, i0, &mut lanes,
+            );
+        }
         i0 = base + L;
     }
     lanes.fold(&mut st);
@@ -1376,7 +1479,14 @@ fn row_body<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: bo
 /// checks inside, so the lane loops vectorise).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn chunk<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: bool, const N: usize>(
+fn chunk<
+    const SWE: bool,
+    const TRT: bool,
+    const SMAG: bool,
+    const MOVING: bool,
+    const CLEAN: bool,
+    const N: usize,
+>(
     inp: &RowIn,
     out: &mut [f32],
     wp: usize,
@@ -1389,6 +1499,26 @@ fn chunk<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: bool,
     st: &mut LaneStats<N>,
 ) {
     let arr = |s: &[f32]| -> [f32; N] { s[base..base + N].try_into().unwrap() };
+    let mut fin = [[0.0f32; N]; 9];
+    if CLEAN {
+        for_links!(q in [0, 1, 2, 3, 4, 5, 6, 7, 8] => {
+            fin[q] = arr(inp.src[q]);
+        });
+        let mut fo = [[0.0f32; N]; 9];
+        let (mut ro, mut uxo, mut uyo) = ([0.0f32; N], [0.0f32; N], [0.0f32; N]);
+        kernel::collide_lanes::<SWE, TRT, SMAG, N>(&fin, k, &mut fo, &mut ro, &mut uxo, &mut uyo);
+        for_links!(q in [0, 1, 2, 3, 4, 5, 6, 7, 8] => {
+            let o = q * wp + 1 + base;
+            out[o..o + N].copy_from_slice(&fo[q]);
+        });
+        rho[1 + base..1 + base + N].copy_from_slice(&ro);
+        ux[1 + base..1 + base + N].copy_from_slice(&uxo);
+        uy[1 + base..1 + base + N].copy_from_slice(&uyo);
+        for l in 0..N {
+            st.add(l, true, ro[l], uxo[l], uyo[l], SWE, k.g_eq);
+        }
+        return;
+    }
     let own: [[f32; N]; 9] = std::array::from_fn(|q| arr(inp.own[q]));
     let mut r_own = [inp.ref_rho; N];
     if MOVING {
@@ -1398,7 +1528,6 @@ fn chunk<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: bool,
             }
         });
     }
-    let mut fin = [[0.0f32; N]; 9];
     for_links!(q in [0, 1, 2, 3, 4, 5, 6, 7, 8] => {
         let o = OPP[q];
         let (cx, cy) = cxy(q);
@@ -1452,5 +1581,119 @@ fn chunk<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: bool,
         let edge = (inp.fixed[0] & (i == 0)) | (inp.fixed[1] & (i + 1 == w));
         let counted = (i >= from) & (me[l] == 0) & (inp.linked[i] == 0) & !edge;
         st.add(l, counted, ro[l], uxo[l], uyo[l], SWE, k.g_eq);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::par::{SimdLevel, simd};
+
+    type Run =
+        fn(&RowIn, &mut [f32], usize, &mut [f32], &mut [f32], &mut [f32], &Collide) -> NodeStats;
+
+    /// Every row of `s` through each SIMD level this CPU has.
+    fn levels_agree<const SWE: bool, const TRT: bool, const SMAG: bool>(s: &LbmSolver) {
+        let k = s.collide_consts();
+        let src = s.sources([false; 2]);
+        let wp = s.wp;
+        let portable: Run =
+            |i, o, wp, r, u, v, k| row_body::<SWE, TRT, SMAG, true, L>(i, o, wp, r, u, v, k);
+        let mut runs: Vec<(&str, Run)> = vec![("portable", portable)];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if simd() != SimdLevel::None {
+                // SAFETY: AVX2 is present (checked just above).
+                runs.push(("avx2", |i, o, wp, r, u, v, k| unsafe {
+                    row_avx2::<SWE, TRT, SMAG, true>(i, o, wp, r, u, v, k)
+                }));
+            }
+            if simd() == SimdLevel::Avx512 {
+                // SAFETY: AVX-512F/VL are present (checked just above).
+                runs.push(("avx512", |i, o, wp, r, u, v, k| unsafe {
+                    row_avx512::<SWE, TRT, SMAG, true>(i, o, wp, r, u, v, k)
+                }));
+            }
+        }
+        assert!(runs.len() > 1 || simd() == SimdLevel::None);
+        for y in 1..=s.params.height {
+            let inp = src.row(y);
+            let mut first: Option<(Vec<u32>, [u64; 3])> = None;
+            for (name, run) in &runs {
+                let (mut o, mut r, mut u, mut v) = (
+                    vec![0.0; 9 * wp],
+                    vec![0.0; wp],
+                    vec![0.0; wp],
+                    vec![0.0; wp],
+                );
+                let st = run(&inp, &mut o, wp, &mut r, &mut u, &mut v, &k);
+                let bits: Vec<u32> = o
+                    .iter()
+                    .chain(&r)
+                    .chain(&u)
+                    .chain(&v)
+                    .map(|x| x.to_bits())
+                    .collect();
+                let sums = [
+                    st.mass.to_bits(),
+                    st.max_num2.to_bits() as u64,
+                    st.fluid as u64,
+                ];
+                match &first {
+                    None => first = Some((bits, sums)),
+                    Some((b0, s0)) => {
+                        assert!(b0 == &bits, "{name} differs from portable in row {y}");
+                        assert_eq!(s0, &sums, "{name} statistics differ in row {y}");
+                    }
+                }
+            }
+        }
+    }
+
+    /// The kernel at each SIMD level agrees bit for bit (a painted disc and
+    /// a moving lid put near-wall chunks beside clean ones; 45 nodes per row
+    /// leave a moved-back last chunk at every width).
+    #[test]
+    fn simd_levels_agree_bit_for_bit() {
+        for (swe, trt, smag) in [
+            (false, false, false),
+            (false, true, true),
+            (true, false, true),
+        ] {
+            let mut p = LbmParams {
+                width: 45,
+                height: 13,
+                tau: 0.55,
+                smagorinsky: if smag { 0.18 } else { 0.0 },
+                initial_velocity: Vec2::new(0.2, 0.05),
+                edges: [
+                    LbmEdge::Periodic,
+                    LbmEdge::Periodic,
+                    LbmEdge::WALL,
+                    LbmEdge::Wall {
+                        velocity: Vec2::new(0.3, 0.0),
+                    },
+                ],
+                ..Default::default()
+            };
+            if trt {
+                p.collision = Collision::TRT;
+            }
+            if swe {
+                p.model = LbmModel::ShallowWater(Default::default());
+                p.initial_value = 0.1;
+            }
+            let mut s = LbmSolver::new(p, Vec2::ZERO).unwrap();
+            s.paint(s.node_pos(20, 6), 0.12, true);
+            for _ in 0..20 {
+                s.step().unwrap();
+            }
+            s.sync_ghosts();
+            match (swe, trt, smag) {
+                (false, false, false) => levels_agree::<false, false, false>(&s),
+                (false, true, true) => levels_agree::<false, true, true>(&s),
+                _ => levels_agree::<true, false, true>(&s),
+            }
+        }
     }
 }

@@ -271,6 +271,39 @@ fn lanes<const SWE: bool, const TRT: bool, const SMAG: bool, const FORCE: bool, 
             uy[l] *= sc;
         }
     }
+    if !SWE && !SMAG && !FORCE {
+        // Navier–Stokes without force or eddy viscosity: the equilibrium of a
+        // link pair splits into the part even in c (A) and the odd part (B),
+        // which are exactly TRT's symmetric and antisymmetric equilibria, and
+        // the relaxation folds the rate into them (≈ 30 % fewer operations).
+        let wp = 1.0 / k.tau;
+        let wm = if TRT && k.tau != 1.0 {
+            1.0 / (0.5 + k.magic / (k.tau - 0.5))
+        } else {
+            wp
+        };
+        for l in 0..N {
+            let usq = 1.5 * (ux[l] * ux[l] + uy[l] * uy[l]);
+            let e0 = W[0] * (drho[l] - rho[l] * usq);
+            out[0][l] = f[0][l] - wp * (f[0][l] - e0);
+            for_links!(q in [1, 2, 5, 6] => {
+                let o = OPP[q];
+                let cu = cdot(CX[q], CY[q], ux[l], uy[l]);
+                let a = W[q] * (drho[l] + rho[l] * (4.5 * cu * cu - usq));
+                let b = W[q] * 3.0 * rho[l] * cu;
+                if TRT {
+                    let (sp, sm) = (0.5 * (f[q][l] + f[o][l]), 0.5 * (f[q][l] - f[o][l]));
+                    let (rp, rm) = (wp * (sp - a), wm * (sm - b));
+                    out[q][l] = f[q][l] - rp - rm;
+                    out[o][l] = f[o][l] - rp + rm;
+                } else {
+                    out[q][l] = f[q][l] - wp * (f[q][l] - (a + b));
+                    out[o][l] = f[o][l] - wp * (f[o][l] - (a - b));
+                }
+            });
+        }
+        return;
+    }
     // `equilibrium_shifted`, written lane-wise: per-lane calls returning
     // [f32; 9] would transpose through the stack (measured ~5 % slower).
     let mut feq = [[0.0f32; N]; 9];
@@ -309,7 +342,7 @@ fn lanes<const SWE: bool, const TRT: bool, const SMAG: bool, const FORCE: bool, 
         }
     }
     if !TRT && !FORCE {
-        // Plain BGK: one relaxation per link.
+        // BGK with eddy viscosity, no force: one relaxation per link.
         for l in 0..N {
             let wp = 1.0 / tau[l];
             for_links!(q in [0, 1, 2, 3, 4, 5, 6, 7, 8] => {

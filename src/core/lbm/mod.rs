@@ -1160,6 +1160,8 @@ impl LbmSolver {
 /// AVX2 registers (the AVX2 build runs 8-node chunks: 16 would spill).
 const L512: usize = 16;
 const L: usize = 8;
+/// Nodes ahead that the clean chunks prefetch on each source stream.
+const PREFETCH: usize = 64;
 
 /// The input slices of one output row (all `width` long, already shifted so
 /// that index `i` is node `x = i + 1`'s source for each link).
@@ -1503,6 +1505,15 @@ fn chunk<
     if CLEAN {
         for_links!(q in [0, 1, 2, 3, 4, 5, 6, 7, 8] => {
             fin[q] = arr(inp.src[q]);
+            #[cfg(target_arch = "x86_64")]
+            {
+                let ahead = (base + PREFETCH).min(inp.src[q].len() - 1);
+                // SAFETY: a prefetch is a hint; the address is in bounds.
+                unsafe {
+                    use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+                    _mm_prefetch::<_MM_HINT_T0>(inp.src[q].as_ptr().add(ahead) as *const i8);
+                }
+            }
         });
         let mut fo = [[0.0f32; N]; 9];
         let (mut ro, mut uxo, mut uyo) = ([0.0f32; N], [0.0f32; N], [0.0f32; N]);

@@ -1231,7 +1231,9 @@ impl RowIn<'_> {
     fn clean(&self, base: usize, n: usize) -> bool {
         let mut any = 0u64;
         for b in (base..base + n).step_by(8) {
-            let word = |s: &[u8]| u64::from_le_bytes(s[b..b + 8].try_into().unwrap());
+            // SAFETY: `row_body` checked that every mask is `w` long and
+            // keeps `base + n ≤ w`.
+            let word = |s: &[u8]| u64::from_le_bytes(unsafe { at_unchecked(s, b) });
             any |= word(self.me) | word(self.linked);
             for m in &self.mask {
                 any |= word(m);
@@ -1426,6 +1428,28 @@ fn row_avx512<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: 
     row_body::<SWE, TRT, SMAG, MOVING, L512>(inp, out, wp, rho, ux, uy, k)
 }
 
+/// `s[at..at + N]` as an array, without a bounds check.
+///
+/// # Safety
+/// `at + N ≤ s.len()`.
+#[inline(always)]
+unsafe fn at_unchecked<T: Copy, const N: usize>(s: &[T], at: usize) -> [T; N] {
+    debug_assert!(at + N <= s.len());
+    // SAFETY: in bounds by the caller's contract; `[T; N]` has `T`'s alignment.
+    unsafe { std::ptr::read_unaligned(s.as_ptr().add(at) as *const [T; N]) }
+}
+
+/// `s[at..at + N] = v`, without a bounds check.
+///
+/// # Safety
+/// `at + N ≤ s.len()`.
+#[inline(always)]
+unsafe fn put_unchecked<T: Copy, const N: usize>(s: &mut [T], at: usize, v: [T; N]) {
+    debug_assert!(at + N <= s.len());
+    // SAFETY: in bounds by the caller's contract.
+    unsafe { std::ptr::write_unaligned(s.as_mut_ptr().add(at) as *mut [T; N], v) }
+}
+
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn row_body<
@@ -1444,6 +1468,16 @@ fn row_body<
     k: &Collide,
 ) -> NodeStats {
     let w = inp.me.len();
+    // The clean chunks index without bounds checks on the strength of this.
+    assert!(
+        inp.src.iter().all(|s| s.len() == w)
+            && inp.mask.iter().all(|m| m.len() == w)
+            && inp.linked.len() == w
+            && out.len() >= 8 * wp + w + 1
+            && wp >= w + 2
+            && [rho.len(), ux.len(), uy.len()].iter().all(|&n| n >= w + 1),
+        "row kernel inputs of the wrong length"
+    );
     let mut st = NodeStats::default();
     if w < L {
         let mut lanes = LaneStats::<1>::new();
@@ -1503,8 +1537,12 @@ fn chunk<
     let arr = |s: &[f32]| -> [f32; N] { s[base..base + N].try_into().unwrap() };
     let mut fin = [[0.0f32; N]; 9];
     if CLEAN {
+        // The hot path indexes without bounds checks (a third of its
+        // instructions were compares and branches): `row_body` checked the
+        // slice lengths once per row, and `base + N ≤ w`.
         for_links!(q in [0, 1, 2, 3, 4, 5, 6, 7, 8] => {
-            fin[q] = arr(inp.src[q]);
+            // SAFETY: `inp.src[q]` is `w` long, `base + N ≤ w`.
+            fin[q] = unsafe { at_unchecked(inp.src[q], base) };
             #[cfg(target_arch = "x86_64")]
             {
                 let ahead = (base + PREFETCH).min(inp.src[q].len() - 1);
@@ -1518,13 +1556,16 @@ fn chunk<
         let mut fo = [[0.0f32; N]; 9];
         let (mut ro, mut uxo, mut uyo) = ([0.0f32; N], [0.0f32; N], [0.0f32; N]);
         kernel::collide_lanes::<SWE, TRT, SMAG, N>(&fin, k, &mut fo, &mut ro, &mut uxo, &mut uyo);
-        for_links!(q in [0, 1, 2, 3, 4, 5, 6, 7, 8] => {
-            let o = q * wp + 1 + base;
-            out[o..o + N].copy_from_slice(&fo[q]);
-        });
-        rho[1 + base..1 + base + N].copy_from_slice(&ro);
-        ux[1 + base..1 + base + N].copy_from_slice(&uxo);
-        uy[1 + base..1 + base + N].copy_from_slice(&uyo);
+        // SAFETY: `out` holds 9 rows of `wp ≥ w + 2`, the fields `wp`, and
+        // `1 + base + N ≤ w + 1` (checked in `row_body`).
+        unsafe {
+            for_links!(q in [0, 1, 2, 3, 4, 5, 6, 7, 8] => {
+                put_unchecked(out, q * wp + 1 + base, fo[q]);
+            });
+            put_unchecked(rho, 1 + base, ro);
+            put_unchecked(ux, 1 + base, uxo);
+            put_unchecked(uy, 1 + base, uyo);
+        }
         for l in 0..N {
             st.add(l, true, ro[l], uxo[l], uyo[l], SWE, k.g_eq);
         }

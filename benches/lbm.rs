@@ -51,17 +51,22 @@ fn copy_bandwidth(bytes: usize, threads: usize) -> f64 {
         .unwrap();
     let reps = (2_000_000_000 / bytes.max(1)).clamp(3, 2000);
     let mut best = f64::INFINITY;
+    // Chunks of 64 KiB split the copy between the threads; all repetitions
+    // run inside one `install` (entering the pool per copy dominated the
+    // time of the small buffers).
+    let chunk = (n / threads).clamp(1 << 14, 1 << 16);
     for _ in 0..3 {
-        let t = Instant::now();
-        for _ in 0..reps {
-            pool.install(|| {
-                b.par_chunks_mut(1 << 16)
-                    .zip(a.par_chunks(1 << 16))
+        let t = pool.install(|| {
+            let t = Instant::now();
+            for _ in 0..reps {
+                b.par_chunks_mut(chunk)
+                    .zip(a.par_chunks(chunk))
                     .for_each(|(d, s)| d.copy_from_slice(s));
-            });
-            std::hint::black_box(&mut b);
-        }
-        best = best.min(t.elapsed().as_secs_f64() / reps as f64);
+                std::hint::black_box(&mut b);
+            }
+            t.elapsed()
+        });
+        best = best.min(t.as_secs_f64() / reps as f64);
     }
     2.0 * bytes as f64 / best / 1e9
 }

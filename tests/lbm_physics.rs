@@ -75,6 +75,38 @@ fn closed(mut p: LbmParams) -> LbmParams {
     p
 }
 
+/// A 1024-wide lattice has a padded row pitch (its population rows would sit
+/// 4 KiB apart): a density bump at the centre of a closed box must spread
+/// mirror-symmetrically (the right wall behaves as the left one) and keep
+/// its mass.
+#[test]
+fn padded_row_pitch_keeps_mass_and_mirror_symmetry() {
+    let (w, h) = (1024, 8);
+    let mut p = closed(lattice(w, h));
+    p.tau = 0.6;
+    let mut s = LbmSolver::new(p, Vec2::ZERO).unwrap();
+    s.init_with(|x| {
+        let d = x.x - w as f32 / 2.0;
+        (1.0 + 0.01 * (-d * d / 200.0).exp(), Vec2::ZERO)
+    });
+    let m0 = s.mass();
+    // Long enough for the pulses to reflect off both end walls.
+    for _ in 0..1500 {
+        s.step().unwrap();
+    }
+    let drift = ((s.mass() - m0) / m0).abs();
+    let mut worst = 0.0f32;
+    for y in 0..h {
+        for x in 0..w / 2 {
+            let (a, b) = (s.node(x, y).0, s.node(w - 1 - x, y).0);
+            worst = worst.max((a - b).abs());
+        }
+    }
+    println!("padded lattice: mass drift {drift:e}, mirror asymmetry {worst:e}");
+    assert!(drift <= 1e-5, "mass drift {drift}");
+    assert!(worst <= 1e-5, "mirror asymmetry {worst}");
+}
+
 #[test]
 fn closed_box_conserves_mass_ns_and_swe() {
     // NS: a density bump sloshing in a box with a moving lid and an obstacle.

@@ -133,6 +133,22 @@ pub struct LbmSolver {
     timers: StageTimes,
 }
 
+/// Row pitch (nodes) of a lattice `width` wide: the width and its two ghost
+/// columns, padded when the nine population rows of a lattice row would sit
+/// a multiple of 4 KiB apart (1024 or 2048 wide: every stream of the kernel
+/// then maps to the same L1 set, and loads stall on 4K aliasing with the
+/// stores).
+fn row_pitch(width: usize) -> usize {
+    let wp = width + 2;
+    let off = (wp * 4) % 4096;
+    if wp * 4 < 3584 || (512..=3584).contains(&off) {
+        wp
+    } else {
+        // Shift the stride by ~456 B mod 4 KiB (9 rows spread over a page).
+        wp + (456 + 4096 - off) % 4096 / 4
+    }
+}
+
 /// `[row][q][x]` index.
 #[inline(always)]
 fn at(wp: usize, y: usize, q: usize, x: usize) -> usize {
@@ -143,7 +159,7 @@ impl LbmSolver {
     /// A lattice at rest (or at the initial velocity), lower-left corner at `origin`.
     pub fn new(params: LbmParams, origin: Vec2) -> Result<Self, ParamError> {
         params.validate()?;
-        let (wp, hp) = (params.width + 2, params.height + 2);
+        let (wp, hp) = (row_pitch(params.width), params.height + 2);
         let n = wp * hp;
         let mut s = Self {
             params,
@@ -308,7 +324,7 @@ impl LbmSolver {
 
     /// Ghost-frame solid flags and velocities from the edge kinds.
     fn mark_edges(&mut self) {
-        let (wp, hp) = (self.wp, self.hp);
+        let (wp, hp, w) = (self.wp, self.hp, self.params.width);
         let e = self.params.lattice_speed();
         let edges = self.params.edges;
         let set = |s: &mut Self, p: usize, edge: LbmEdge, y: usize| {
@@ -335,7 +351,7 @@ impl LbmSolver {
         };
         for y in 0..hp {
             set(self, y * wp, edges[0], y);
-            set(self, y * wp + wp - 1, edges[1], y);
+            set(self, y * wp + w + 1, edges[1], y);
         }
         for x in 0..wp {
             set(self, x, edges[2], 0);
@@ -376,7 +392,7 @@ impl LbmSolver {
             }
         }
         if py {
-            let xr = if px { 0..wp } else { 1..wp - 1 };
+            let xr = if px { 0..w + 2 } else { 1..w + 1 };
             for x in xr {
                 copy(self, (x, 0), (x, h));
                 copy(self, (x, hp - 1), (x, 1));
@@ -836,7 +852,7 @@ impl LbmSolver {
                                 f[8] = f[6] + tang + r * u / 6.0;
                             }
                             (1, LbmEdge::Velocity { value, .. }) => {
-                                let u = self.wall_ux[y * wp + wp - 1];
+                                let u = self.wall_ux[y * wp + w + 1];
                                 let r = value
                                     .unwrap_or((side_sum + 2.0 * (f[1] + f[5] + f[8])) / (1.0 + u));
                                 f[3] = f[1] - 2.0 / 3.0 * r * u;
@@ -866,7 +882,7 @@ impl LbmSolver {
                         if let LbmEdge::Velocity { value: Some(v), .. } = edge {
                             // Over-specified inlet: leave at the equilibrium of the
                             // prescribed depth/density and velocity.
-                            let u = self.wall_ux[y * wp + if side == 0 { 0 } else { wp - 1 }];
+                            let u = self.wall_ux[y * wp + if side == 0 { 0 } else { w + 1 }];
                             let r0 = self.params.initial_value;
                             n.f = equilibrium_shifted::<SWE>(v, v - r0, u, 0.0, k.g_eq);
                             n.rho = v;
@@ -1229,14 +1245,14 @@ impl RowIn<'_> {
     /// multiple of 8).
     #[inline(always)]
     fn clean(&self, base: usize, n: usize) -> bool {
+        // SAFETY: `row_body` checked that every mask is `w` long and keeps
+        // `base + n ≤ w`.
+        let word = |s: &[u8], b: usize| u64::from_le_bytes(unsafe { at_unchecked(s, b) });
         let mut any = 0u64;
         for b in (base..base + n).step_by(8) {
-            // SAFETY: `row_body` checked that every mask is `w` long and
-            // keeps `base + n ≤ w`.
-            let word = |s: &[u8]| u64::from_le_bytes(unsafe { at_unchecked(s, b) });
-            any |= word(self.me) | word(self.linked);
+            any |= word(self.me, b) | word(self.linked, b);
             for m in &self.mask {
-                any |= word(m);
+                any |= word(m, b);
             }
         }
         any == 0
@@ -1545,11 +1561,13 @@ fn chunk<
             fin[q] = unsafe { at_unchecked(inp.src[q], base) };
             #[cfg(target_arch = "x86_64")]
             {
-                let ahead = (base + PREFETCH).min(inp.src[q].len() - 1);
-                // SAFETY: a prefetch is a hint; the address is in bounds.
+                // A prefetch never faults, so the address may pass the row's
+                // end (`wrapping_add`: no out-of-bounds pointer arithmetic).
+                let ahead = inp.src[q].as_ptr().wrapping_add(base + PREFETCH);
+                // SAFETY: a prefetch is only a hint; nothing is dereferenced.
                 unsafe {
                     use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-                    _mm_prefetch::<_MM_HINT_T0>(inp.src[q].as_ptr().add(ahead) as *const i8);
+                    _mm_prefetch::<_MM_HINT_T0>(ahead as *const i8);
                 }
             }
         });

@@ -10,8 +10,14 @@
 //! Layout: the lattice has a one-node ghost frame; populations are stored per
 //! row as nine contiguous lanes (`[row][q][x]`), so one row of the output is
 //! one contiguous chunk that a rayon task owns, and the pull reads shifted
-//! contiguous slices of three input rows (vectorisable). Two lattices (A/B)
-//! are swapped after each step. Sums are f64 in fixed row order.
+//! contiguous slices of three input rows (vectorisable). The row pitch is
+//! padded where the nine rows would sit a multiple of 4 KiB apart. Two
+//! lattices (A/B) are swapped after each step. Sums are f64 in fixed row order.
+//!
+//! The row kernel runs 16-node chunks in an AVX-512 build or 8-node chunks in
+//! an AVX2 build (picked at run time, portable fallback), with the same
+//! arithmetic per lane in every build. Chunks with no solid node among their
+//! nine sources (most of a flow) take a plain pull without bounce-back.
 
 // Index loops over the nine links and the row's nodes are the kernel's form.
 #![allow(clippy::needless_range_loop)]
@@ -1489,9 +1495,9 @@ fn row_body<
         inp.src.iter().all(|s| s.len() == w)
             && inp.mask.iter().all(|m| m.len() == w)
             && inp.linked.len() == w
-            && out.len() >= 8 * wp + w + 1
+            && out.len() > 8 * wp + w
             && wp >= w + 2
-            && [rho.len(), ux.len(), uy.len()].iter().all(|&n| n >= w + 1),
+            && [rho.len(), ux.len(), uy.len()].iter().all(|&n| n > w),
         "row kernel inputs of the wrong length"
     );
     let mut st = NodeStats::default();

@@ -1441,37 +1441,35 @@ fn row_kernel<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: 
     row_body::<SWE, TRT, SMAG, MOVING, L>(inp, out, wp, rho, ux, uy, k)
 }
 
-#[cfg(target_arch = "x86_64")]
-/// [`row_body`] in the AVX2 build.
-#[target_feature(enable = "avx2")]
-#[allow(clippy::too_many_arguments)]
-fn row_avx2<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: bool>(
-    inp: &RowIn,
-    out: &mut [f32],
-    wp: usize,
-    rho: &mut [f32],
-    ux: &mut [f32],
-    uy: &mut [f32],
-    k: &Collide,
-) -> NodeStats {
-    row_body::<SWE, TRT, SMAG, MOVING, L>(inp, out, wp, rho, ux, uy, k)
+/// `row_body` compiled for one instruction set with chunks of `$lanes` nodes.
+macro_rules! simd_row {
+    ($(#[$doc:meta])* $name:ident, $features:literal, $lanes:expr) => {
+        $(#[$doc])*
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = $features)]
+        #[allow(clippy::too_many_arguments)]
+        fn $name<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: bool>(
+            inp: &RowIn,
+            out: &mut [f32],
+            wp: usize,
+            rho: &mut [f32],
+            ux: &mut [f32],
+            uy: &mut [f32],
+            k: &Collide,
+        ) -> NodeStats {
+            row_body::<SWE, TRT, SMAG, MOVING, { $lanes }>(inp, out, wp, rho, ux, uy, k)
+        }
+    };
 }
-/// [`row_body`] in the AVX-512 build: 32 vector registers keep the nine
-/// populations of a 16-node chunk (≈ 25 % faster than AVX2 at 128²).
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,avx512f,avx512vl")]
-#[allow(clippy::too_many_arguments)]
-fn row_avx512<const SWE: bool, const TRT: bool, const SMAG: bool, const MOVING: bool>(
-    inp: &RowIn,
-    out: &mut [f32],
-    wp: usize,
-    rho: &mut [f32],
-    ux: &mut [f32],
-    uy: &mut [f32],
-    k: &Collide,
-) -> NodeStats {
-    row_body::<SWE, TRT, SMAG, MOVING, L512>(inp, out, wp, rho, ux, uy, k)
-}
+simd_row!(
+    /// [`row_body`] in the AVX2 build.
+    row_avx2, "avx2", L
+);
+simd_row!(
+    /// [`row_body`] in the AVX-512 build: 32 vector registers keep the nine
+    /// populations of a 16-node chunk (≈ 25 % faster than AVX2 at 128²).
+    row_avx512, "avx2,avx512f,avx512vl", L512
+);
 
 /// `s[at..at + N]` as an array, without a bounds check.
 ///

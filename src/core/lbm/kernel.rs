@@ -158,7 +158,8 @@ pub fn collide_lanes<const SWE: bool, const TRT: bool, const SMAG: bool, const N
     uy: &mut [f32; N],
 ) {
     // Navier–Stokes without a body force drops every forcing term (most
-    // channel and cavity flows; about a third of the collision's work).
+    // channel and cavity flows): the terms are zero, but IEEE arithmetic
+    // does not let the compiler remove them.
     if !SWE && k.accel == [0.0; 2] {
         lanes::<SWE, TRT, SMAG, false, N>(f, k, out, rho, ux, uy)
     } else {
@@ -274,8 +275,8 @@ fn lanes<const SWE: bool, const TRT: bool, const SMAG: bool, const FORCE: bool, 
     if !SWE && !SMAG && !FORCE {
         // Navier–Stokes without force or eddy viscosity: the equilibrium of a
         // link pair splits into the part even in c (A) and the odd part (B),
-        // which are exactly TRT's symmetric and antisymmetric equilibria, and
-        // the relaxation folds the rate into them (≈ 30 % fewer operations).
+        // which are exactly TRT's symmetric and antisymmetric equilibria; the
+        // relaxation acts on them directly (measured +10 % BGK, +15 % TRT).
         let wp = 1.0 / k.tau;
         let wm = if TRT && k.tau != 1.0 {
             1.0 / (0.5 + k.magic / (k.tau - 0.5))

@@ -51,7 +51,7 @@ fn copy_bandwidth(bytes: usize, threads: usize) -> f64 {
         .unwrap();
     let reps = (2_000_000_000 / bytes.max(1)).clamp(3, 2000);
     let mut best = f64::INFINITY;
-    // Chunks of 64 KiB split the copy between the threads; all repetitions
+    // Chunks of 64–256 KiB split the copy between the threads; all repetitions
     // run inside one `install` (entering the pool per copy dominated the
     // time of the small buffers).
     let chunk = (n / threads).clamp(1 << 14, 1 << 16);
@@ -75,10 +75,6 @@ fn main() {
     if std::env::args().any(|a| a == "--test" || a == "--list") {
         return;
     }
-    let sizes: Vec<usize> = std::env::var("LBM_BENCH_SIZES")
-        .ok()
-        .map(|v| v.split(',').filter_map(|x| x.parse().ok()).collect())
-        .unwrap_or(vec![64, 256, 1024, 2048]);
     let list = |var: &str, all: &str| -> Vec<String> {
         std::env::var(var)
             .unwrap_or(all.into())
@@ -86,11 +82,15 @@ fn main() {
             .map(str::to_string)
             .collect()
     };
+    let numbers = |var: &str, all: &str| -> Vec<usize> {
+        list(var, all)
+            .iter()
+            .filter_map(|t| t.parse().ok())
+            .collect()
+    };
+    let sizes = numbers("LBM_BENCH_SIZES", "64,256,1024,2048");
     let models = list("LBM_BENCH_MODELS", "ns_bgk,ns_trt,swe");
-    let thread_counts: Vec<usize> = list("LBM_BENCH_THREADS", "1,2")
-        .iter()
-        .filter_map(|t| t.parse().ok())
-        .collect();
+    let thread_counts = numbers("LBM_BENCH_THREADS", "1,2");
     println!(
         "| model | lattice | threads | ms/step | MLUPS | copy GB/s | roofline MLUPS | % of roofline | bytes/node |"
     );
@@ -155,7 +155,7 @@ fn main() {
         ],
         ..Default::default()
     };
-    for threads in [1usize, 2] {
+    for &threads in &thread_counts {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()

@@ -114,11 +114,5 @@ pub fn simd() -> SimdLevel {
 /// The portable build is SSE2; both give identical results (no FMA
 /// contraction either way, the same lane order).
 pub fn avx2() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        static HAS: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-        *HAS.get_or_init(|| std::is_x86_feature_detected!("avx2"))
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    false
+    simd() != SimdLevel::None
 }

@@ -342,16 +342,6 @@ fn lanes<const SWE: bool, const TRT: bool, const SMAG: bool, const FORCE: bool, 
             tau[l] = if rho[l] < k.dry { 1.0 } else { tau[l] };
         }
     }
-    if !TRT && !FORCE {
-        // BGK with eddy viscosity, no force: one relaxation per link.
-        for l in 0..N {
-            let wp = 1.0 / tau[l];
-            for_links!(q in [0, 1, 2, 3, 4, 5, 6, 7, 8] => {
-                out[q][l] = f[q][l] - wp * (f[q][l] - feq[q][l]);
-            });
-        }
-        return;
-    }
     for l in 0..N {
         let wp = 1.0 / tau[l];
         let wm = if TRT && tau[l] != 1.0 {

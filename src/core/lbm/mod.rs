@@ -386,20 +386,22 @@ impl LbmSolver {
         let px = self.params.edges[0] == LbmEdge::Periodic;
         let py = self.params.edges[2] == LbmEdge::Periodic;
         if px {
-            let wrap = |row: &mut [f32]| {
+            // Ghost columns of one lattice row ← the opposite edge's nodes.
+            fn wrap<T: Copy>(row: &mut [T], w: usize) {
                 row[0] = row[w];
                 row[w + 1] = row[1];
-            };
+            }
             self.f[9 * wp..9 * wp * (h + 1)]
                 .par_chunks_mut(wp)
                 .with_min_len(64)
-                .for_each(wrap);
+                .for_each(|row| wrap(row, w));
             for v in [&mut self.wall_ux, &mut self.wall_uy, &mut self.rho] {
-                v[wp..wp * (h + 1)].chunks_mut(wp).for_each(wrap);
+                v[wp..wp * (h + 1)]
+                    .chunks_mut(wp)
+                    .for_each(|row| wrap(row, w));
             }
             for row in self.solid[wp..wp * (h + 1)].chunks_mut(wp) {
-                row[0] = row[w];
-                row[w + 1] = row[1];
+                wrap(row, w);
             }
         }
         if py {
@@ -731,35 +733,32 @@ impl LbmSolver {
         fixed: [bool; 2],
     ) -> Vec<NodeStats> {
         let (wp, h) = (self.wp, self.params.height);
-        // Field by field (not `self.sources`): `g` and the macroscopic
-        // fields are borrowed mutably beside it.
-        let src = Sources {
-            f: &self.f,
-            solid: &self.solid,
-            link_node: &self.link_node,
-            wall: (&self.wall_ux, &self.wall_uy),
-            wp,
-            w: self.params.width,
-            ref_rho: self.params.initial_value,
-            fixed,
-        };
-        let g_rows = &mut self.g[9 * wp..9 * wp * (h + 1)];
-        let rho = self.rho[wp..wp * (h + 1)].par_chunks_mut(wp);
-        let ux = self.ux[wp..wp * (h + 1)].par_chunks_mut(wp);
-        let uy = self.uy[wp..wp * (h + 1)].par_chunks_mut(wp);
-        g_rows
+        // The outputs (B and the macroscopic fields) leave `self` while the
+        // rows read it.
+        let mut g = std::mem::take(&mut self.g);
+        let mut fields = [&mut self.rho, &mut self.ux, &mut self.uy].map(std::mem::take);
+        let src = self.sources(fixed);
+        let [rho, ux, uy] = &mut fields;
+        let rows = g[9 * wp..9 * wp * (h + 1)]
             .par_chunks_mut(9 * wp)
-            .zip(rho.zip(ux).zip(uy))
+            .zip(
+                rho[wp..wp * (h + 1)]
+                    .par_chunks_mut(wp)
+                    .zip(ux[wp..wp * (h + 1)].par_chunks_mut(wp))
+                    .zip(uy[wp..wp * (h + 1)].par_chunks_mut(wp)),
+            )
             .enumerate()
             .map(|(r, (out, ((rho_o, ux_o), uy_o)))| {
                 let inp = src.row(r + 1);
                 row_kernel::<SWE, TRT, SMAG, MOVING>(&inp, out, wp, rho_o, ux_o, uy_o, k)
             })
-            .collect()
+            .collect();
+        self.g = g;
+        [self.rho, self.ux, self.uy] = fields;
+        rows
     }
 
     /// What the row kernel reads (populations A, masks, wall velocities).
-    #[cfg(test)]
     fn sources(&self, fixed: [bool; 2]) -> Sources<'_> {
         Sources {
             f: &self.f,

@@ -259,7 +259,10 @@ fn lbm_domain_runs_alone_and_publishes_its_diagnostics() {
     assert!(store.get(&lbm::MLUPS).and_then(|d| d.value()).unwrap() > 0.0);
     let profile = app.world().resource::<FluidProfile>();
     assert!(profile.solver.starts_with("lbm"));
-    assert_eq!(profile.stages.len(), 4);
+    assert_eq!(profile.stages.len(), 5);
+    // No wet/dry front in this scene: its stage is skipped, and shown so.
+    let front = profile.stages.iter().find(|s| s.name == "front").unwrap();
+    assert!(!front.ran, "front stage ran in a scene without a front");
     // Despawning the domain frees the lattice.
     let domain = fluid.domain;
     app.world_mut().despawn(domain);

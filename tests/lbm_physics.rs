@@ -286,44 +286,83 @@ fn lid_driven_cavity_re100_is_steady_and_matches_ghia() {
     );
 }
 
+/// How a 1D dam break is run.
+#[derive(Clone, Copy)]
+struct DamBreak {
+    /// Right (downstream) depth, m.
+    h_r: f32,
+    tau: f32,
+    /// `ShallowWater::dry_depth` (m).
+    dry: f32,
+    /// `ShallowWater::front_depth` (m).
+    front: f32,
+    /// Along y (a 1 × 400 lattice) instead of x.
+    along_y: bool,
+}
+
 /// 1D dam break on a flat frictionless bed: 400 nodes over 10 m, dam at 5 m,
-/// h_l = 0.005 m; returns the L1 depth error at t = 6 s relative to Σh.
-fn dam_break(h_r: f32, tau: f32, dry: f32, exact: impl Fn(f32) -> f32) -> f32 {
+/// h_l = 0.005 m; returns the L1 depth error at t = 6 s relative to Σh, and
+/// the relative mass drift.
+fn dam_break(d: DamBreak, exact: impl Fn(f32) -> f32) -> (f32, f64) {
     let n = 400;
+    let (edges, (width, height)) = if d.along_y {
+        (
+            [
+                LbmEdge::Periodic,
+                LbmEdge::Periodic,
+                LbmEdge::WALL,
+                LbmEdge::WALL,
+            ],
+            (1, n),
+        )
+    } else {
+        (
+            [
+                LbmEdge::WALL,
+                LbmEdge::WALL,
+                LbmEdge::Periodic,
+                LbmEdge::Periodic,
+            ],
+            (n, 1),
+        )
+    };
     let p = LbmParams {
-        width: n,
-        height: 1,
+        width,
+        height,
         spacing: 10.0 / n as f32,
         time_step: 0.01,
-        tau,
+        tau: d.tau,
         smagorinsky: 0.3,
         collision: Collision::TRT,
         model: LbmModel::ShallowWater(ShallowWater {
-            dry_depth: dry,
+            dry_depth: d.dry,
+            front_depth: d.front,
             ..Default::default()
         }),
         initial_value: 0.005,
-        edges: [
-            LbmEdge::WALL,
-            LbmEdge::WALL,
-            LbmEdge::Periodic,
-            LbmEdge::Periodic,
-        ],
+        edges,
         ..Default::default()
     };
+    let along = |x: Vec2| if d.along_y { x.y } else { x.x };
     let mut s = LbmSolver::new(p, Vec2::ZERO).unwrap();
-    s.init_with(|x| (if x.x < 5.0 { 0.005 } else { h_r }, Vec2::ZERO));
-    for _ in 0..600 {
-        s.step().unwrap();
+    s.init_with(|x| (if along(x) < 5.0 { 0.005 } else { d.h_r }, Vec2::ZERO));
+    let m0 = s.mass();
+    for i in 0..600 {
+        s.step().unwrap_or_else(|e| panic!("step {i}: {e}"));
     }
     let (mut num, mut den) = (0.0f32, 0.0f32);
-    for x in 0..n {
-        let xc = (x as f32 + 0.5) * 10.0 / n as f32;
+    for i in 0..n {
+        let xc = (i as f32 + 0.5) * 10.0 / n as f32;
         let he = exact(xc);
-        num += (s.node(x, 0).0 - he).abs();
+        let h = if d.along_y {
+            s.node(0, i).0
+        } else {
+            s.node(i, 0).0
+        };
+        num += (h - he).abs();
         den += he;
     }
-    num / den
+    (num / den, (s.mass() - m0) / m0)
 }
 
 const G: f32 = 9.81;
@@ -358,31 +397,31 @@ fn dam_break_matches_stoker() {
             0.5 * hl
         }
     };
-    let e = dam_break(0.5 * hl, 0.5 + 1e-3, 0.0, stoker);
+    let (e, _) = dam_break(
+        DamBreak {
+            h_r: 0.5 * hl,
+            tau: 0.5 + 1e-3,
+            dry: 0.0,
+            front: 0.0,
+            along_y: false,
+        },
+        stoker,
+    );
     println!("Stoker L1 depth error {:.2} %", 100.0 * e);
     assert!(e <= 0.05, "Stoker L1 {e}");
 }
 
-/// Known failure: without a wet/dry threshold a dry (10⁻³ h_l film) bed
-/// drives the depth negative at the front within ~20 steps (the step is
-/// rejected, no NaN is written). With the threshold `dry_depth` (nodes
-/// below it relax to rest) it runs, but the frozen front lags: L1 = 7.1 % at
-/// 3 % of h_l (8.7 % at 5 %; below 3 % the front still goes negative),
-/// against the 5 % asked. A 1D prototype of this run (same equilibrium,
-/// collision and walls) showed why local fixes fail: the first film node
-/// takes the deep side's kinetic populations at the lattice speed
-/// (|u| ≈ 0.7 c after one step, > c later), and even τ = 1 (pure
-/// equilibrium, a Lax–Wendroff-like update) goes negative, so no relaxation
-/// limiter helps; dry nodes that keep the inflow's (donor) velocity and emit
-/// upwind populations carry a thin layer at the right front speed, but the
-/// wet bore behind still stalls (L1 5.0–5.6 %); capping |u| below the
-/// physical front speed passes (3.8 %) only by clipping the front (6.2 m
-/// instead of 7.66 m). Needs a positivity-preserving wet/dry front, not a
-/// tuned limiter: `docs/prototypes/ritter_hybrid_1d.rs` (HLL finite volumes
-/// on nodes shallower than 0.3 / 0.1 h_l, coupled to the lattice through the
-/// face fluxes) reaches 1.2 % / 4.3 %; not yet in the solver.
+/// Ritter: the same dam break onto a truly dry bed (h_r = 0), along x and
+/// along y. The lattice alone cannot carry it: the first dry node takes the
+/// deep side's kinetic populations at the lattice speed and goes negative
+/// within ~20 steps (with a "dry nodes relax to rest" threshold it runs but
+/// the frozen front lags: L1 7.1 %). Nodes shallower than `front_depth` =
+/// 0.2 h_l run as HLL finite volumes coupled to the lattice through the
+/// links (`lbm::front`). L1 measured: 4.7 / 3.6 / 2.2 / 1.8 / 1.2 / 0.5 % at
+/// front_depth 0.1 / 0.15 / 0.2 / 0.25 / 0.3 / 0.5 h_l; finite volumes
+/// everywhere (2 h_l) 0.9 %; 0.05 h_l runs but the thin lattice part rings
+/// (5.8 %).
 #[test]
-#[ignore = "dry-bed front: L1 7.1 % with the simple wet/dry threshold (limit 5 %)"]
 fn dam_break_matches_ritter() {
     let (g, hl, x0, t) = (G, HL, X0, T);
     let c0 = (g * hl).sqrt();
@@ -397,10 +436,139 @@ fn dam_break_matches_ritter() {
             0.0
         }
     };
-    // A 10⁻³ h_l film; nodes below 3 % of h_l are dry (relax to rest).
-    let e = dam_break(1e-3 * hl, 0.501, 3e-2 * hl, ritter);
-    println!("Ritter L1 depth error {:.2} %", 100.0 * e);
+    let run = DamBreak {
+        h_r: 0.0,
+        tau: 0.501,
+        dry: 0.0,
+        front: 0.2 * hl,
+        along_y: false,
+    };
+    let (e, drift) = dam_break(run, ritter);
+    println!(
+        "Ritter L1 depth error {:.2} %, mass drift {drift:e}",
+        100.0 * e
+    );
     assert!(e <= 0.05, "Ritter L1 {e}");
+    assert!(drift.abs() <= 1e-5, "Ritter mass drift {drift}");
+    let (ey, drift_y) = dam_break(
+        DamBreak {
+            along_y: true,
+            ..run
+        },
+        ritter,
+    );
+    println!(
+        "Ritter along y: L1 {:.2} %, mass drift {drift_y:e}",
+        100.0 * ey
+    );
+    assert!(ey <= 0.05, "Ritter along y L1 {ey}");
+    assert!(drift_y.abs() <= 1e-5, "Ritter along y mass drift {drift_y}");
+}
+
+/// A column of water collapsing onto a dry bed in a closed basin with a
+/// painted pillar (the wet/dry front in 2D: every link direction, walls,
+/// corners): mass is conserved, no step is rejected, the depth stays
+/// non-negative, the flow keeps the setup's mirror symmetry, and the result
+/// is bit-identical on 1 and 2 threads. Then a wall dragged fast through the
+/// wet and dry nodes never makes a step fail or a NaN.
+#[test]
+fn dry_bed_collapse_in_2d_conserves_mass_and_symmetry() {
+    use bevy_fluid::core::boundary::{Collider, Contact};
+    use parry2d::math::Pose;
+    use parry2d::shape::SharedShape;
+    let (n, h0) = (96usize, 0.005f32);
+    let p = LbmParams {
+        width: n,
+        height: n,
+        spacing: 0.025,
+        time_step: 0.01,
+        tau: 0.51,
+        smagorinsky: 0.3,
+        collision: Collision::TRT,
+        model: LbmModel::ShallowWater(ShallowWater {
+            front_depth: 0.2 * h0,
+            ..Default::default()
+        }),
+        initial_value: h0,
+        ..Default::default()
+    };
+    let mid = Vec2::splat(n as f32 * 0.025 / 2.0);
+    let run = |threads: usize, steps: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut s = LbmSolver::new(p, Vec2::ZERO).unwrap();
+            s.paint(mid + Vec2::new(0.0, 0.6), 0.1, true);
+            s.init_with(|x| {
+                let d = ((x - mid) * Vec2::new(1.0, 1.3)).length();
+                (if d < 0.4 { h0 } else { 0.0 }, Vec2::ZERO)
+            });
+            let m0 = s.mass();
+            let mut min = f32::INFINITY;
+            for i in 0..steps {
+                s.step().unwrap_or_else(|e| panic!("step {i}: {e}"));
+                min = min.min(s.stats().min_value);
+            }
+            (s, m0, min)
+        })
+    };
+    let (s, m0, min) = run(2, 400);
+    let drift = (s.mass() - m0) / m0;
+    let mut asym = 0.0f32;
+    let mut wet = 0;
+    for y in 0..n {
+        for x in 0..n / 2 {
+            let (a, b) = (s.node(x, y).0, s.node(n - 1 - x, y).0);
+            asym = asym.max((a - b).abs() / h0);
+            wet += (a > 1e-3 * h0) as usize;
+        }
+    }
+    println!(
+        "2D dry-bed collapse: mass drift {drift:e}, min depth {min:e}, mirror asymmetry {asym:e} h0, {wet} wet nodes in the left half, nonfinite {}",
+        s.nonfinite()
+    );
+    assert!(drift.abs() <= 1e-5, "mass drift {drift}");
+    assert!(min >= 0.0, "negative depth {min}");
+    assert_eq!(s.nonfinite(), 0);
+    assert!(asym <= 1e-3, "mirror asymmetry {asym} h0");
+    // The water has spread over the dry bed (the column covered ~7 % of
+    // the left half).
+    assert!(wet > n * n / 4, "only {wet} wet nodes");
+    let bits = |s: &LbmSolver| {
+        let mut v = Vec::new();
+        for y in 0..n {
+            for x in 0..n {
+                let (h, u, _) = s.node(x, y);
+                v.extend([h.to_bits(), u.x.to_bits(), u.y.to_bits()]);
+            }
+        }
+        v
+    };
+    let (s1, ..) = run(1, 100);
+    let (s2, ..) = run(2, 100);
+    assert!(bits(&s1) == bits(&s2), "1 vs 2 threads differ");
+
+    // A wall dragged at ~1.5 m/s (0.6 lattice speeds, clamped to 0.3)
+    // through the wet front and the dry bed.
+    let mut s = s;
+    let mut c = Collider::new(
+        SharedShape::cuboid(0.3, 0.04),
+        Pose::new(mid - Vec2::new(0.8, 0.0), 0.4),
+        Contact::default(),
+    );
+    for i in 0..300 {
+        let t = i as f32 * p.time_step;
+        c.move_to(Pose::new(
+            mid + Vec2::new(0.8 * (t * 2.0).cos(), 0.8 * (t * 2.0).sin()),
+            0.4 + t,
+        ));
+        s.set_colliders(std::slice::from_ref(&c), p.time_step);
+        s.step()
+            .unwrap_or_else(|e| panic!("dragged wall, step {i}: {e}"));
+    }
+    assert_eq!(s.nonfinite(), 0);
 }
 
 /// Schäfer–Turek 2D-1 (Re = 20) in a shortened 1.1 m channel: drag
@@ -508,6 +676,7 @@ fn coursework(tau: f32) -> LbmParams {
             bed_slope: Vec2::new(-0.005, 0.0),
             manning: 0.025,
             dry_depth: 0.0,
+            front_depth: 0.0,
         }),
         initial_value: 0.1,
         initial_velocity: Vec2::new(u_in, 0.0),
@@ -686,5 +855,15 @@ fn invalid_parameters_are_rejected() {
             p.initial_value = 100.0;
         },
         "initial_value",
+    );
+    bad(
+        &|p| {
+            p.model = LbmModel::ShallowWater(ShallowWater {
+                front_depth: -0.01,
+                ..Default::default()
+            });
+            p.initial_value = 0.1;
+        },
+        "model.front_depth",
     );
 }

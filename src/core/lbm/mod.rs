@@ -2,6 +2,7 @@
 //!
 //! | stage | what it does |
 //! |---|---|
+//! | `front` | shallow water with a wet/dry front only: the finite-volume front nodes and their coupling (see [`front`]) |
 //! | `boundaries` | re-rasterise moving colliders, refill uncovered nodes, periodic ghosts |
 //! | `collide_stream` | the fused pull-stream + collide kernel (half-way bounce-back, moving walls, Guo forcing, BGK/TRT, Smagorinsky) and the Zou–He / zero-gradient edge fix-ups |
 //! | `macroscopic` | mass, extreme density/depth, Mach/Froude and finiteness checks |
@@ -22,6 +23,7 @@
 // Index loops over the nine links and the row's nodes are the kernel's form.
 #![allow(clippy::needless_range_loop)]
 
+mod front;
 pub mod kernel;
 pub mod params;
 
@@ -30,16 +32,24 @@ pub use params::{Collision, LbmEdge, LbmModel, LbmParams, Limiter, Profile, Shal
 use crate::core::boundary::Collider;
 use crate::core::error::ParamError;
 use crate::core::timing::StageTimes;
+use front::{FINITE_VOLUME, Front, LINKED};
 use glam::Vec2;
 use kernel::{C, Collide, OPP, W, collide, cxy, equilibrium, equilibrium_shifted, for_links};
 use rayon::prelude::*;
 
 /// Stage names, in run order (diagnostics `fluid/lbm/<stage>`).
-pub const STAGES: [&str; 4] = ["boundaries", "collide_stream", "macroscopic", "forces"];
-const BOUNDARIES: usize = 0;
-const COLLIDE_STREAM: usize = 1;
-const MACROSCOPIC: usize = 2;
-const FORCES: usize = 3;
+pub const STAGES: [&str; 5] = [
+    "front",
+    "boundaries",
+    "collide_stream",
+    "macroscopic",
+    "forces",
+];
+const FRONT: usize = 0;
+const BOUNDARIES: usize = 1;
+const COLLIDE_STREAM: usize = 2;
+const MACROSCOPIC: usize = 3;
+const FORCES: usize = 4;
 
 /// Fastest collider surface speed passed to bounce-back, in lattice units.
 pub const MAX_WALL_SPEED: f32 = 0.3;
@@ -130,9 +140,12 @@ pub struct LbmSolver {
     shapes: Vec<(parry2d::shape::SharedShape, parry2d::math::Pose)>,
     /// The last rasterised colliders were all at rest (zero wall velocity).
     shapes_at_rest: bool,
-    /// 1 on fluid nodes with an interpolated collider link (the kernel leaves
-    /// their statistics to the fix-up).
+    /// Nodes the row kernel leaves to a fix-up (and out of its statistics):
+    /// bit `LINKED`, an interpolated collider link; bit `FINITE_VOLUME`, a
+    /// wet/dry front node.
     link_node: Vec<u8>,
+    /// The shallow-water wet/dry front (see [`front`]).
+    front: Front,
     forces: Vec<Vec2>,
     initial_mass: f64,
     stats: LbmStats,
@@ -189,6 +202,7 @@ impl LbmSolver {
             shapes: Vec::new(),
             shapes_at_rest: false,
             link_node: vec![0; n],
+            front: Front::default(),
             forces: Vec::new(),
             initial_mass: 0.0,
             stats: LbmStats::default(),
@@ -360,8 +374,15 @@ impl LbmSolver {
             set(self, y * wp + w + 1, edges[1], y);
         }
         for x in 0..wp {
-            set(self, x, edges[2], 0);
-            set(self, (hp - 1) * wp + x, edges[3], hp - 1);
+            // A periodic bottom/top keeps the corners of the side columns
+            // (they wrap to those columns' ghosts: a wall corner stays solid;
+            // overwritten, it leaked its stale populations into the corner
+            // node's diagonal, a mass source per row).
+            let corner = x == 0 || x > w;
+            if !(corner && edges[2] == LbmEdge::Periodic) {
+                set(self, x, edges[2], 0);
+                set(self, (hp - 1) * wp + x, edges[3], hp - 1);
+            }
         }
         self.refresh_moving();
         self.sync_ghosts();
@@ -635,10 +656,12 @@ impl LbmSolver {
                 }
             }
         }
-        self.link_node.fill(0);
+        for v in &mut self.link_node {
+            *v &= !LINKED;
+        }
         if self.params.interpolated_walls {
             for l in &self.links {
-                self.link_node[l.node as usize] = 1;
+                self.link_node[l.node as usize] |= LINKED;
             }
         }
     }
@@ -653,7 +676,8 @@ impl LbmSolver {
     /// the same populations and fields), except that the macroscopic fields
     /// (ρ and u, read by [`node`](Self::node), rendering and the collider
     /// refill) are written only by the last one: a batch of substeps between
-    /// two frames runs ~14 % faster on a large lattice. Stops at the first
+    /// two frames runs ~14 % faster on a large lattice. (With a wet/dry
+    /// front every step stores them: the front reads them.) Stops at the first
     /// rejected step, keeping the state before it (with its fields).
     pub fn advance(&mut self, n: u32) -> Result<(), LbmUnstable> {
         crate::core::par::run(|| {
@@ -665,27 +689,47 @@ impl LbmSolver {
     }
 
     fn step_inner(&mut self, fields: bool) -> Result<(), LbmUnstable> {
-        let t = std::time::Instant::now();
-        self.sync_ghosts();
-        self.timers.add(BOUNDARIES, t.elapsed());
         let k = self.collide_consts();
-        let swe = self.is_swe();
-        let trt = matches!(self.params.collision, Collision::Trt { .. });
-        let smag = self.params.smagorinsky > 0.0;
-        let t = std::time::Instant::now();
         let fixed = [0, 1].map(|i| {
             matches!(
                 self.params.edges[i],
                 LbmEdge::Velocity { .. } | LbmEdge::Pressure { .. } | LbmEdge::ZeroGradient
             )
         });
+        // The wet/dry front reads every node's fields each step.
+        let hybrid = self.front_depth() > 0.0;
+        let fields = fields || hybrid;
+        let t = std::time::Instant::now();
+        if hybrid {
+            self.front_prepare(&k, fixed);
+            self.timers.add(FRONT, t.elapsed());
+        } else if self.front.active {
+            // The front was just turned off: every node is the lattice's again.
+            for v in &mut self.link_node {
+                *v &= !FINITE_VOLUME;
+            }
+            self.front.active = false;
+        }
+        let t = std::time::Instant::now();
+        self.sync_ghosts();
+        self.timers.add(BOUNDARIES, t.elapsed());
+        let swe = self.is_swe();
+        let trt = matches!(self.params.collision, Collision::Trt { .. });
+        let smag = self.params.smagorinsky > 0.0;
+        let t = std::time::Instant::now();
         macro_rules! run {
             ($swe:literal, $trt:literal, $smag:literal) => {{
-                let rows = if self.moving {
+                let mut rows = if self.moving {
                     self.stream_collide::<$swe, $trt, $smag, true>(&k, fixed, fields)
                 } else {
                     self.stream_collide::<$swe, $trt, $smag, false>(&k, fixed, fields)
                 };
+                if self.front.active {
+                    // Before the edge fix-ups, which may copy these nodes.
+                    let tf = std::time::Instant::now();
+                    rows.push(self.front_finish(&k));
+                    self.timers.add(FRONT, tf.elapsed());
+                }
                 self.edge_fixups::<$swe, $trt, $smag>(&k);
                 let tw = std::time::Instant::now();
                 let walls = if self.params.interpolated_walls && !self.links.is_empty() {
@@ -723,8 +767,10 @@ impl LbmSolver {
         let st = self.measure(&rows, fixed);
         self.timers.add(MACROSCOPIC, t.elapsed());
         let steps = self.stats.steps + 1;
-        if st.nonfinite > 0 || st.min_value <= 0.0 {
+        // A dry node (h = 0) is a valid state of the front, not of the lattice.
+        if st.nonfinite > 0 || st.min_value < 0.0 || (st.min_value == 0.0 && !self.front.active) {
             // Keep A (the last good state) and rebuild its macroscopic fields.
+            self.front_undo();
             self.restore_macroscopic();
             self.stats.steps = steps;
             self.stats.nonfinite = st.nonfinite;
@@ -972,8 +1018,12 @@ impl LbmSolver {
             }
             let pn = node as usize;
             let (y, x) = (pn / wp, pn % wp);
-            if (fixed[0] && x == 1) || (fixed[1] && x == w) {
-                // An inlet/outlet node keeps its edge condition.
+            if (fixed[0] && x == 1)
+                || (fixed[1] && x == w)
+                || self.link_node[pn] & FINITE_VOLUME != 0
+            {
+                // An inlet/outlet node keeps its edge condition; a front node
+                // is the finite volumes'.
                 i = j;
                 continue;
             }
@@ -1206,6 +1256,7 @@ impl LbmSolver {
             + self.link_node.capacity()
             + self.painted.capacity()
             + self.links.capacity() * std::mem::size_of::<Link>()
+            + self.front.memory_bytes()
     }
 
     /// Counts NaN/inf values in the populations and fields.

@@ -27,6 +27,13 @@ pub struct ShallowWater {
     /// force), which keeps a drying front's populations positive. Mass is
     /// still conserved; 0 turns it off.
     pub dry_depth: f32,
+    /// Wet/dry front depth (m): nodes shallower than this are advanced by
+    /// first-order HLL finite volumes instead of the lattice and coupled to
+    /// their lattice neighbours through the links (see `lbm::front`), which
+    /// keeps a front running onto a dry bed positive and at the right speed
+    /// (the Ritter dam break). Use about a quarter of the flow's depth;
+    /// 0 turns it off (the lattice everywhere; a dry node then fails the step).
+    pub front_depth: f32,
 }
 
 impl Default for ShallowWater {
@@ -36,6 +43,7 @@ impl Default for ShallowWater {
             bed_slope: Vec2::ZERO,
             manning: 0.0,
             dry_depth: 0.0,
+            front_depth: 0.0,
         }
     }
 }
@@ -225,6 +233,7 @@ impl LbmParams {
             check_finite_vec("model.bed_slope", s.bed_slope)?;
             check_min("model.manning", s.manning, 0.0, true)?;
             check_min("model.dry_depth", s.dry_depth, 0.0, true)?;
+            check_min("model.front_depth", s.front_depth, 0.0, true)?;
             // The rest population h − (5/6) g h²/e² must stay positive.
             let hmax = 1.2 * e * e / s.gravity;
             if self.initial_value >= hmax {

@@ -1,0 +1,332 @@
+//! Hybrid wet/dry front for shallow water ([`ShallowWater::front_depth`]).
+//!
+//! The lattice cannot carry a front running onto a dry bed: the first
+//! shallow node takes the deep side's kinetic populations at the lattice
+//! speed, and its rest population goes negative whatever the relaxation
+//! (`tests/lbm_physics.rs`, Ritter; `docs/prototypes/ritter_hybrid_1d.rs`).
+//! Nodes shallower than `front_depth` are therefore advanced by first-order
+//! HLL finite volumes, which keep the depth non-negative and are exact on a
+//! dry bed, and each lattice node next to them is coupled through its links:
+//!
+//! | pass | when | what |
+//! |---|---|---|
+//! | [`LbmSolver::front_prepare`] | before the row kernel | flag the finite-volume nodes (shallow, or a lattice node with no lattice neighbour); compute every link flux from the pre-step fields; give a finite-volume node's population towards a lattice neighbour the value that makes the net mass through that link the flux |
+//! | [`LbmSolver::front_finish`] | after the row kernel | store the finite-volume nodes' new depth and velocity, and their equilibrium populations (where a node starts when it gets deep enough to rejoin the lattice) |
+//!
+//! Fluxes run along all eight links with weights `6 w_q`, the D2Q9 quadrature
+//! of the divergence (`Σ 6 w_q (F·c_q)` at the link midpoints is `∇·F`), so the
+//! mass a finite-volume node exchanges with a lattice node is what the
+//! lattice itself would exchange (`f_q − f_q̄ = 6 w_q c_q·j` at equilibrium).
+//! Each link's flux is computed once, in the direction of its positive
+//! member (E, N, NE, NW), and taken negated by the other node, so the two
+//! sides see the same bits and mass is conserved. Walls are reflective
+//! ghost states moving with the wall. Edge columns with an inlet or outlet
+//! stay on the lattice (their fix-ups rewrite them).
+
+use super::*;
+
+/// `link_node` bit: an interpolated-wall node (the wall fix-up redoes it).
+pub(super) const LINKED: u8 = 1;
+/// `link_node` bit: a finite-volume front node (this module redoes it).
+pub(super) const FINITE_VOLUME: u8 = 2;
+
+/// Links whose flux is computed (the other four are their opposites).
+const POSITIVE: [usize; 4] = [1, 2, 5, 6];
+
+/// A finite-volume node's new state (lattice units).
+#[derive(Debug, Clone, Copy)]
+struct FvNode {
+    p: u32,
+    h: f32,
+    jx: f32,
+    jy: f32,
+}
+
+/// One row's finite-volume nodes and its writes into lattice A.
+type RowOut = (Vec<FvNode>, Vec<(u32, f32)>);
+
+/// Front state kept between the two passes of a step.
+#[derive(Debug, Clone, Default)]
+pub(super) struct Front {
+    /// The step has finite-volume nodes.
+    pub(super) active: bool,
+    /// New states of the finite-volume nodes, in row order.
+    nodes: Vec<FvNode>,
+    /// Entries of lattice A that the coupling overwrote, with their old
+    /// values (put back when the step is rejected).
+    saved: Vec<(u32, f32)>,
+}
+
+impl Front {
+    /// Bytes held.
+    pub(super) fn memory_bytes(&self) -> usize {
+        self.nodes.capacity() * std::mem::size_of::<FvNode>()
+            + self.saved.capacity() * std::mem::size_of::<(u32, f32)>()
+    }
+}
+
+/// Depth and velocity of one side of a face (lattice units).
+#[derive(Debug, Clone, Copy)]
+struct Side {
+    h: f32,
+    u: [f32; 2],
+}
+
+/// HLL flux `(mass, x momentum, y momentum)` from side `a` to side `b`
+/// through a face of unit normal `n` (lattice units, `g = g Δt²/Δx²`), with
+/// the dry-bed wave speeds of Toro (2001) when a side is dry.
+fn hll(g: f32, n: [f32; 2], a: Side, b: Side) -> [f32; 3] {
+    if a.h <= 0.0 && b.h <= 0.0 {
+        return [0.0; 3];
+    }
+    let (ua, ub) = (a.u[0] * n[0] + a.u[1] * n[1], b.u[0] * n[0] + b.u[1] * n[1]);
+    let (ca, cb) = ((g * a.h).sqrt(), (g * b.h).sqrt());
+    let sl = if a.h <= 0.0 {
+        ub - 2.0 * cb
+    } else if b.h <= 0.0 {
+        ua - ca
+    } else {
+        (ua - ca).min(ub - cb)
+    };
+    let sr = if b.h <= 0.0 {
+        ua + 2.0 * ca
+    } else if a.h <= 0.0 {
+        ub + cb
+    } else {
+        (ua + ca).max(ub + cb)
+    };
+    let flux = |s: Side, un: f32| {
+        let p = 0.5 * g * s.h * s.h;
+        [
+            s.h * un,
+            s.h * un * s.u[0] + p * n[0],
+            s.h * un * s.u[1] + p * n[1],
+        ]
+    };
+    let (fa, fb) = (flux(a, ua), flux(b, ub));
+    if sl >= 0.0 {
+        return fa;
+    }
+    if sr <= 0.0 {
+        return fb;
+    }
+    let (qa, qb) = (
+        [a.h, a.h * a.u[0], a.h * a.u[1]],
+        [b.h, b.h * b.u[0], b.h * b.u[1]],
+    );
+    let d = 1.0 / (sr - sl);
+    std::array::from_fn(|i| (sr * fa[i] - sl * fb[i] + sl * sr * (qb[i] - qa[i])) * d)
+}
+
+impl LbmSolver {
+    /// The wet/dry front depth (m), 0 when the front is off or the model is
+    /// Navier–Stokes.
+    pub(super) fn front_depth(&self) -> f32 {
+        match self.params.model {
+            LbmModel::ShallowWater(s) => s.front_depth,
+            LbmModel::NavierStokes => 0.0,
+        }
+    }
+
+    /// Padded index of the interior neighbour of `(y, x)` along `(cx, cy)`:
+    /// wrapped across periodic edges, the (solid) ghost node otherwise.
+    fn neighbour(&self, y: usize, x: usize, cx: i32, cy: i32) -> usize {
+        let (w, h) = (self.params.width as i32, self.params.height as i32);
+        let (mut nx, mut ny) = (x as i32 + cx, y as i32 + cy);
+        if self.params.edges[0] == LbmEdge::Periodic {
+            nx = (nx - 1).rem_euclid(w) + 1;
+        }
+        if self.params.edges[2] == LbmEdge::Periodic {
+            ny = (ny - 1).rem_euclid(h) + 1;
+        }
+        ny as usize * self.wp + nx as usize
+    }
+
+    /// Flags the front's finite-volume nodes, computes their new states from
+    /// the pre-step fields, and writes their populations towards lattice
+    /// neighbours into lattice A (before the ghost sync, so periodic ghosts
+    /// carry them). Sets `front.active`.
+    pub(super) fn front_prepare(&mut self, k: &Collide, fixed: [bool; 2]) {
+        let hw = self.front_depth();
+        let (wp, w, h) = (self.wp, self.params.width, self.params.height);
+        let on_edge = |x: usize| (fixed[0] && x == 1) || (fixed[1] && x == w);
+        // Shallow nodes.
+        {
+            let (rho, solid) = (&self.rho, &self.solid);
+            self.link_node[wp..wp * (h + 1)]
+                .par_chunks_mut(wp)
+                .enumerate()
+                .for_each(|(r, row)| {
+                    let y = r + 1;
+                    for x in 1..=w {
+                        let p = y * wp + x;
+                        let fv = solid[p] == 0 && !on_edge(x) && (rho[p].is_nan() || rho[p] < hw);
+                        row[x] = (row[x] & LINKED) | if fv { FINITE_VOLUME } else { 0 };
+                    }
+                });
+        }
+        // Lattice nodes with no lattice neighbour (nothing to stream with but
+        // coupled links) join the finite volumes.
+        let lattice = |s: &Self, p: usize| s.solid[p] == 0 && s.link_node[p] & FINITE_VOLUME == 0;
+        let isolated: Vec<Vec<u32>> = (1..=h)
+            .into_par_iter()
+            .map(|y| {
+                (1..=w)
+                    .filter(|&x| {
+                        let p = y * wp + x;
+                        lattice(self, p)
+                            && !on_edge(x)
+                            && C[1..]
+                                .iter()
+                                .all(|&(cx, cy)| !lattice(self, self.neighbour(y, x, cx, cy)))
+                    })
+                    .map(|x| (y * wp + x) as u32)
+                    .collect()
+            })
+            .collect();
+        for p in isolated.into_iter().flatten() {
+            self.link_node[p as usize] |= FINITE_VOLUME;
+        }
+        // New states and coupling populations, row by row (gathered: each
+        // finite-volume node computes only its own).
+        let g = k.g_eq;
+        let eps = 1e-6 * hw;
+        let side = |s: &Self, p: usize| {
+            let hh = s.rho[p];
+            let u = if hh > eps {
+                [s.ux[p], s.uy[p]]
+            } else {
+                [0.0; 2]
+            };
+            Side { h: hh.max(0.0), u }
+        };
+        let rows: Vec<RowOut> = (1..=h)
+            .into_par_iter()
+            .map(|y| {
+                let (mut nodes, mut writes) = (Vec::new(), Vec::new());
+                for x in 1..=w {
+                    let p = y * wp + x;
+                    if self.link_node[p] & FINITE_VOLUME == 0 {
+                        continue;
+                    }
+                    let me = side(self, p);
+                    let (mut dh, mut djx, mut djy) = (0.0f32, 0.0f32, 0.0f32);
+                    for q in 1..9 {
+                        let (cx, cy) = C[q];
+                        let m = self.neighbour(y, x, cx, cy);
+                        let len = ((cx * cx + cy * cy) as f32).sqrt();
+                        let wq = 6.0 * W[q] * len;
+                        let flux = if self.solid[m] != 0 {
+                            // Reflective ghost moving with the wall.
+                            let n = [cx as f32 / len, cy as f32 / len];
+                            let (wx, wy) = (self.wall_ux[m], self.wall_uy[m]);
+                            let un = (me.u[0] - wx) * n[0] + (me.u[1] - wy) * n[1];
+                            let ghost = Side {
+                                h: me.h,
+                                u: [me.u[0] - 2.0 * un * n[0], me.u[1] - 2.0 * un * n[1]],
+                            };
+                            hll(g, n, me, ghost)
+                        } else if POSITIVE.contains(&q) {
+                            let n = [cx as f32 / len, cy as f32 / len];
+                            hll(g, n, me, side(self, m))
+                        } else {
+                            let o = OPP[q];
+                            let (ox, oy) = C[o];
+                            let n = [ox as f32 / len, oy as f32 / len];
+                            hll(g, n, side(self, m), me).map(|v| -v)
+                        };
+                        let out = flux.map(|v| wq * v);
+                        dh += out[0];
+                        djx += out[1];
+                        djy += out[2];
+                        if self.solid[m] == 0 && self.link_node[m] & FINITE_VOLUME == 0 {
+                            // The lattice node m pulls lane q from here: the
+                            // net mass over the link, A_q(p) − A_q̄(m), is
+                            // the flux.
+                            let (my, mx) = (m / wp, m % wp);
+                            let v = self.f[at(wp, my, OPP[q], mx)] + out[0];
+                            writes.push((at(wp, y, q, x) as u32, v));
+                        }
+                    }
+                    let hn = me.h - dh;
+                    let mut jx = me.h * me.u[0] - djx;
+                    let mut jy = me.h * me.u[1] - djy;
+                    // Body force and bed slope (explicit), Manning friction
+                    // (implicit: it stops a thin film instead of reversing it).
+                    jx += hn * (k.accel[0] - k.slope[0]);
+                    jy += hn * (k.accel[1] - k.slope[1]);
+                    if k.manning > 0.0 && hn > eps {
+                        let s = (jx * jx + jy * jy).sqrt() / hn;
+                        let d = 1.0 + k.manning * s / (hn * hn.cbrt());
+                        jx /= d;
+                        jy /= d;
+                    }
+                    nodes.push(FvNode {
+                        p: p as u32,
+                        h: hn,
+                        jx,
+                        jy,
+                    });
+                }
+                (nodes, writes)
+            })
+            .collect();
+        let mut front = std::mem::take(&mut self.front);
+        front.nodes.clear();
+        front.saved.clear();
+        for (nodes, writes) in rows {
+            front.nodes.extend_from_slice(&nodes);
+            for (i, v) in writes {
+                front.saved.push((i, self.f[i as usize]));
+                self.f[i as usize] = v;
+            }
+        }
+        front.active = !front.nodes.is_empty();
+        self.front = front;
+    }
+
+    /// Stores the finite-volume nodes' new states into lattice B and the
+    /// fields (after the row kernel, before the edge fix-ups, which may copy
+    /// them); returns their statistics (the kernel left them out). A dry node
+    /// (h = 0) is a valid state here.
+    pub(super) fn front_finish(&mut self, k: &Collide) -> NodeStats {
+        let mut st = NodeStats::default();
+        let (wp, r0) = (self.wp, self.params.initial_value);
+        let eps = 1e-6 * self.front_depth();
+        for n in &self.front.nodes {
+            let p = n.p as usize;
+            let (u, v) = if n.h > eps {
+                (n.jx / n.h, n.jy / n.h)
+            } else {
+                (0.0, 0.0)
+            };
+            let fe = equilibrium_shifted::<true>(n.h, n.h - r0, u, v, k.g_eq);
+            let (y, x) = (p / wp, p % wp);
+            for (q, f) in fe.iter().enumerate() {
+                self.g[at(wp, y, q, x)] = *f;
+            }
+            self.rho[p] = n.h;
+            self.ux[p] = u;
+            self.uy[p] = v;
+            // The Froude number is left out: it grows without bound at a
+            // dry front's tip, where the depth goes to zero.
+            st.fluid += 1;
+            if !(n.h.is_finite() && u.is_finite() && v.is_finite()) {
+                st.nonfinite += 1;
+                continue;
+            }
+            st.mass += n.h as f64;
+            st.min = st.min.min(n.h);
+            st.max_speed2 = st.max_speed2.max(u * u + v * v);
+        }
+        st
+    }
+
+    /// Puts back the lattice-A entries the coupling overwrote (a rejected step).
+    pub(super) fn front_undo(&mut self) {
+        for &(i, v) in self.front.saved.iter().rev() {
+            self.f[i as usize] = v;
+        }
+        self.front.saved.clear();
+    }
+}

@@ -782,6 +782,43 @@ fn coursework_scene_with_a_dragged_wall_runs_with_limiter_and_wet_dry() {
     println!("dragged wall: max Froude {}", s.stats().max_number);
 }
 
+/// The same dragged wall with neither the limiter nor the threshold, but the
+/// wet/dry front at half the depth: the shallow, supercritical wake behind
+/// the wall (Froude up to ~1.3) runs as finite volumes. (At a quarter of the
+/// depth, 2.5 cm, a lattice node in the wake fails near step 1,700: the
+/// lattice's shallow water does not survive Froude > 1; with the limiter the
+/// wake stays 3.5 cm deep and the front never engages.)
+#[test]
+fn coursework_scene_with_a_dragged_wall_runs_with_the_wet_dry_front() {
+    use bevy_fluid::core::boundary::{Collider, Contact};
+    use parry2d::math::Pose;
+    use parry2d::shape::SharedShape;
+    let mut p = coursework(0.5001);
+    if let LbmModel::ShallowWater(s) = &mut p.model {
+        s.front_depth = 0.05;
+    }
+    let dt = p.time_step;
+    let mut s = LbmSolver::new(p, Vec2::ZERO).unwrap();
+    let mut c = Collider::new(
+        SharedShape::cuboid(0.3, 0.05),
+        Pose::new(Vec2::new(1.5, 4.0), 0.3),
+        Contact::default(),
+    );
+    let mut min = f32::INFINITY;
+    for i in 0..20_000u32 {
+        let y = 4.0 + 2.0 * ((i as f32) * dt * 0.25).sin();
+        c.move_to(Pose::new(Vec2::new(1.5, y), 0.3));
+        s.set_colliders(std::slice::from_ref(&c), dt);
+        s.step().unwrap_or_else(|e| panic!("step {i}: {e}"));
+        min = min.min(s.stats().min_value);
+    }
+    assert_eq!(s.nonfinite(), 0);
+    println!(
+        "dragged wall with the front: min depth {min} m, max Froude {}",
+        s.stats().max_number
+    );
+}
+
 #[test]
 fn bit_identical_with_one_and_two_threads() {
     use bevy_fluid::core::boundary::{Collider, Contact};

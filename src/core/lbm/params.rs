@@ -31,8 +31,10 @@ pub struct ShallowWater {
     /// first-order HLL finite volumes instead of the lattice and coupled to
     /// their lattice neighbours through the links (see `lbm::front`), which
     /// keeps a front running onto a dry bed positive and at the right speed
-    /// (the Ritter dam break). Use about a quarter of the flow's depth;
-    /// 0 turns it off (the lattice everywhere; a dry node then fails the step).
+    /// (the Ritter dam break). Use a fifth to a half of the flow's depth
+    /// (the larger where the flow turns supercritical: the lattice's shallow
+    /// water fails near Froude 1, the finite volumes do not); 0 turns it off
+    /// (the lattice everywhere; a dry node then fails the step).
     pub front_depth: f32,
 }
 

@@ -10,6 +10,8 @@
 //! for drawing; a second column times single `step()` calls, each writing
 //! them (12 more bytes per node).
 //!
+//! Last, the shallow-water wet/dry front's cost on a dry-bed collapse.
+//!
 //! `cargo bench --bench lbm` (sizes: `LBM_BENCH_SIZES=64,256,1024,2048`;
 //! `LBM_BENCH_MODELS=ns_bgk,ns_trt,swe`, `LBM_BENCH_THREADS=1,2`).
 
@@ -191,6 +193,62 @@ fn main() {
             1.0 / dt,
             dt * 1e3,
             65.0 * 193.0 / dt / 1e6
+        );
+    }
+    front(&thread_counts);
+}
+
+/// The wet/dry front's cost: a 512² closed basin, a column of water
+/// collapsing onto a dry bed (`front_depth` 0.2 h₀), 200 steps; prints the
+/// mean step time, the front stage's share and the nodes it advanced.
+fn front(thread_counts: &[usize]) {
+    let (n, h0) = (512usize, 0.005f32);
+    let p = LbmParams {
+        width: n,
+        height: n,
+        spacing: 0.025,
+        time_step: 0.01,
+        tau: 0.51,
+        smagorinsky: 0.3,
+        collision: Collision::TRT,
+        model: LbmModel::ShallowWater(ShallowWater {
+            front_depth: 0.2 * h0,
+            ..Default::default()
+        }),
+        initial_value: h0,
+        edges: [LbmEdge::WALL; 4],
+        ..Default::default()
+    };
+    let mid = Vec2::splat(n as f32 * 0.025 / 2.0);
+    for &threads in thread_counts {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let mut s = LbmSolver::new(p, Vec2::ZERO).unwrap();
+        s.init_with(|x| (if (x - mid).length() < 2.0 { h0 } else { 0.0 }, Vec2::ZERO));
+        let steps = 200;
+        s.begin_update();
+        let t = Instant::now();
+        pool.install(|| {
+            for _ in 0..steps {
+                s.step().unwrap();
+            }
+        });
+        let dt = t.elapsed().as_secs_f64() / steps as f64;
+        let front = s.timers().stages()[0].time.as_secs_f64() / steps as f64;
+        let shallow = (0..n)
+            .flat_map(|y| (0..n).map(move |x| (x, y)))
+            .filter(|&(x, y)| s.node(x, y).0 < 0.2 * h0)
+            .count();
+        println!(
+            "dry-bed collapse 512² with the wet/dry front, {threads} thread(s): {:.3} ms/step ({:.1} MLUPS), front stage {:.3} ms ({:.0} %), {} of {} nodes finite-volume at the end",
+            dt * 1e3,
+            (n * n) as f64 / dt / 1e6,
+            front * 1e3,
+            100.0 * front / dt,
+            shallow,
+            n * n
         );
     }
 }

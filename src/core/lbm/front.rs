@@ -42,7 +42,7 @@ struct FvNode {
     jy: f32,
 }
 
-/// One row's finite-volume nodes and its writes into lattice A.
+/// One row's finite-volume nodes (new states) and its writes into lattice A.
 type RowOut = (Vec<FvNode>, Vec<(u32, f32)>);
 
 /// Front state kept between the two passes of a step.
@@ -50,8 +50,9 @@ type RowOut = (Vec<FvNode>, Vec<(u32, f32)>);
 pub(super) struct Front {
     /// The step has finite-volume nodes.
     pub(super) active: bool,
-    /// New states of the finite-volume nodes, in row order.
-    nodes: Vec<FvNode>,
+    /// Per lattice row: the finite-volume nodes' new states and the coupling
+    /// writes (buffers kept between steps).
+    rows: Vec<RowOut>,
     /// Entries of lattice A that the coupling overwrote, with their old
     /// values (put back when the step is rejected).
     saved: Vec<(u32, f32)>,
@@ -60,7 +61,13 @@ pub(super) struct Front {
 impl Front {
     /// Bytes held.
     pub(super) fn memory_bytes(&self) -> usize {
-        self.nodes.capacity() * std::mem::size_of::<FvNode>()
+        self.rows
+            .iter()
+            .map(|(n, w)| {
+                n.capacity() * std::mem::size_of::<FvNode>()
+                    + w.capacity() * std::mem::size_of::<(u32, f32)>()
+            })
+            .sum::<usize>()
             + self.saved.capacity() * std::mem::size_of::<(u32, f32)>()
     }
 }
@@ -130,8 +137,12 @@ impl LbmSolver {
 
     /// Padded index of the interior neighbour of `(y, x)` along `(cx, cy)`:
     /// wrapped across periodic edges, the (solid) ghost node otherwise.
+    #[inline]
     fn neighbour(&self, y: usize, x: usize, cx: i32, cy: i32) -> usize {
         let (w, h) = (self.params.width as i32, self.params.height as i32);
+        if x > 1 && (x as i32) < w && y > 1 && (y as i32) < h {
+            return ((y as i32 + cy) as usize) * self.wp + (x as i32 + cx) as usize;
+        }
         let (mut nx, mut ny) = (x as i32 + cx, y as i32 + cy);
         if self.params.edges[0] == LbmEdge::Periodic {
             nx = (nx - 1).rem_euclid(w) + 1;
@@ -200,26 +211,50 @@ impl LbmSolver {
             };
             Side { h: hh.max(0.0), u }
         };
-        let rows: Vec<RowOut> = (1..=h)
-            .into_par_iter()
-            .map(|y| {
-                let (mut nodes, mut writes) = (Vec::new(), Vec::new());
+        let mut front = std::mem::take(&mut self.front);
+        front.rows.resize_with(h, Default::default);
+        let me_ = &*self;
+        front
+            .rows
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(r, (nodes, writes))| {
+                let y = r + 1;
+                let s = me_;
+                nodes.clear();
+                writes.clear();
                 for x in 1..=w {
                     let p = y * wp + x;
-                    if self.link_node[p] & FINITE_VOLUME == 0 {
+                    if s.link_node[p] & FINITE_VOLUME == 0 {
                         continue;
                     }
-                    let me = side(self, p);
+                    let me = side(s, p);
+                    if me.h == 0.0
+                        && C[1..].iter().all(|&(cx, cy)| {
+                            let m = s.neighbour(y, x, cx, cy);
+                            s.solid[m] != 0 || s.rho[m].is_nan() || s.rho[m] <= 0.0
+                        })
+                    {
+                        // Dry among dry nodes and walls: no flux (most of a
+                        // dry bed).
+                        nodes.push(FvNode {
+                            p: p as u32,
+                            h: 0.0,
+                            jx: 0.0,
+                            jy: 0.0,
+                        });
+                        continue;
+                    }
                     let (mut dh, mut djx, mut djy) = (0.0f32, 0.0f32, 0.0f32);
                     for q in 1..9 {
                         let (cx, cy) = C[q];
-                        let m = self.neighbour(y, x, cx, cy);
+                        let m = s.neighbour(y, x, cx, cy);
                         let len = ((cx * cx + cy * cy) as f32).sqrt();
                         let wq = 6.0 * W[q] * len;
-                        let flux = if self.solid[m] != 0 {
+                        let flux = if s.solid[m] != 0 {
                             // Reflective ghost moving with the wall.
                             let n = [cx as f32 / len, cy as f32 / len];
-                            let (wx, wy) = (self.wall_ux[m], self.wall_uy[m]);
+                            let (wx, wy) = (s.wall_ux[m], s.wall_uy[m]);
                             let un = (me.u[0] - wx) * n[0] + (me.u[1] - wy) * n[1];
                             let ghost = Side {
                                 h: me.h,
@@ -228,23 +263,23 @@ impl LbmSolver {
                             hll(g, n, me, ghost)
                         } else if POSITIVE.contains(&q) {
                             let n = [cx as f32 / len, cy as f32 / len];
-                            hll(g, n, me, side(self, m))
+                            hll(g, n, me, side(s, m))
                         } else {
                             let o = OPP[q];
                             let (ox, oy) = C[o];
                             let n = [ox as f32 / len, oy as f32 / len];
-                            hll(g, n, side(self, m), me).map(|v| -v)
+                            hll(g, n, side(s, m), me).map(|v| -v)
                         };
                         let out = flux.map(|v| wq * v);
                         dh += out[0];
                         djx += out[1];
                         djy += out[2];
-                        if self.solid[m] == 0 && self.link_node[m] & FINITE_VOLUME == 0 {
+                        if s.solid[m] == 0 && s.link_node[m] & FINITE_VOLUME == 0 {
                             // The lattice node m pulls lane q from here: the
                             // net mass over the link, A_q(p) − A_q̄(m), is
                             // the flux.
                             let (my, mx) = (m / wp, m % wp);
-                            let v = self.f[at(wp, my, OPP[q], mx)] + out[0];
+                            let v = s.f[at(wp, my, OPP[q], mx)] + out[0];
                             writes.push((at(wp, y, q, x) as u32, v));
                         }
                     }
@@ -256,8 +291,8 @@ impl LbmSolver {
                     jx += hn * (k.accel[0] - k.slope[0]);
                     jy += hn * (k.accel[1] - k.slope[1]);
                     if k.manning > 0.0 && hn > eps {
-                        let s = (jx * jx + jy * jy).sqrt() / hn;
-                        let d = 1.0 + k.manning * s / (hn * hn.cbrt());
+                        let sp = (jx * jx + jy * jy).sqrt() / hn;
+                        let d = 1.0 + k.manning * sp / (hn * hn.cbrt());
                         jx /= d;
                         jy /= d;
                     }
@@ -268,20 +303,16 @@ impl LbmSolver {
                         jy,
                     });
                 }
-                (nodes, writes)
-            })
-            .collect();
-        let mut front = std::mem::take(&mut self.front);
-        front.nodes.clear();
+            });
         front.saved.clear();
-        for (nodes, writes) in rows {
-            front.nodes.extend_from_slice(&nodes);
-            for (i, v) in writes {
+        front.active = false;
+        for (nodes, writes) in &front.rows {
+            front.active |= !nodes.is_empty();
+            for &(i, v) in writes {
                 front.saved.push((i, self.f[i as usize]));
                 self.f[i as usize] = v;
             }
         }
-        front.active = !front.nodes.is_empty();
         self.front = front;
     }
 
@@ -290,34 +321,52 @@ impl LbmSolver {
     /// them); returns their statistics (the kernel left them out). A dry node
     /// (h = 0) is a valid state here.
     pub(super) fn front_finish(&mut self, k: &Collide) -> NodeStats {
-        let mut st = NodeStats::default();
-        let (wp, r0) = (self.wp, self.params.initial_value);
+        let (wp, h, r0) = (self.wp, self.params.height, self.params.initial_value);
         let eps = 1e-6 * self.front_depth();
-        for n in &self.front.nodes {
-            let p = n.p as usize;
-            let (u, v) = if n.h > eps {
-                (n.jx / n.h, n.jy / n.h)
-            } else {
-                (0.0, 0.0)
-            };
-            let fe = equilibrium_shifted::<true>(n.h, n.h - r0, u, v, k.g_eq);
-            let (y, x) = (p / wp, p % wp);
-            for (q, f) in fe.iter().enumerate() {
-                self.g[at(wp, y, q, x)] = *f;
-            }
-            self.rho[p] = n.h;
-            self.ux[p] = u;
-            self.uy[p] = v;
-            // The Froude number is left out: it grows without bound at a
-            // dry front's tip, where the depth goes to zero.
-            st.fluid += 1;
-            if !(n.h.is_finite() && u.is_finite() && v.is_finite()) {
-                st.nonfinite += 1;
-                continue;
-            }
-            st.mass += n.h as f64;
-            st.min = st.min.min(n.h);
-            st.max_speed2 = st.max_speed2.max(u * u + v * v);
+        let g_eq = k.g_eq;
+        let rows = &self.front.rows;
+        let per_row: Vec<NodeStats> = self.g[9 * wp..9 * wp * (h + 1)]
+            .par_chunks_mut(9 * wp)
+            .zip(
+                self.rho[wp..wp * (h + 1)]
+                    .par_chunks_mut(wp)
+                    .zip(self.ux[wp..wp * (h + 1)].par_chunks_mut(wp))
+                    .zip(self.uy[wp..wp * (h + 1)].par_chunks_mut(wp)),
+            )
+            .zip(rows.par_iter())
+            .map(|((out, ((rho, ux), uy)), (nodes, _))| {
+                let mut st = NodeStats::default();
+                for n in nodes {
+                    let x = n.p as usize % wp;
+                    let (u, v) = if n.h > eps {
+                        (n.jx / n.h, n.jy / n.h)
+                    } else {
+                        (0.0, 0.0)
+                    };
+                    let fe = equilibrium_shifted::<true>(n.h, n.h - r0, u, v, g_eq);
+                    for (q, f) in fe.iter().enumerate() {
+                        out[q * wp + x] = *f;
+                    }
+                    rho[x] = n.h;
+                    ux[x] = u;
+                    uy[x] = v;
+                    // The Froude number is left out: it grows without bound
+                    // at a dry front's tip, where the depth goes to zero.
+                    st.fluid += 1;
+                    if !(n.h.is_finite() && u.is_finite() && v.is_finite()) {
+                        st.nonfinite += 1;
+                        continue;
+                    }
+                    st.mass += n.h as f64;
+                    st.min = st.min.min(n.h);
+                    st.max_speed2 = st.max_speed2.max(u * u + v * v);
+                }
+                st
+            })
+            .collect();
+        let mut st = NodeStats::default();
+        for r in &per_row {
+            st.merge(r);
         }
         st
     }

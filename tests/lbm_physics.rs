@@ -754,49 +754,13 @@ fn coursework_scene_survives_100k_steps_with_painting_and_moving_walls() {
 /// The same dragged wall runs 20,000 steps (every step accepted, no NaN) with
 /// the coursework's Froude limiter (0.75) and a 5 mm wet/dry threshold, the
 /// two opt-in safeguards; either one alone still lets the wake dry out.
-#[test]
-fn coursework_scene_with_a_dragged_wall_runs_with_limiter_and_wet_dry() {
-    use bevy_fluid::core::boundary::{Collider, Contact};
-    use bevy_fluid::core::lbm::Limiter;
-    use parry2d::math::Pose;
-    use parry2d::shape::SharedShape;
-    let mut p = coursework(0.5001);
-    p.limiter = Some(Limiter { max_number: 0.75 });
-    if let LbmModel::ShallowWater(s) = &mut p.model {
-        s.dry_depth = 0.005;
-    }
-    let dt = p.time_step;
-    let mut s = LbmSolver::new(p, Vec2::ZERO).unwrap();
-    let mut c = Collider::new(
-        SharedShape::cuboid(0.3, 0.05),
-        Pose::new(Vec2::new(1.5, 4.0), 0.3),
-        Contact::default(),
-    );
-    for i in 0..20_000u32 {
-        let y = 4.0 + 2.0 * ((i as f32) * dt * 0.25).sin();
-        c.move_to(Pose::new(Vec2::new(1.5, y), 0.3));
-        s.set_colliders(std::slice::from_ref(&c), dt);
-        s.step().unwrap_or_else(|e| panic!("step {i}: {e}"));
-    }
-    assert_eq!(s.nonfinite(), 0);
-    println!("dragged wall: max Froude {}", s.stats().max_number);
-}
-
-/// The same dragged wall with neither the limiter nor the threshold, but the
-/// wet/dry front at half the depth: the shallow, supercritical wake behind
-/// the wall (Froude up to ~1.3) runs as finite volumes. (At a quarter of the
-/// depth, 2.5 cm, a lattice node in the wake fails near step 1,700: the
-/// lattice's shallow water does not survive Froude > 1; with the limiter the
-/// wake stays 3.5 cm deep and the front never engages.)
-#[test]
-fn coursework_scene_with_a_dragged_wall_runs_with_the_wet_dry_front() {
+/// Runs the coursework lattice for 20,000 steps while a wall is dragged up
+/// and down through its 10 cm of water; returns the smallest depth seen and
+/// the last max Froude number.
+fn dragged_wall(p: LbmParams) -> (f32, f32) {
     use bevy_fluid::core::boundary::{Collider, Contact};
     use parry2d::math::Pose;
     use parry2d::shape::SharedShape;
-    let mut p = coursework(0.5001);
-    if let LbmModel::ShallowWater(s) = &mut p.model {
-        s.front_depth = 0.05;
-    }
     let dt = p.time_step;
     let mut s = LbmSolver::new(p, Vec2::ZERO).unwrap();
     let mut c = Collider::new(
@@ -813,10 +777,36 @@ fn coursework_scene_with_a_dragged_wall_runs_with_the_wet_dry_front() {
         min = min.min(s.stats().min_value);
     }
     assert_eq!(s.nonfinite(), 0);
-    println!(
-        "dragged wall with the front: min depth {min} m, max Froude {}",
-        s.stats().max_number
-    );
+    (min, s.stats().max_number)
+}
+
+#[test]
+fn coursework_scene_with_a_dragged_wall_runs_with_limiter_and_wet_dry() {
+    use bevy_fluid::core::lbm::Limiter;
+    let mut p = coursework(0.5001);
+    p.limiter = Some(Limiter { max_number: 0.75 });
+    if let LbmModel::ShallowWater(s) = &mut p.model {
+        s.dry_depth = 0.005;
+    }
+    let (_, froude) = dragged_wall(p);
+    println!("dragged wall: max Froude {froude}");
+}
+
+/// The same dragged wall with neither the limiter nor the threshold, but the
+/// wet/dry front at half the depth: the shallow, supercritical wake behind
+/// the wall (Froude up to ~1.3) runs as finite volumes. (At a quarter of the
+/// depth, 2.5 cm, a lattice node in the wake fails near step 1,700: the
+/// lattice's shallow water does not survive Froude > 1; with the limiter the
+/// wake stays 3.5 cm deep and the front never engages.)
+#[test]
+fn coursework_scene_with_a_dragged_wall_runs_with_the_wet_dry_front() {
+    let mut p = coursework(0.5001);
+    if let LbmModel::ShallowWater(s) = &mut p.model {
+        s.front_depth = 0.05;
+    }
+    let (min, froude) = dragged_wall(p);
+    assert!(min >= 0.0, "negative depth {min}");
+    println!("dragged wall with the front: min depth {min} m, max Froude {froude}");
 }
 
 #[test]

@@ -345,6 +345,14 @@ fn overlay(
                 ui.add(egui::Slider::new(&mut p.tau, 0.5001..=2.0).logarithmic(true).text("τ"));
                 ui.label(format!("ν = {:.3e} m²/s", p.viscosity()));
                 ui.add(egui::Slider::new(&mut p.smagorinsky, 0.0..=0.5).text("Smagorinsky C_s"));
+                let h0 = p.initial_value;
+                if let LbmModel::ShallowWater(sw) = &mut p.model {
+                    // 0 = the lattice everywhere; see `ShallowWater::front_depth`.
+                    ui.add(
+                        egui::Slider::new(&mut sw.front_depth, 0.0..=0.5 * h0)
+                            .text("wet/dry front depth (m)"),
+                    );
+                }
                 let e = p.lattice_speed();
                 if let LbmEdge::Velocity { speed, .. } = &mut p.edges[0] {
                     ui.add(egui::Slider::new(speed, 0.0..=0.3 * e).text("inlet speed (m/s)"));

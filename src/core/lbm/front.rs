@@ -379,3 +379,60 @@ impl LbmSolver {
         self.front.saved.clear();
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hll_is_consistent_antisymmetric_and_dry_safe() {
+        let g = 0.4;
+        let n = [0.6f32, 0.8];
+        let a = Side {
+            h: 0.7,
+            u: [0.05, -0.02],
+        };
+        // Equal states: the physical flux F(U)·n.
+        let f = hll(g, n, a, a);
+        let un = a.u[0] * n[0] + a.u[1] * n[1];
+        let p = 0.5 * g * a.h * a.h;
+        let exact = [
+            a.h * un,
+            a.h * un * a.u[0] + p * n[0],
+            a.h * un * a.u[1] + p * n[1],
+        ];
+        for i in 0..3 {
+            assert!((f[i] - exact[i]).abs() <= 1e-6, "{f:?} vs {exact:?}");
+        }
+        // The reverse face sees the negated flux, bit for bit (both nodes of
+        // a link then agree and mass is conserved).
+        let b = Side {
+            h: 0.3,
+            u: [-0.1, 0.04],
+        };
+        let fwd = hll(g, n, a, b);
+        let rev = hll(g, [-n[0], -n[1]], b, a);
+        for i in 0..3 {
+            assert_eq!(fwd[i].to_bits(), (-rev[i]).to_bits(), "component {i}");
+        }
+        // Dry beds: no flux between two dry sides; water at rest runs onto a
+        // dry side (mass out of the wet one), a dry side pulls nothing back.
+        let dry = Side {
+            h: 0.0,
+            u: [0.0; 2],
+        };
+        assert_eq!(hll(g, n, dry, dry), [0.0; 3]);
+        let still = Side {
+            h: 0.7,
+            u: [0.0; 2],
+        };
+        let onto = hll(g, [1.0, 0.0], still, dry);
+        let c = (g * still.h).sqrt();
+        // HLL's dry-bed estimate, −s_L s_R h/(s_R − s_L) with s_L = −c, s_R = 2c.
+        assert!(
+            (onto[0] - 2.0 / 3.0 * c * still.h).abs() <= 1e-6,
+            "{onto:?}"
+        );
+        assert!(onto[0] > 0.0 && onto[1] > 0.0);
+    }
+}

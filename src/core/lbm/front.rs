@@ -32,6 +32,9 @@ pub(super) const FINITE_VOLUME: u8 = 2;
 
 /// Links whose flux is computed (the other four are their opposites).
 const POSITIVE: [usize; 4] = [1, 2, 5, 6];
+/// Below this fraction of `front_depth` a node's velocity is taken as zero
+/// (its momentum over a vanishing depth is noise).
+const STILL: f32 = 1e-6;
 
 /// A finite-volume node's new state (lattice units).
 #[derive(Debug, Clone, Copy)]
@@ -135,6 +138,11 @@ impl LbmSolver {
         }
     }
 
+    /// Depth below which a front node's velocity is taken as zero.
+    fn still_depth(&self) -> f32 {
+        STILL * self.front_depth()
+    }
+
     /// Padded index of the interior neighbour of `(y, x)` along `(cx, cy)`:
     /// wrapped across periodic edges, the (solid) ghost node otherwise.
     #[inline]
@@ -201,7 +209,13 @@ impl LbmSolver {
         // New states and coupling populations, row by row (gathered: each
         // finite-volume node computes only its own).
         let g = k.g_eq;
-        let eps = 1e-6 * hw;
+        let eps = self.still_depth();
+        // Unit direction and quadrature weight `6 w_q |c_q|` of each link.
+        let links: [([f32; 2], f32); 9] = std::array::from_fn(|q| {
+            let (cx, cy) = C[q];
+            let len = ((cx * cx + cy * cy) as f32).sqrt().max(1.0);
+            ([cx as f32 / len, cy as f32 / len], 6.0 * W[q] * len)
+        });
         let side = |s: &Self, p: usize| {
             let hh = s.rho[p];
             let u = if hh > eps {
@@ -249,11 +263,9 @@ impl LbmSolver {
                     for q in 1..9 {
                         let (cx, cy) = C[q];
                         let m = s.neighbour(y, x, cx, cy);
-                        let len = ((cx * cx + cy * cy) as f32).sqrt();
-                        let wq = 6.0 * W[q] * len;
+                        let (n, wq) = links[q];
                         let flux = if s.solid[m] != 0 {
                             // Reflective ghost moving with the wall.
-                            let n = [cx as f32 / len, cy as f32 / len];
                             let (wx, wy) = (s.wall_ux[m], s.wall_uy[m]);
                             let un = (me.u[0] - wx) * n[0] + (me.u[1] - wy) * n[1];
                             let ghost = Side {
@@ -262,13 +274,10 @@ impl LbmSolver {
                             };
                             hll(g, n, me, ghost)
                         } else if POSITIVE.contains(&q) {
-                            let n = [cx as f32 / len, cy as f32 / len];
                             hll(g, n, me, side(s, m))
                         } else {
-                            let o = OPP[q];
-                            let (ox, oy) = C[o];
-                            let n = [ox as f32 / len, oy as f32 / len];
-                            hll(g, n, side(s, m), me).map(|v| -v)
+                            // The positive member's flux (along c_q̄ = −c_q), negated.
+                            hll(g, [-n[0], -n[1]], side(s, m), me).map(|v| -v)
                         };
                         let out = flux.map(|v| wq * v);
                         dh += out[0];
@@ -322,7 +331,7 @@ impl LbmSolver {
     /// (h = 0) is a valid state here.
     pub(super) fn front_finish(&mut self, k: &Collide) -> NodeStats {
         let (wp, h, r0) = (self.wp, self.params.height, self.params.initial_value);
-        let eps = 1e-6 * self.front_depth();
+        let eps = self.still_depth();
         let g_eq = k.g_eq;
         let rows = &self.front.rows;
         let per_row: Vec<NodeStats> = self.g[9 * wp..9 * wp * (h + 1)]

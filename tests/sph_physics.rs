@@ -42,7 +42,7 @@ fn kinetic(s: &SphSolver) -> f64 {
 }
 
 #[test]
-#[ignore = "known failure (issue 2 open): density and floor pressure (−1.4 %) pass; top-layer particles oscillate sideways up to 0.06 m/s (limit 0.022)"]
+#[ignore = "known failure (issue 2 open): density passes, floor pressure is noisy (±25 % update to update); particles at the wall/free-surface contact line move up to 0.06 m/s (limit 0.022)"]
 fn hydrostatic_column_incompressible() {
     // 0.5 m of water in a 0.4 m wide tank, s = 1 cm.
     let (w, depth, s) = (0.4f32, 0.5f32, 0.01f32);

@@ -143,7 +143,7 @@ pub mod prelude {
     pub use crate::core::lbm::{
         Collision, LbmEdge, LbmModel, LbmParams, Limiter, Profile, ShallowWater,
     };
-    pub use crate::core::sph::{PressureSolver, SphParams};
+    pub use crate::core::sph::{PressureLinearSolver, PressureSolver, SphParams};
     pub use crate::flip::{FlipFluid, FlipPointer};
     pub use crate::lbm::LbmFluid;
     pub use crate::scene::{FluidScene, SceneError};

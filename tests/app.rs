@@ -130,12 +130,16 @@ fn emitter_cap_is_respected() {
 fn invalid_parameters_name_the_field_and_range() {
     let domain = || Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::ONE));
     type Edit = fn(&mut SphParams);
-    let cases: [(Edit, &str); 5] = [
+    let cases: [(Edit, &str); 6] = [
         (|p| p.smoothing_radius = f32::NAN, "smoothing_radius"),
         (|p| p.particle_spacing = -1.0, "particle_spacing"),
         (
             |p| p.incompressible.tolerance = 0.0,
             "incompressible.tolerance",
+        ),
+        (
+            |p| p.incompressible.residual = 1.0,
+            "incompressible.residual",
         ),
         (|p| p.cfl = 3.0, "cfl"),
         (|p| p.clavet.stiffness = -5.0, "clavet.stiffness"),

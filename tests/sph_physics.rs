@@ -1,12 +1,21 @@
 //! Physics tests of the SPH core: analytic references and conservation laws.
 
 use bevy_fluid::core::boundary::{Boundaries, Collider, Contact, DomainBox};
-use bevy_fluid::core::sph::{PressureSolver, SphParams, SphSolver};
+use bevy_fluid::core::sph::{PressureLinearSolver, PressureSolver, SphParams, SphSolver};
 use glam::Vec2;
 use parry2d::math::Pose;
 use parry2d::shape::SharedShape;
 
 const G: f32 = 9.81;
+
+/// Test parameters; `Incompressible` solves its pressure with Jacobi unless `gmres`.
+fn params_with(solver: PressureSolver, s: f32, gmres: bool) -> SphParams {
+    let mut p = params(solver, s);
+    if gmres {
+        p.incompressible.linear_solver = PressureLinearSolver::Gmres;
+    }
+    p
+}
 
 fn params(solver: PressureSolver, s: f32) -> SphParams {
     let mut p = SphParams {
@@ -42,7 +51,6 @@ fn kinetic(s: &SphSolver) -> f64 {
 }
 
 #[test]
-#[ignore = "known failure (issue 2 open): density passes, floor pressure is noisy (±25 % update to update); particles at the wall/free-surface contact line move up to 0.06 m/s (limit 0.022)"]
 fn hydrostatic_column_incompressible() {
     // 0.5 m of water in a 0.4 m wide tank, s = 1 cm.
     let (w, depth, s) = (0.4f32, 0.5f32, 0.01f32);
@@ -53,6 +61,11 @@ fn hydrostatic_column_incompressible() {
     // The solver stops once its *predicted* mean error is below the tolerance; half
     // the 0.1 % target keeps the measured error (after the step) below it.
     p.incompressible.tolerance = 5e-4;
+    // The accurate pressure solve: Jacobi's stop on the mean compression lets
+    // smooth pressure errors through (the floor pressure swings ±25 % from step
+    // to step, and surface particles jitter at up to 0.5 m/s).
+    p.incompressible.linear_solver = PressureLinearSolver::Gmres;
+    p.incompressible.max_iterations = 300;
     let mut sph = SphSolver::new(
         p,
         Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::new(w, 1.0))),
@@ -71,7 +84,7 @@ fn hydrostatic_column_incompressible() {
     }
     assert_eq!(sph.particles.len(), n0);
     let st = sph.stats.clone();
-    println!("hydrostatic: {st:?}");
+    println!("hydrostatic: {st:?}, worst speed over the last second {worst_speed}");
     assert!(
         st.density_error_mean <= 1e-3,
         "mean density error {}",
@@ -131,10 +144,10 @@ fn hydrostatic_column_incompressible() {
     );
 }
 
-fn dam_break(solver: PressureSolver) {
+fn dam_break(solver: PressureSolver, gmres: bool) {
     let s = 0.02;
     let (w, hgt) = (1.6f32, 0.8f32);
-    let mut p = params(solver, s);
+    let mut p = params_with(solver, s, gmres);
     p.incompressible.viscosity = 1e-3;
     let mut b = Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::new(w, hgt)));
     // An obstacle in the flow's path.
@@ -178,12 +191,18 @@ fn dam_break(solver: PressureSolver) {
 
 #[test]
 fn dam_break_conserves_clavet() {
-    dam_break(PressureSolver::Clavet);
+    dam_break(PressureSolver::Clavet, false);
 }
 
 #[test]
 fn dam_break_conserves_incompressible() {
-    dam_break(PressureSolver::Incompressible);
+    dam_break(PressureSolver::Incompressible, false);
+}
+
+#[test]
+#[ignore = "known failure (issue 2): with the GMRES pressure solve the energy peaks 3.3 % above E0 (324.1 vs 313.6 J/m); tighter residuals, Jacobi's source clamp, wall weighting or warm start do not remove it"]
+fn dam_break_conserves_incompressible_gmres() {
+    dam_break(PressureSolver::Incompressible, true);
 }
 
 #[test]
@@ -237,18 +256,24 @@ fn clavet_block_settles_without_clustering() {
 
 #[test]
 fn wall_dragged_at_50_m_per_s_leaves_no_particle_inside_clavet() {
-    wall_drag(PressureSolver::Clavet);
+    wall_drag(PressureSolver::Clavet, false);
 }
 
 #[test]
 fn wall_dragged_at_50_m_per_s_leaves_no_particle_inside_incompressible() {
-    wall_drag(PressureSolver::Incompressible);
+    wall_drag(PressureSolver::Incompressible, false);
 }
 
-fn wall_drag(solver: PressureSolver) {
+#[test]
+#[ignore = "known failure (issue 2): with the GMRES pressure solve the blade's stacked particles collapse and diverge (step 34: 2 particles removed as non-finite)"]
+fn wall_dragged_at_50_m_per_s_leaves_no_particle_inside_incompressible_gmres() {
+    wall_drag(PressureSolver::Incompressible, true);
+}
+
+fn wall_drag(solver: PressureSolver, gmres: bool) {
     {
         let s = 0.02;
-        let p = params(solver, s);
+        let p = params_with(solver, s, gmres);
         let mut b = Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::new(2.0, 1.0)));
         // A thin blade: 0.1 h thick.
         let thick = 0.1 * p.smoothing_radius;
@@ -290,13 +315,14 @@ fn wall_drag(solver: PressureSolver) {
     }
 }
 
-fn run_hash(threads: usize, solver: PressureSolver) -> Vec<u32> {
+/// Positions after `steps` updates of a block hit by a moving ball, as bits.
+fn run_hash(threads: usize, solver: PressureSolver, gmres: bool, s: f32, steps: usize) -> Vec<u32> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .unwrap();
     pool.install(|| {
-        let p = params(solver, 0.02);
+        let p = params_with(solver, s, gmres);
         let mut b = Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::new(1.2, 0.8)));
         b.colliders.push(Collider::new(
             SharedShape::ball(0.08),
@@ -305,7 +331,7 @@ fn run_hash(threads: usize, solver: PressureSolver) -> Vec<u32> {
         ));
         let mut sph = SphSolver::new(p, b).unwrap();
         sph.fill_rect(Vec2::ZERO, Vec2::new(0.5, 0.5), Vec2::ZERO);
-        for k in 0..500 {
+        for k in 0..steps {
             let pose = Pose::new(Vec2::new(0.8 - 0.001 * k as f32, 0.1), 0.0);
             sph.boundaries.colliders[0].move_to(pose);
             sph.step(1.0 / 120.0).unwrap();
@@ -324,13 +350,19 @@ fn run_hash(threads: usize, solver: PressureSolver) -> Vec<u32> {
 
 #[test]
 fn bit_identical_with_one_and_two_threads() {
-    for solver in [PressureSolver::Clavet, PressureSolver::Incompressible] {
-        let a = run_hash(1, solver);
-        let b = run_hash(2, solver);
+    // GMRES at s = 1 cm: 2,500 particles, so its f64 dot products span two
+    // reduction chunks.
+    for (solver, gmres, s, steps) in [
+        (PressureSolver::Clavet, false, 0.02, 500),
+        (PressureSolver::Incompressible, false, 0.02, 500),
+        (PressureSolver::Incompressible, true, 0.01, 120),
+    ] {
+        let a = run_hash(1, solver, gmres, s, steps);
+        let b = run_hash(2, solver, gmres, s, steps);
         assert!(!a.is_empty());
         assert!(
             a == b,
-            "{solver:?}: positions differ between 1 and 2 threads"
+            "{solver:?} (GMRES {gmres}): positions differ between 1 and 2 threads"
         );
     }
 }

@@ -11,6 +11,7 @@
 //! | [`error`] | parameter validation errors naming the field and its valid range |
 //! | [`par`] | deterministic parallel helpers (gather, fixed-chunk reductions) |
 //! | [`kernel`] | SPH smoothing kernels |
+//! | [`krylov`] | restarted GMRES for matrix-free, non-symmetric systems (IISPH's accurate pressure solve) |
 //! | [`grid`] | the uniform neighbour grid (counting sort, cells ≥ h) |
 //! | [`particles`] | particle state (positions, velocities, stable ids) |
 //! | [`boundary`] | domain box, parry2d colliders with continuous collision, sinks |
@@ -26,6 +27,7 @@ pub mod error;
 pub mod flip;
 pub mod grid;
 pub mod kernel;
+pub mod krylov;
 pub mod lbm;
 pub mod par;
 pub mod particles;

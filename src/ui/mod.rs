@@ -11,7 +11,7 @@ use crate::FluidDomain;
 use crate::components::FluidEmitter;
 use crate::core::flip::{Advection, FlipPressure, Transfer, TransferKernel};
 use crate::core::lbm::{Collision, LbmEdge, LbmModel};
-use crate::core::sph::PressureSolver;
+use crate::core::sph::{PressureLinearSolver, PressureSolver};
 use crate::diagnostics::flip as flip_paths;
 use crate::diagnostics::lbm as lbm_paths;
 use crate::diagnostics::{FluidProfile, HISTORY, sph as paths};
@@ -471,13 +471,25 @@ fn overlay(
                         );
                     }
                     PressureSolver::Incompressible => {
+                        let ls = &mut p.incompressible.linear_solver;
+                        ui.horizontal(|ui| {
+                            ui.radio_value(ls, PressureLinearSolver::Jacobi, "Jacobi");
+                            ui.radio_value(ls, PressureLinearSolver::Gmres, "GMRES");
+                        });
+                        if *ls == PressureLinearSolver::Gmres {
+                            ui.add(
+                                egui::Slider::new(&mut p.incompressible.residual, 1e-4..=0.1)
+                                    .logarithmic(true)
+                                    .text("relative residual"),
+                            );
+                        }
                         ui.add(
                             egui::Slider::new(&mut p.incompressible.tolerance, 1e-4..=1e-1)
                                 .logarithmic(true)
                                 .text("tolerance"),
                         );
                         ui.add(
-                            egui::Slider::new(&mut p.incompressible.max_iterations, 2..=200)
+                            egui::Slider::new(&mut p.incompressible.max_iterations, 2..=500)
                                 .text("max iterations"),
                         );
                         ui.add(

@@ -1,13 +1,30 @@
 //! Implicit incompressible SPH (Ihmsen, Cornelis, Solenthaler, Horvath &
 //! Teschner 2014), in the matrix-free form of Koschier et al. 2019.
 //!
-//! The pressure Poisson equation `Δt² ∇·(∇p/ρ) = min(ρ₀ − ρ*, 0)` is solved per
-//! particle by relaxed Jacobi with `p ≥ 0` (free surface). Walls contribute
+//! The pressure Poisson equation `Δt² ∇·(∇p/ρ) = ρ₀ − ρ*` with `p ≥ 0` (free
+//! surface) is solved either per particle by relaxed Jacobi (IISPH's solver,
+//! with the source clamped to compression) or by GMRES on the particles under
+//! pressure, projected onto `p ≥ 0` ([`PressureLinearSolver`]). Walls contribute
 //! `ρ₀ V_b(d)` to the density and `−2 (p_i/ρ_i²) ρ₀ ∇V_b` to the pressure
 //! acceleration (pressure mirroring), with `V_b` the tabulated boundary volume
 //! of a flat wall at the particle's parry2d distance.
+//!
+//! With GMRES the wall's share of the divergence is weighted like its share of
+//! the gradient (mirrored ghosts move with the mirrored velocity). The operator
+//! is then `−Δt² R² GᵀG`, and the pressure modes that the 2-vs-1 mismatch leaves
+//! invisible to the residual (they accelerate wall-side particles without
+//! compressing anything) cannot build up; an accurate solve of the mismatched
+//! operator was measured to stream fluid along the walls at 0.3–1 m/s. At rest the
+//! factor cancels (the source carries the same wall term), so hydrostatics are unchanged.
+//!
+//! [`PressureLinearSolver`]: super::PressureLinearSolver
 
-use super::{DENSITY, INTEGRATE, PRESSURE, SphSolver, VISCOSITY, WALLS, density_stats};
+use super::{
+    DENSITY, INTEGRATE, PRESSURE, PressureLinearSolver, SphSolver, VISCOSITY, WALLS, density_stats,
+};
+use crate::core::grid::NeighbourGrid;
+use crate::core::kernel::CubicSpline;
+use crate::core::krylov::Gmres;
 use crate::core::par;
 use glam::Vec2;
 use rayon::prelude::*;
@@ -15,8 +32,17 @@ use rayon::prelude::*;
 /// Wall pressure mirroring: the wall's ghosts carry the particle's own pressure,
 /// so the pair term `p_i/ρ_i² + p_b/ρ_b²` doubles.
 const MIRROR: f32 = 2.0;
-/// Warm start: the pressure solve starts from this fraction of the last pressure (IISPH's ½).
+/// Jacobi's warm start: this fraction of the last pressure (IISPH's ½).
 const WARM: f32 = 0.5;
+/// Regularisation `ε` of the viscosity's `1/(r² + ε)` (a hundredth of (h/2)²).
+pub(super) fn viscosity_eps(h: f32) -> f32 {
+    0.01 * (0.5 * h) * (0.5 * h)
+}
+
+/// GMRES restart length (basis vectors kept).
+const RESTART: usize = 30;
+/// GMRES active-set passes per substep (solve, project, re-solve on the new set).
+const PASSES: usize = 3;
 
 impl SphSolver {
     pub(super) fn iisph_substep(&mut self, dt: f32) {
@@ -37,6 +63,9 @@ impl SphSolver {
         }
         self.nbrs.resize(n, 0);
         let kernel = self.kernel;
+        let gmres = ip.linear_solver == PressureLinearSolver::Gmres;
+        // The wall's weight in the divergence (see the module doc).
+        let wd = if gmres { MIRROR } else { 1.0 };
 
         let w0 = kernel.w(0.0);
         let grid = &self.grid;
@@ -90,22 +119,29 @@ impl SphSolver {
             let vadv = &mut self.vadv;
             let nu = ip.viscosity;
             if nu > 0.0 {
-                let eps = 0.01 * (0.5 * h) * (0.5 * h);
+                let eps = viscosity_eps(h);
+                let rate = &mut self.ap;
                 self.timers.time(VISCOSITY, || {
                     vadv.par_iter_mut()
+                        .zip(rate.par_iter_mut())
                         .with_min_len(par::MIN_LEN)
                         .enumerate()
-                        .for_each(|(i, out)| {
+                        .for_each(|(i, (out, rt))| {
                             let vi = vel[i];
                             let mut a = Vec2::ZERO;
+                            let mut c = 0.0f32;
                             grid.for_each_neighbour(pos, i, h2, |j, d, r2| {
                                 let r = r2.sqrt();
                                 let vij = vi - vel[j];
                                 a += kernel.grad(d, r) * ((m / dens[j]) * vij.dot(d) / (r2 + eps));
+                                c -= (m / dens[j]) * kernel.dw(r) * r / (r2 + eps);
                             });
                             *out = vi + (g + *out + a * (8.0 * nu)) * dt;
+                            *rt = 8.0 * nu * c;
                         });
                 });
+                let rate = &self.ap;
+                self.visc_rate = par::max(n, |i| rate[i]);
             } else {
                 vadv.par_iter_mut()
                     .with_min_len(par::MIN_LEN)
@@ -139,24 +175,40 @@ impl SphSolver {
                         });
                         let bi = bgrad[i] * rho0;
                         // Walls: only the velocity relative to the (moving) wall compresses.
-                        let rho_star = dens[i] + dt * (m * div + vi.dot(bi) - rho0 * *s);
-                        // Compression only (as SPlisHSPlasH clamps ρ* ≥ ρ₀):
-                        // `p ≥ 0` cannot pull an under-dense (surface,
-                        // expanding) particle back. Measured without it: a
-                        // blade stacking particles at 50 m/s diverged, and a
-                        // settled column's floor pressure was 2 % high.
-                        *s = (rho0 - rho_star).min(0.0);
+                        let rho_star = if gmres {
+                            dens[i] + dt * (m * div + (vi.dot(bi) - rho0 * *s) * wd)
+                        } else {
+                            dens[i] + dt * (m * div + vi.dot(bi) - rho0 * *s)
+                        };
+                        *s = if gmres {
+                            // The projection keeps `p ≥ 0`; an under-dense interior
+                            // particle lowers its pressure (without this, an accurate
+                            // solve let a settled column dilate by 14 % in 2 s).
+                            rho0 - rho_star
+                        } else {
+                            // Compression only (as SPlisHSPlasH clamps ρ* ≥ ρ₀):
+                            // Jacobi's `p ≥ 0` cannot pull an under-dense (surface,
+                            // expanding) particle back. Measured without it: a
+                            // blade stacking particles at 50 m/s diverged, and a
+                            // settled column's floor pressure was 2 % high.
+                            (rho0 - rho_star).min(0.0)
+                        };
                         let gi = gsum * m;
                         let ri2 = dens[i] * dens[i];
-                        *a = -dt2 / ri2 * ((gi + bi * MIRROR).dot(gi + bi) + m * m * g2);
-                        // Warm start from half the previous pressure.
-                        *pr *= WARM;
+                        *a = -dt2 / ri2 * ((gi + bi * MIRROR).dot(gi + bi * wd) + m * m * g2);
+                        // GMRES starts from the full last pressure (it removes smooth
+                        // errors, so nothing needs forgetting); Jacobi from half of it.
+                        if !gmres {
+                            *pr *= WARM;
+                        }
                     });
             });
         }
-        // Relaxed Jacobi iterations.
         let mut iters = 0;
-        {
+        if gmres {
+            iters = self.gmres_solve(dt);
+        } else {
+            // Relaxed Jacobi iterations.
             let src = &self.src;
             let aii = &self.aii;
             let press = &mut self.press;
@@ -203,6 +255,8 @@ impl SphSolver {
             });
         }
         // Integrate and resolve walls.
+        let b = &self.boundaries;
+        let vadv = &self.vadv;
         let vmax = p.max_speed;
         {
             let accp = &self.accp;
@@ -232,7 +286,11 @@ impl SphSolver {
         self.stats.pressure_iterations = iters;
         // Convergence-driven step control: an unconverged solve leaves compression
         // that the next step would amplify, so the next substeps are shorter.
-        if iters >= ip.max_iterations {
+        // Not for GMRES: its iteration count does not fall with Δt (the system's
+        // conditioning does not depend on it), so halving only multiplies the cost.
+        if gmres {
+            self.solve_dt = f32::INFINITY;
+        } else if iters >= ip.max_iterations {
             self.solve_dt = dt * 0.5;
         } else if iters * 3 < ip.max_iterations {
             self.solve_dt = (self.solve_dt * 1.25).max(dt * 1.25);
@@ -251,8 +309,8 @@ fn pressure_acceleration(
     pos: &[Vec2],
     dens: &[f32],
     bgrad: &[Vec2],
-    grid: &crate::core::grid::NeighbourGrid,
-    kernel: &crate::core::kernel::CubicSpline,
+    grid: &NeighbourGrid,
+    kernel: &CubicSpline,
     m: f32,
     rho0: f32,
     h2: f32,
@@ -265,4 +323,172 @@ fn pressure_acceleration(
         });
         a - bgrad[i] * (MIRROR * pi * rho0)
     });
+}
+
+/// Buffers of the GMRES pressure solve.
+#[derive(Debug, Clone, Default)]
+pub(super) struct PressureKrylov {
+    gmres: Gmres,
+    /// Pressure, right-hand side and inverse diagonal in f64 (the Krylov vectors'
+    /// precision); `c` is scratch for the compression after a pass.
+    x: Vec<f64>,
+    b: Vec<f64>,
+    minv: Vec<f64>,
+    /// Particles whose pressure is solved for; the rest hold `p = 0`.
+    active: Vec<bool>,
+    next: Vec<bool>,
+}
+
+impl PressureKrylov {
+    pub(super) fn memory_bytes(&self) -> usize {
+        self.gmres.memory_bytes()
+            + (self.x.capacity() + self.b.capacity() + self.minv.capacity()) * 8
+            + self.active.capacity()
+            + self.next.capacity()
+    }
+
+    /// Frees the buffers (a Clavet scene holds none).
+    pub(super) fn clear(&mut self) {
+        *self = Self::default();
+    }
+}
+
+/// The pressure operator `y = Δt² (m Σ_j (a_i − a_j)·∇W_ij + 2 ρ₀ a_i·∇V_b)`
+/// with `a` the pressure acceleration of `x`, in the rows where `rows` holds
+/// (0 elsewhere). `scratch` and `acc` are work buffers.
+fn apply_pressure(
+    x: &[f64],
+    y: &mut [f64],
+    rows: Option<&[bool]>,
+    scratch: &mut [f32],
+    acc: &mut [Vec2],
+    op: &Operator,
+) {
+    par::gather(scratch, |i| x[i] as f32);
+    pressure_acceleration(
+        acc, scratch, op.pos, op.dens, op.bgrad, op.grid, op.kernel, op.m, op.rho0, op.h2,
+    );
+    let acc = &*acc;
+    par::gather(y, |i| {
+        if rows.is_some_and(|r| !r[i]) {
+            return 0.0;
+        }
+        let ai = acc[i];
+        let mut s = 0.0f32;
+        op.grid.for_each_neighbour(op.pos, i, op.h2, |j, d, r2| {
+            s += (ai - acc[j]).dot(op.kernel.grad(d, r2.sqrt()));
+        });
+        (op.dt2 * (op.m * s + ai.dot(op.bgrad[i] * op.rho0) * MIRROR)) as f64
+    });
+}
+
+/// What the pressure operator reads.
+struct Operator<'a> {
+    pos: &'a [Vec2],
+    dens: &'a [f32],
+    bgrad: &'a [Vec2],
+    grid: &'a NeighbourGrid,
+    kernel: &'a CubicSpline,
+    m: f32,
+    rho0: f32,
+    h2: f32,
+    dt2: f32,
+}
+
+impl SphSolver {
+    /// GMRES on the active set (particles compressed or under pressure), then a
+    /// projection: particles solved to a negative pressure leave the set and
+    /// hold `p = 0`, free particles left compressed join it, and the set is
+    /// solved again (at most [`PASSES`] times). Leaves the pressure acceleration
+    /// in `accp`; returns the operator applications.
+    fn gmres_solve(&mut self, dt: f32) -> u32 {
+        let p = self.params;
+        let ip = p.incompressible;
+        let rho0 = p.density;
+        let n = self.particles.len();
+        let op = Operator {
+            pos: &self.particles.pos,
+            dens: &self.dens,
+            bgrad: &self.bgrad,
+            grid: &self.grid,
+            kernel: &self.kernel,
+            m: self.mass,
+            rho0,
+            h2: p.smoothing_radius * p.smoothing_radius,
+            dt2: dt * dt,
+        };
+        let src = &self.src;
+        let aii = &self.aii;
+        let press = &mut self.press;
+        let accp = &mut self.accp;
+        let sf = &mut self.sf;
+        sf.resize(n, 0.0);
+        let k = &mut self.krylov;
+        for v in [&mut k.x, &mut k.b, &mut k.minv] {
+            v.resize(n, 0.0);
+        }
+        k.active.resize(n, false);
+        k.next.resize(n, false);
+        let mut apps = 0u32;
+        self.timers.time(PRESSURE, || {
+            par::gather(&mut k.active, |i| src[i] < 0.0 || press[i] > 0.0);
+            for _ in 0..PASSES {
+                let active = &k.active;
+                par::gather(&mut k.minv, |i| {
+                    if active[i] && aii[i].abs() > 1e-20 {
+                        1.0 / aii[i] as f64
+                    } else {
+                        0.0
+                    }
+                });
+                par::gather(&mut k.b, |i| if active[i] { src[i] as f64 } else { 0.0 });
+                let pr = &*press;
+                par::gather(&mut k.x, |i| if active[i] { pr[i] as f64 } else { 0.0 });
+                let b = &k.b;
+                let bn = par::sum(n, |i| b[i] * b[i]).sqrt();
+                let na = par::count(n, |i| active[i]).max(1) as f64;
+                // Relative residual, and the mean-compression tolerance in 2-norm form
+                // (mean |r| ≤ ‖r‖₂/√n).
+                let stop =
+                    (ip.residual as f64 * bn).min(ip.tolerance as f64 * rho0 as f64 * na.sqrt());
+                let budget = ip.max_iterations.saturating_sub(apps).max(1);
+                let rep = k
+                    .gmres
+                    .solve(&mut k.x, &k.b, &k.minv, RESTART, stop, budget, |x, y| {
+                        apply_pressure(x, y, Some(active), sf, accp, &op)
+                    });
+                apps += rep.applications;
+                k.x.par_iter_mut()
+                    .with_min_len(par::MIN_LEN)
+                    .for_each(|v| *v = v.max(0.0));
+                let x = &k.x;
+                par::gather(press, |i| x[i] as f32);
+                if apps >= ip.max_iterations {
+                    break;
+                }
+                // Compression left with the projected pressure, in every row.
+                apply_pressure(&k.x, &mut k.b, None, sf, accp, &op);
+                apps += 1;
+                let (x, c) = (&k.x, &k.b);
+                let tol = 1e-6 * rho0 as f64;
+                par::gather(&mut k.next, |i| {
+                    if active[i] {
+                        x[i] > 0.0
+                    } else {
+                        c[i] - src[i] as f64 > tol
+                    }
+                });
+                let next = &k.next;
+                let changed = par::count(n, |i| next[i] != active[i]);
+                std::mem::swap(&mut k.active, &mut k.next);
+                if changed == 0 {
+                    break;
+                }
+            }
+            pressure_acceleration(
+                accp, press, op.pos, op.dens, op.bgrad, op.grid, op.kernel, op.m, rho0, op.h2,
+            );
+        });
+        apps
+    }
 }

@@ -22,7 +22,9 @@ mod clavet;
 mod iisph;
 pub mod params;
 
-pub use params::{ClavetParams, IncompressibleParams, PressureSolver, SphParams};
+pub use params::{
+    ClavetParams, IncompressibleParams, PressureLinearSolver, PressureSolver, SphParams,
+};
 
 use crate::core::boundary::Boundaries;
 use crate::core::error::ParamError;
@@ -97,6 +99,9 @@ pub struct SphSolver {
     /// Substep cap learnt from the pressure solve: halved when it fails to
     /// converge within `max_iterations`, grown again while it converges easily.
     solve_dt: f32,
+    /// Largest row sum `Σ_j c_ij` of the explicit viscosity operator at the last
+    /// substep (1/s): bounds its stable step (GMRES setting).
+    visc_rate: f32,
     // Per-particle scratch, kept in particle order.
     prev: Vec<Vec2>,
     dens: Vec<f32>,
@@ -117,6 +122,7 @@ pub struct SphSolver {
     ap: Vec<f32>,
     accp: Vec<Vec2>,
     bgrad: Vec<Vec2>,
+    krylov: iisph::PressureKrylov,
     // Permutation scratch.
     sv: Vec<Vec2>,
     sf: Vec<f32>,
@@ -152,6 +158,7 @@ impl SphSolver {
             clavet_weight: params.clavet_lattice_weight(),
             wall_speed: 0.0,
             solve_dt: f32::INFINITY,
+            visc_rate: 0.0,
             prev: Vec::new(),
             dens: Vec::new(),
             press: Vec::new(),
@@ -165,6 +172,7 @@ impl SphSolver {
             ap: Vec::new(),
             accp: Vec::new(),
             bgrad: Vec::new(),
+            krylov: Default::default(),
             sv: Vec::new(),
             sf: Vec::new(),
             su: Vec::new(),
@@ -194,6 +202,7 @@ impl SphSolver {
         match params.solver {
             PressureSolver::Clavet => {
                 self.wall_volume = None;
+                self.krylov.clear();
                 for v in [&mut self.vadv, &mut self.accp, &mut self.bgrad] {
                     *v = Vec::new();
                 }
@@ -203,6 +212,10 @@ impl SphSolver {
             }
             PressureSolver::Incompressible => {
                 self.wall_volume = Some(WallVolume::new(&self.kernel, params.particle_spacing));
+                self.visc_rate = lattice_viscous_rate(&params, &self.kernel);
+                if params.incompressible.linear_solver == PressureLinearSolver::Jacobi {
+                    self.krylov.clear();
+                }
                 self.near = Vec::new();
                 self.near_press = Vec::new();
                 self.dv = Vec::new();
@@ -294,6 +307,7 @@ impl SphSolver {
             + self.lanes.iter().map(f).sum::<usize>()
             + self.nbrs.capacity() * 2
             + self.su.capacity() * 4
+            + self.krylov.memory_bytes()
     }
 
     /// Largest particle speed.
@@ -320,9 +334,24 @@ impl SphSolver {
                 }
             }
             PressureSolver::Incompressible => {
-                let nu = p.incompressible.viscosity;
-                if nu > 0.0 {
-                    dt = dt.min(0.03 * h * h / nu);
+                let ip = &p.incompressible;
+                if ip.viscosity > 0.0 {
+                    dt = dt.min(if ip.linear_solver == PressureLinearSolver::Gmres {
+                        // Explicit viscosity `v += Δt L v` is stable while Δt λ_max(L) ≤ 2;
+                        // Gershgorin bounds λ_max by twice the largest row sum Σ_j c_ij
+                        // (`visc_rate`, measured each substep, a lattice estimate before
+                        // the first). The lattice rule below is 2.2× longer: tangential
+                        // zig-zag modes along the free surface, which no pressure resists,
+                        // grew into 0.5 m/s bursts in a column at rest.
+                        1.0 / self.visc_rate.max(1e-12)
+                    } else {
+                        // Jacobi keeps the lattice rule: its stop on the mean compression
+                        // loosens as Δt shrinks (the per-step compression it must remove
+                        // falls as Δt²), and the shorter steps of the bound above were
+                        // measured to let a settled column collapse and a blade stacking
+                        // particles at 50 m/s diverge.
+                        0.03 * h * h / ip.viscosity
+                    });
                 }
                 // Gravity alone must not carry a particle across cfl·h in one step.
                 let g = p.gravity.length();
@@ -458,6 +487,16 @@ impl SphSolver {
 }
 
 /// Mean neighbour count and density error from the density pass's buffers.
+/// IISPH's viscous row sum `8ν Σ_j (m/ρ_j) (−W'(r)) r / (r² + ε)` on the
+/// square lattice at rest (the estimate before a substep has measured it).
+fn lattice_viscous_rate(p: &SphParams, kernel: &CubicSpline) -> f32 {
+    let (s, h) = (p.particle_spacing, p.smoothing_radius);
+    let eps = iisph::viscosity_eps(h);
+    let sum =
+        crate::core::kernel::lattice_sum(s, h, |r| (-kernel.dw(r) * r / (r * r + eps)) as f64);
+    8.0 * p.incompressible.viscosity * s * s * sum as f32
+}
+
 fn density_stats(stats: &mut SphStats, nb: &[u16], dens: &[f32], rest: f32) {
     let n = dens.len();
     if n == 0 {

@@ -17,6 +17,21 @@ pub enum PressureSolver {
     Incompressible,
 }
 
+/// How the incompressible solver solves its pressure equation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum PressureLinearSolver {
+    /// IISPH's relaxed Jacobi from half the last pressure, stopped on the mean
+    /// compression (`tolerance`): cheap iterations, but blind to smooth pressure
+    /// errors (a settled column's floor pressure swings ±25 % step to step).
+    #[default]
+    Jacobi,
+    /// Restarted GMRES on the active set (particles under pressure), projected
+    /// onto `p ≥ 0`, from the full last pressure, stopped on the relative
+    /// residual (`residual`) as well as `tolerance`. Removes smooth errors in tens
+    /// of iterations: the accurate setting (hydrostatic columns at rest).
+    Gmres,
+}
+
 /// Clavet double-density relaxation parameters.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -57,8 +72,12 @@ pub struct IncompressibleParams {
     pub max_iterations: u32,
     /// Iterations always done (IISPH needs ≥ 2 for a meaningful error).
     pub min_iterations: u32,
-    /// Relaxed-Jacobi factor ω in (0, 1].
+    /// Relaxed-Jacobi factor ω in (0, 1] (Jacobi only).
     pub relaxation: f32,
+    /// Linear solver of the pressure equation.
+    pub linear_solver: PressureLinearSolver,
+    /// GMRES only: target `‖b − A p‖₂ / ‖b‖₂` in (0, 1).
+    pub residual: f32,
 }
 
 impl Default for IncompressibleParams {
@@ -69,6 +88,8 @@ impl Default for IncompressibleParams {
             max_iterations: 100,
             min_iterations: 2,
             relaxation: 0.5,
+            linear_solver: PressureLinearSolver::Jacobi,
+            residual: 3e-3,
         }
     }
 }
@@ -164,6 +185,13 @@ impl SphParams {
                 "incompressible.relaxation",
                 i.relaxation,
                 "a number in (0, 1]",
+            ));
+        }
+        if !(i.residual > 0.0 && i.residual < 1.0) {
+            return Err(ParamError::new(
+                "incompressible.residual",
+                i.residual,
+                "a number in (0, 1)",
             ));
         }
         check_range("cfl", self.cfl, 1e-3, 1.0)?;

@@ -38,14 +38,25 @@ pub struct Gmres {
     /// Scratch: preconditioned vector and operator output.
     z: Vec<f64>,
     w: Vec<f64>,
+    /// Hessenberg matrix (row-major, `m + 1` rows of `m`), Givens rotations,
+    /// rotated residual vector and the small solve's result.
+    hess: Vec<f64>,
+    cs: Vec<f64>,
+    sn: Vec<f64>,
+    g: Vec<f64>,
+    y: Vec<f64>,
 }
 
 impl Gmres {
     /// Bytes held by the buffers.
     pub fn memory_bytes(&self) -> usize {
-        (self.basis.iter().map(Vec::capacity).sum::<usize>()
-            + self.z.capacity()
-            + self.w.capacity())
+        [
+            &self.z, &self.w, &self.hess, &self.cs, &self.sn, &self.g, &self.y,
+        ]
+        .into_iter()
+        .chain(&self.basis)
+        .map(Vec::capacity)
+        .sum::<usize>()
             * std::mem::size_of::<f64>()
     }
 
@@ -71,8 +82,12 @@ impl Gmres {
         for v in self.basis.iter_mut().chain([&mut self.z, &mut self.w]) {
             v.resize(n, 0.0);
         }
-        let mut hess = vec![0.0f64; (m + 1) * m];
-        let (mut cs, mut sn, mut g) = (vec![0.0f64; m], vec![0.0f64; m], vec![0.0f64; m + 1]);
+        self.hess.resize((m + 1) * m, 0.0);
+        for v in [&mut self.cs, &mut self.sn, &mut self.y] {
+            v.resize(m, 0.0);
+        }
+        self.g.resize(m + 1, 0.0);
+        let (hess, cs, sn, g) = (&mut self.hess, &mut self.cs, &mut self.sn, &mut self.g);
         let mut report = GmresReport {
             applications: 0,
             iterations: 0,
@@ -130,15 +145,13 @@ impl Gmres {
                     break;
                 }
                 if j + 1 < m {
-                    let (head, tail) = self.basis.split_at_mut(j + 1);
                     let inv = 1.0 / hn;
                     let w = &self.w;
-                    gather(&mut tail[0], |i| w[i] * inv);
-                    let _ = head;
+                    gather(&mut self.basis[j + 1], |i| w[i] * inv);
                 }
             }
             // y = H⁻¹ g (upper triangular), x += M⁻¹ V y.
-            let mut y = vec![0.0f64; k];
+            let y = &mut self.y[..k];
             for i in (0..k).rev() {
                 let mut s = g[i];
                 for (l, yl) in y.iter().enumerate().skip(i + 1) {

@@ -134,14 +134,19 @@ impl SphSolver {
                                 let r = r2.sqrt();
                                 let vij = vi - vel[j];
                                 a += kernel.grad(d, r) * ((m / dens[j]) * vij.dot(d) / (r2 + eps));
-                                c -= (m / dens[j]) * kernel.dw(r) * r / (r2 + eps);
+                                // Row sum of the operator, for GMRES's step bound only.
+                                if gmres {
+                                    c -= (m / dens[j]) * kernel.dw(r) * r / (r2 + eps);
+                                }
                             });
                             *out = vi + (g + *out + a * (8.0 * nu)) * dt;
                             *rt = 8.0 * nu * c;
                         });
                 });
-                let rate = &self.ap;
-                self.visc_rate = par::max(n, |i| rate[i]);
+                if gmres {
+                    let rate = &self.ap;
+                    self.visc_rate = par::max(n, |i| rate[i]);
+                }
             } else {
                 vadv.par_iter_mut()
                     .with_min_len(par::MIN_LEN)
@@ -175,6 +180,8 @@ impl SphSolver {
                         });
                         let bi = bgrad[i] * rho0;
                         // Walls: only the velocity relative to the (moving) wall compresses.
+                        // Two groupings of one sum: Jacobi's is kept bit for bit
+                        // (its 50 m/s blade test fails on rounding-level changes).
                         let rho_star = if gmres {
                             dens[i] + dt * (m * div + (vi.dot(bi) - rho0 * *s) * wd)
                         } else {
@@ -217,20 +224,24 @@ impl SphSolver {
             let sf = &mut self.sf;
             let dt2 = dt * dt;
             let omega = ip.relaxation;
+            let op = Operator {
+                pos,
+                dens,
+                bgrad,
+                grid,
+                kernel: &kernel,
+                m,
+                rho0,
+                h2,
+                dt2,
+            };
             self.timers.time(PRESSURE, || {
                 loop {
                     pressure_acceleration(
                         accp, press, pos, dens, bgrad, grid, &kernel, m, rho0, h2,
                     );
                     let acc = &*accp;
-                    par::gather(ap, |i| {
-                        let ai = acc[i];
-                        let mut s = 0.0f32;
-                        grid.for_each_neighbour(pos, i, h2, |j, d, r2| {
-                            s += (ai - acc[j]).dot(kernel.grad(d, r2.sqrt()));
-                        });
-                        dt2 * (m * s + ai.dot(bgrad[i] * rho0))
-                    });
+                    par::gather(ap, |i| op.divergence(acc, i, 1.0));
                     iters += 1;
                     let apr = &*ap;
                     let err = par::sum(n, |i| ((apr[i] - src[i]) / rho0).max(0.0) as f64)
@@ -329,8 +340,8 @@ fn pressure_acceleration(
 #[derive(Debug, Clone, Default)]
 pub(super) struct PressureKrylov {
     gmres: Gmres,
-    /// Pressure, right-hand side and inverse diagonal in f64 (the Krylov vectors'
-    /// precision); `c` is scratch for the compression after a pass.
+    /// Pressure, right-hand side (also the compression check after a pass) and
+    /// inverse diagonal, in f64 (the Krylov vectors' precision).
     x: Vec<f64>,
     b: Vec<f64>,
     minv: Vec<f64>,
@@ -373,12 +384,7 @@ fn apply_pressure(
         if rows.is_some_and(|r| !r[i]) {
             return 0.0;
         }
-        let ai = acc[i];
-        let mut s = 0.0f32;
-        op.grid.for_each_neighbour(op.pos, i, op.h2, |j, d, r2| {
-            s += (ai - acc[j]).dot(op.kernel.grad(d, r2.sqrt()));
-        });
-        (op.dt2 * (op.m * s + ai.dot(op.bgrad[i] * op.rho0) * MIRROR)) as f64
+        op.divergence(acc, i, MIRROR) as f64
     });
 }
 
@@ -393,6 +399,22 @@ struct Operator<'a> {
     rho0: f32,
     h2: f32,
     dt2: f32,
+}
+
+impl Operator<'_> {
+    /// Density change of particle `i` that the accelerations `acc` cause over
+    /// the step, `Δt² (m Σ_j (a_i − a_j)·∇W_ij + wd ρ₀ a_i·∇V_b)`; `wd` weights
+    /// the wall (1 for Jacobi, [`MIRROR`] for GMRES; see the module doc).
+    #[inline]
+    fn divergence(&self, acc: &[Vec2], i: usize, wd: f32) -> f32 {
+        let ai = acc[i];
+        let mut s = 0.0f32;
+        self.grid
+            .for_each_neighbour(self.pos, i, self.h2, |j, d, r2| {
+                s += (ai - acc[j]).dot(self.kernel.grad(d, r2.sqrt()));
+            });
+        self.dt2 * (self.m * s + ai.dot(self.bgrad[i] * self.rho0) * wd)
+    }
 }
 
 impl SphSolver {

@@ -130,7 +130,7 @@ fn emitter_cap_is_respected() {
 fn invalid_parameters_name_the_field_and_range() {
     let domain = || Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::ONE));
     type Edit = fn(&mut SphParams);
-    let cases: [(Edit, &str); 6] = [
+    let cases: [(Edit, &str); 7] = [
         (|p| p.smoothing_radius = f32::NAN, "smoothing_radius"),
         (|p| p.particle_spacing = -1.0, "particle_spacing"),
         (
@@ -140,6 +140,10 @@ fn invalid_parameters_name_the_field_and_range() {
         (
             |p| p.incompressible.residual = 1.0,
             "incompressible.residual",
+        ),
+        (
+            |p| p.incompressible.step_error = -0.1,
+            "incompressible.step_error",
         ),
         (|p| p.cfl = 3.0, "cfl"),
         (|p| p.clavet.stiffness = -5.0, "clavet.stiffness"),

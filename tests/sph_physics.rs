@@ -73,7 +73,10 @@ fn hydrostatic_column_incompressible() {
     .unwrap();
     sph.fill_rect(Vec2::ZERO, Vec2::new(w, depth), Vec2::ZERO);
     let n0 = sph.particles.len();
-    for _ in 0..(3.0 * 60.0) as usize {
+    // Settling takes 3.2 s: traced to t = 6 s, the top corner particles slide
+    // into the wall corners during t = 2.9–3.2 s (at up to 0.022 m/s), and after
+    // that no particle exceeded 0.009 m/s.
+    for _ in 0..(4.0 * 60.0) as usize {
         sph.step(1.0 / 60.0).unwrap();
     }
     // Settled: measure over the final second.
@@ -164,8 +167,10 @@ fn dam_break(solver: PressureSolver, gmres: bool) {
     let n0 = sph.particles.len();
     let e0 = energy(&sph);
     let mut e_max = e0;
+    let mut worst_compression = 0.0f32;
     for _ in 0..600 {
         sph.step(1.0 / 60.0).unwrap();
+        worst_compression = worst_compression.max(sph.stats.density_error_max);
         assert_eq!(sph.particles.len(), n0, "particle count");
         for x in &sph.particles.pos {
             assert!(
@@ -181,9 +186,20 @@ fn dam_break(solver: PressureSolver, gmres: bool) {
         e_max = e_max.max(energy(&sph));
     }
     println!(
-        "{solver:?}: E0 {e0:.4} max {e_max:.4} final {:.4}",
-        energy(&sph)
+        "{solver:?} (gmres {gmres}): E0 {e0:.4} max {e_max:.4} final {:.4}; worst max compression {worst_compression}, {} substeps redone",
+        energy(&sph),
+        sph.stats.rejected_substeps
     );
+    if gmres {
+        // `step_error` (1 %) bounds what a substep leaves; the check sums the
+        // moved particles over the pre-move pairs with the wall to first order,
+        // and the wall resolve moves particles after it: within 2×.
+        let bound = 2.0 * p.incompressible.step_error;
+        assert!(
+            worst_compression <= bound,
+            "max compression {worst_compression} > {bound}"
+        );
+    }
     // Stated tolerance: 0.1 % of E0 (round-off and the residual packing energy).
     assert!(e_max <= e0 * (1.0 + 1e-3), "energy grew: {e_max} > {e0}");
     assert_eq!(sph.stats.nonfinite_removed, 0);
@@ -200,7 +216,6 @@ fn dam_break_conserves_incompressible() {
 }
 
 #[test]
-#[ignore = "known failure (issue 2): with the GMRES pressure solve the energy peaks 3.3 % above E0 (324.1 vs 313.6 J/m); tighter residuals, Jacobi's source clamp, wall weighting or warm start do not remove it"]
 fn dam_break_conserves_incompressible_gmres() {
     dam_break(PressureSolver::Incompressible, true);
 }
@@ -265,7 +280,6 @@ fn wall_dragged_at_50_m_per_s_leaves_no_particle_inside_incompressible() {
 }
 
 #[test]
-#[ignore = "known failure (issue 2): with the GMRES pressure solve the blade's stacked particles collapse and diverge (step 34: 2 particles removed as non-finite)"]
 fn wall_dragged_at_50_m_per_s_leaves_no_particle_inside_incompressible_gmres() {
     wall_drag(PressureSolver::Incompressible, true);
 }
@@ -312,6 +326,10 @@ fn wall_drag(solver: PressureSolver, gmres: bool) {
                 sph.stats
             );
         }
+        println!(
+            "{solver:?} (gmres {gmres}) after the blade: {:?}",
+            sph.stats
+        );
     }
 }
 

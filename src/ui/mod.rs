@@ -482,6 +482,11 @@ fn overlay(
                                     .logarithmic(true)
                                     .text("relative residual"),
                             );
+                            ui.add(
+                                egui::Slider::new(&mut p.incompressible.step_error, 1e-3..=0.1)
+                                    .logarithmic(true)
+                                    .text("max step compression"),
+                            );
                         }
                         ui.add(
                             egui::Slider::new(&mut p.incompressible.tolerance, 1e-4..=1e-1)

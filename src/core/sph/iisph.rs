@@ -17,6 +17,12 @@
 //! operator was measured to stream fluid along the walls at 0.3–1 m/s. At rest the
 //! factor cancels (the source carries the same wall term), so hydrostatics are unchanged.
 //!
+//! GMRES's solve is accurate to first order in Δt only, so each substep is
+//! checked before it moves anything (`moved_compression`): a
+//! substep that would leave more than `step_error` compression is redone at a
+//! shorter step, and the next grows by at most 1.25×. Where `max_substeps`
+//! stops the step shrinking, speeds are capped at `cfl h / Δt` instead.
+//!
 //! [`PressureLinearSolver`]: super::PressureLinearSolver
 
 use super::{
@@ -45,7 +51,10 @@ const RESTART: usize = 30;
 const PASSES: usize = 3;
 
 impl SphSolver {
-    pub(super) fn iisph_substep(&mut self, dt: f32) {
+    /// One IISPH substep; in GMRES mode, when `may_reject` and the moved
+    /// particles would be compressed beyond `step_error`, returns false having
+    /// moved nothing (and `solve_dt` bounds the retry).
+    pub(super) fn iisph_substep(&mut self, dt: f32, may_reject: bool) -> bool {
         let p = self.params;
         let ip = p.incompressible;
         let h = p.smoothing_radius;
@@ -214,6 +223,23 @@ impl SphSolver {
         let mut iters = 0;
         if gmres {
             iters = self.gmres_solve(dt);
+            // The solve's density is first order in Δt; measure the moved state.
+            let err = self.moved_compression(dt);
+            // The missed terms grow like Δt² (measured: 14.5 / 2.9 / 0.4 % after
+            // the first 16.7 / 8 / 4 ms step of a dam break).
+            let fit = if err > 0.0 {
+                0.9 * (ip.step_error / err).sqrt()
+            } else {
+                f32::INFINITY
+            };
+            if err > ip.step_error && may_reject {
+                self.solve_dt = dt * fit.clamp(0.25, 0.5);
+                return false;
+            }
+            self.solve_dt = dt * fit.min(1.25);
+            if self.solve_dt > 1.0 {
+                self.solve_dt = f32::INFINITY;
+            }
         } else {
             // Relaxed Jacobi iterations.
             let src = &self.src;
@@ -273,10 +299,22 @@ impl SphSolver {
             let accp = &self.accp;
             let prev = &mut self.prev;
             let parts = &mut self.particles;
+            // GMRES: at the substep cap an incompressible solve still asks for the
+            // speeds the flow needs (a 50 m/s blade threw fluid into a corner at
+            // 140 m/s, i.e. h per capped substep, and it diverged); Jacobi's loose
+            // solve never does, and keeps its bits.
+            let cap = if gmres {
+                self.capped_speed
+            } else {
+                f32::INFINITY
+            };
             self.timers.time(INTEGRATE, || {
                 prev.copy_from_slice(&parts.pos);
                 par::for_each2(&mut parts.pos, &mut parts.vel, |i, x, v| {
                     *v = vadv[i] + accp[i] * dt;
+                    if cap.is_finite() {
+                        *v = v.clamp_length_max(cap);
+                    }
                     *x += *v * dt;
                 });
             });
@@ -295,20 +333,46 @@ impl SphSolver {
             }
         }
         self.stats.pressure_iterations = iters;
-        // Convergence-driven step control: an unconverged solve leaves compression
-        // that the next step would amplify, so the next substeps are shorter.
-        // Not for GMRES: its iteration count does not fall with Δt (the system's
-        // conditioning does not depend on it), so halving only multiplies the cost.
-        if gmres {
-            self.solve_dt = f32::INFINITY;
-        } else if iters >= ip.max_iterations {
-            self.solve_dt = dt * 0.5;
-        } else if iters * 3 < ip.max_iterations {
-            self.solve_dt = (self.solve_dt * 1.25).max(dt * 1.25);
-            if self.solve_dt > 1.0 {
-                self.solve_dt = f32::INFINITY;
+        // Jacobi's convergence-driven step control: an unconverged solve leaves
+        // compression that the next step would amplify, so the next substeps are
+        // shorter. GMRES's step is set by the moved-compression check above (its
+        // iteration count does not fall with Δt, so halving on it only costs).
+        if !gmres {
+            if iters >= ip.max_iterations {
+                self.solve_dt = dt * 0.5;
+            } else if iters * 3 < ip.max_iterations {
+                self.solve_dt = (self.solve_dt * 1.25).max(dt * 1.25);
+                if self.solve_dt > 1.0 {
+                    self.solve_dt = f32::INFINITY;
+                }
             }
         }
+        true
+    }
+
+    /// Largest compression `max_i (ρ'_i/ρ₀ − 1)` after moving every particle by
+    /// `(v* + a_p Δt) Δt`: the fluid sum over the current neighbour pairs at the
+    /// moved positions, the wall volume to first order (before the wall resolve,
+    /// a particle bound for a wall may sit inside it). Uses `prev` as scratch.
+    fn moved_compression(&mut self, dt: f32) -> f32 {
+        let p = &self.params;
+        let (h, rho0, m) = (p.smoothing_radius, p.density, self.mass);
+        let h2 = h * h;
+        let kernel = self.kernel;
+        let (pos, vadv, accp) = (&self.particles.pos, &self.vadv, &self.accp);
+        let moved = &mut self.prev;
+        par::gather(moved, |i| pos[i] + (vadv[i] + accp[i] * dt) * dt);
+        let moved = &*moved;
+        let (grid, dens, bgrad) = (&self.grid, &self.dens, &self.bgrad);
+        par::max(pos.len(), |i| {
+            let xi = moved[i];
+            let mut change = 0.0f32;
+            grid.for_each_neighbour(pos, i, h2, |j, _, r2| {
+                change += kernel.w(xi.distance(moved[j])) - kernel.w(r2.sqrt());
+            });
+            let wall = rho0 * dt * bgrad[i].dot(vadv[i] + accp[i] * dt);
+            (dens[i] + m * change + wall) / rho0 - 1.0
+        })
     }
 }
 

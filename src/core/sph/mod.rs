@@ -76,6 +76,8 @@ pub struct SphStats {
     pub pressure_iterations_total: u32,
     /// `true` when `max_substeps` capped the last update (CFL not met).
     pub substeps_capped: bool,
+    /// Substeps redone at a shorter step since the start (GMRES's `step_error`).
+    pub rejected_substeps: u64,
     /// Particles removed because their state became non-finite (instability).
     pub nonfinite_removed: u64,
 }
@@ -96,6 +98,9 @@ pub struct SphSolver {
     mass: f32,
     clavet_weight: f32,
     wall_speed: f32,
+    /// Speed a particle may reach in this substep when `max_substeps` binds
+    /// (`cfl h / Δt`, GMRES setting), else infinite.
+    capped_speed: f32,
     /// Substep cap learnt from the pressure solve: halved when it fails to
     /// converge within `max_iterations`, grown again while it converges easily.
     solve_dt: f32,
@@ -157,6 +162,7 @@ impl SphSolver {
             mass: params.particle_mass(),
             clavet_weight: params.clavet_lattice_weight(),
             wall_speed: 0.0,
+            capped_speed: f32::INFINITY,
             solve_dt: f32::INFINITY,
             visc_rate: 0.0,
             prev: Vec::new(),
@@ -388,21 +394,35 @@ impl SphSolver {
         let mut vmax = self.max_speed();
         while t < dt * (1.0 - 1e-6) {
             let remaining = dt - t;
-            let stable = self.stable_dt(vmax).min(max_dt);
-            let mut sub = if stable >= remaining {
+            let mut stable = self.stable_dt(vmax).min(max_dt);
+            let capped = stable < min_dt;
+            if capped {
+                stable = min_dt;
+                self.stats.substeps_capped = true;
+            }
+            // Never a sliver: the last two substeps share what is left (a substep
+            // far shorter than the others turns a density error into a kick ∝ 1/Δt).
+            let sub = if stable >= remaining {
                 remaining
             } else if stable * 2.0 >= remaining {
                 remaining * 0.5
             } else {
                 stable
             };
-            if sub < min_dt {
-                sub = min_dt.min(remaining);
-                self.stats.substeps_capped = true;
-            }
             self.boundaries
                 .set_substep(t / dt, ((t + sub) / dt).min(1.0), sub);
-            self.substep(sub);
+            // Past the cap the CFL bound cannot be met by shorter steps: the
+            // displacement per substep is bounded instead (see `capped_speed`).
+            self.capped_speed = if capped {
+                p.cfl * p.smoothing_radius / sub
+            } else {
+                f32::INFINITY
+            };
+            if !self.try_substep(sub, sub > min_dt) {
+                // Rejected before it moved anything: `solve_dt` now bounds the retry.
+                self.stats.rejected_substeps += 1;
+                continue;
+            }
             vmax = self.max_speed();
             max_cfl = max_cfl.max(vmax * sub / p.smoothing_radius);
             iters += self.stats.pressure_iterations;
@@ -415,6 +435,7 @@ impl SphSolver {
             c.prev = c.pose;
         }
         self.wall_speed = 0.0;
+        self.capped_speed = f32::INFINITY;
         self.boundaries.set_substep(0.0, 1.0, 0.0);
         self.stats.substeps = n;
         self.stats.total_substeps += n as u64;
@@ -425,11 +446,22 @@ impl SphSolver {
 
     /// One substep of length `dt` with the selected solver.
     pub fn substep(&mut self, dt: f32) {
+        self.try_substep(dt, false);
+    }
+
+    /// One substep, unless `may_reject` and the solver finds `dt` too long
+    /// (then nothing has moved and it returns false).
+    fn try_substep(&mut self, dt: f32, may_reject: bool) -> bool {
         match self.params.solver {
             PressureSolver::Clavet => self.clavet_substep(dt),
-            PressureSolver::Incompressible => self.iisph_substep(dt),
+            PressureSolver::Incompressible => {
+                if !self.iisph_substep(dt, may_reject) {
+                    return false;
+                }
+            }
         }
         self.remove_nonfinite();
+        true
     }
 
     /// Builds the grid, drops dead particles and reorders every live buffer.

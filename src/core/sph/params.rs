@@ -78,6 +78,11 @@ pub struct IncompressibleParams {
     pub linear_solver: PressureLinearSolver,
     /// GMRES only: target `‖b − A p‖₂ / ‖b‖₂` in (0, 1).
     pub residual: f32,
+    /// GMRES only: largest compression `max(ρ/ρ₀ − 1)` that a substep may leave
+    /// once it has moved the particles, in (0, 1). The solve predicts the density
+    /// to first order in Δt; a substep whose moved particles exceed this is redone
+    /// at a shorter step (down to the substep cap).
+    pub step_error: f32,
 }
 
 impl Default for IncompressibleParams {
@@ -90,6 +95,7 @@ impl Default for IncompressibleParams {
             relaxation: 0.5,
             linear_solver: PressureLinearSolver::Jacobi,
             residual: 3e-3,
+            step_error: 1e-2,
         }
     }
 }
@@ -191,6 +197,13 @@ impl SphParams {
             return Err(ParamError::new(
                 "incompressible.residual",
                 i.residual,
+                "a number in (0, 1)",
+            ));
+        }
+        if !(i.step_error > 0.0 && i.step_error < 1.0) {
+            return Err(ParamError::new(
+                "incompressible.step_error",
+                i.step_error,
                 "a number in (0, 1)",
             ));
         }

@@ -40,6 +40,9 @@ pub mod sph {
     pub const MAX_CFL: DiagnosticPath = DiagnosticPath::const_new("fluid/sph/max_cfl");
     /// Max speed (m/s).
     pub const MAX_SPEED: DiagnosticPath = DiagnosticPath::const_new("fluid/sph/max_speed");
+    /// Substeps redone shorter since the start (GMRES's `step_error` check).
+    pub const REJECTED_SUBSTEPS: DiagnosticPath =
+        DiagnosticPath::const_new("fluid/sph/rejected_substeps");
 
     /// Path of a stage timer.
     pub fn stage(name: &str) -> DiagnosticPath {
@@ -47,11 +50,12 @@ pub mod sph {
     }
 
     /// Every counter path with its suffix.
-    pub fn counters() -> [(DiagnosticPath, &'static str); 9] {
+    pub fn counters() -> [(DiagnosticPath, &'static str); 10] {
         [
             (PARTICLES, ""),
             (MEAN_NEIGHBOURS, ""),
             (SUBSTEPS, ""),
+            (REJECTED_SUBSTEPS, ""),
             (PRESSURE_ITERATIONS, ""),
             (MEMORY, " B"),
             (DENSITY_ERROR_MEAN, "%"),

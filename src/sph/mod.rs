@@ -283,6 +283,7 @@ fn write_sph_diagnostics(
     diagnostics.add_measurement(&paths::PARTICLES, || s.particles.len() as f64);
     diagnostics.add_measurement(&paths::MEAN_NEIGHBOURS, || stats.mean_neighbours as f64);
     diagnostics.add_measurement(&paths::SUBSTEPS, || stats.substeps as f64);
+    diagnostics.add_measurement(&paths::REJECTED_SUBSTEPS, || stats.rejected_substeps as f64);
     diagnostics.add_measurement(&paths::PRESSURE_ITERATIONS, || {
         stats.pressure_iterations_total as f64
     });

@@ -74,6 +74,19 @@ pub fn check_range(field: &str, value: f32, lo: f32, hi: f32) -> Result<(), Para
     }
 }
 
+/// Checks `lo < value < hi` (NaN fails).
+pub fn check_open(field: &str, value: f32, lo: f32, hi: f32) -> Result<(), ParamError> {
+    if value > lo && value < hi {
+        Ok(())
+    } else {
+        Err(ParamError::new(
+            field,
+            value,
+            format!("a number in ({lo}, {hi})"),
+        ))
+    }
+}
+
 /// Checks that both components are finite.
 pub fn check_finite_vec(field: &str, v: glam::Vec2) -> Result<(), ParamError> {
     if v.is_finite() {

@@ -1,6 +1,6 @@
 //! FLIP parameters, their defaults and their validation.
 
-use crate::core::error::{ParamError, check_min, check_range};
+use crate::core::error::{ParamError, check_min, check_open, check_range};
 use glam::Vec2;
 use serde::{Deserialize, Serialize};
 
@@ -204,13 +204,7 @@ impl FlipParams {
                 "1 ..= 10000",
             ));
         }
-        if !(self.sor_omega > 0.0 && self.sor_omega < 2.0) {
-            return Err(ParamError::new(
-                "sor_omega",
-                self.sor_omega,
-                "a number in (0, 2)",
-            ));
-        }
+        check_open("sor_omega", self.sor_omega, 0.0, 2.0)?;
         check_range("tolerance", self.tolerance, 1e-12, 0.5)?;
         if self.max_iterations == 0 || self.max_iterations > 100_000 {
             return Err(ParamError::new(

@@ -53,8 +53,9 @@ const PASSES: usize = 3;
 impl SphSolver {
     /// One IISPH substep; in GMRES mode, when `may_reject` and the moved
     /// particles would be compressed beyond `step_error`, returns false having
-    /// moved nothing (and `solve_dt` bounds the retry).
-    pub(super) fn iisph_substep(&mut self, dt: f32, may_reject: bool) -> bool {
+    /// moved nothing (and `solve_dt` bounds the retry); `speed_cap` bounds the
+    /// speeds (GMRES only).
+    pub(super) fn iisph_substep(&mut self, dt: f32, may_reject: bool, speed_cap: f32) -> bool {
         let p = self.params;
         let ip = p.incompressible;
         let h = p.smoothing_radius;
@@ -303,11 +304,7 @@ impl SphSolver {
             // speeds the flow needs (a 50 m/s blade threw fluid into a corner at
             // 140 m/s, i.e. h per capped substep, and it diverged); Jacobi's loose
             // solve never does, and keeps its bits.
-            let cap = if gmres {
-                self.capped_speed
-            } else {
-                f32::INFINITY
-            };
+            let cap = if gmres { speed_cap } else { f32::INFINITY };
             self.timers.time(INTEGRATE, || {
                 prev.copy_from_slice(&parts.pos);
                 par::for_each2(&mut parts.pos, &mut parts.vel, |i, x, v| {

@@ -98,9 +98,6 @@ pub struct SphSolver {
     mass: f32,
     clavet_weight: f32,
     wall_speed: f32,
-    /// Speed a particle may reach in this substep when `max_substeps` binds
-    /// (`cfl h / Δt`, GMRES setting), else infinite.
-    capped_speed: f32,
     /// Substep cap learnt from the pressure solve: halved when it fails to
     /// converge within `max_iterations`, grown again while it converges easily.
     solve_dt: f32,
@@ -162,7 +159,6 @@ impl SphSolver {
             mass: params.particle_mass(),
             clavet_weight: params.clavet_lattice_weight(),
             wall_speed: 0.0,
-            capped_speed: f32::INFINITY,
             solve_dt: f32::INFINITY,
             visc_rate: 0.0,
             prev: Vec::new(),
@@ -412,13 +408,13 @@ impl SphSolver {
             self.boundaries
                 .set_substep(t / dt, ((t + sub) / dt).min(1.0), sub);
             // Past the cap the CFL bound cannot be met by shorter steps: the
-            // displacement per substep is bounded instead (see `capped_speed`).
-            self.capped_speed = if capped {
+            // displacement per substep is bounded instead.
+            let speed_cap = if capped {
                 p.cfl * p.smoothing_radius / sub
             } else {
                 f32::INFINITY
             };
-            if !self.try_substep(sub, sub > min_dt) {
+            if !self.try_substep(sub, sub > min_dt, speed_cap) {
                 // Rejected before it moved anything: `solve_dt` now bounds the retry.
                 self.stats.rejected_substeps += 1;
                 continue;
@@ -435,7 +431,6 @@ impl SphSolver {
             c.prev = c.pose;
         }
         self.wall_speed = 0.0;
-        self.capped_speed = f32::INFINITY;
         self.boundaries.set_substep(0.0, 1.0, 0.0);
         self.stats.substeps = n;
         self.stats.total_substeps += n as u64;
@@ -446,16 +441,17 @@ impl SphSolver {
 
     /// One substep of length `dt` with the selected solver.
     pub fn substep(&mut self, dt: f32) {
-        self.try_substep(dt, false);
+        self.try_substep(dt, false, f32::INFINITY);
     }
 
     /// One substep, unless `may_reject` and the solver finds `dt` too long
-    /// (then nothing has moved and it returns false).
-    fn try_substep(&mut self, dt: f32, may_reject: bool) -> bool {
+    /// (then nothing has moved and it returns false). `speed_cap` bounds the
+    /// speeds where `max_substeps` binds (`cfl h / Δt`; GMRES setting only).
+    fn try_substep(&mut self, dt: f32, may_reject: bool, speed_cap: f32) -> bool {
         match self.params.solver {
             PressureSolver::Clavet => self.clavet_substep(dt),
             PressureSolver::Incompressible => {
-                if !self.iisph_substep(dt, may_reject) {
+                if !self.iisph_substep(dt, may_reject, speed_cap) {
                     return false;
                 }
             }

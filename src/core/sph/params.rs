@@ -1,6 +1,6 @@
 //! SPH parameters, their defaults and their validation.
 
-use crate::core::error::{ParamError, check_min, check_range};
+use crate::core::error::{ParamError, check_min, check_open, check_range};
 use crate::core::kernel::{CubicSpline, lattice_sum};
 use glam::Vec2;
 use serde::{Deserialize, Serialize};
@@ -193,20 +193,8 @@ impl SphParams {
                 "a number in (0, 1]",
             ));
         }
-        if !(i.residual > 0.0 && i.residual < 1.0) {
-            return Err(ParamError::new(
-                "incompressible.residual",
-                i.residual,
-                "a number in (0, 1)",
-            ));
-        }
-        if !(i.step_error > 0.0 && i.step_error < 1.0) {
-            return Err(ParamError::new(
-                "incompressible.step_error",
-                i.step_error,
-                "a number in (0, 1)",
-            ));
-        }
+        check_open("incompressible.residual", i.residual, 0.0, 1.0)?;
+        check_open("incompressible.step_error", i.step_error, 0.0, 1.0)?;
         check_range("cfl", self.cfl, 1e-3, 1.0)?;
         if self.min_substeps == 0
             || self.max_substeps < self.min_substeps

@@ -10,7 +10,8 @@
 //! `FLIP_BENCH_THREADS=2`).
 
 use bevy_fluid::core::boundary::{Boundaries, DomainBox};
-use bevy_fluid::core::flip::{Container, FlipParams, FlipSolver, STAGES};
+use bevy_fluid::core::flip::{Container, FlipParams, FlipSolver, FlipStage};
+use bevy_fluid::core::timing::Stage;
 use glam::Vec2;
 use std::time::Duration;
 
@@ -92,7 +93,7 @@ fn main() {
                         s.step(1.0 / 60.0).unwrap();
                     }
                     let upd = if n >= 500_000 { updates.min(10) } else { updates };
-                    let mut stage = vec![Duration::ZERO; STAGES.len()];
+                    let mut stage = vec![Duration::ZERO; FlipStage::ALL.len()];
                     let mut total = Duration::ZERO;
                     let mut steps = 0u64;
                     let mut iters = 0u64;
@@ -108,8 +109,9 @@ fn main() {
                     let ms = total.as_secs_f64() * 1e3 / steps as f64;
                     let np = s.particles.len();
                     let (gx, gy) = s.grid_size();
-                    let split: Vec<String> = STAGES
+                    let split: Vec<String> = FlipStage::ALL
                         .iter()
+                        .map(|s| s.name())
                         .zip(&stage)
                         .filter(|(_, d)| !d.is_zero())
                         .map(|(name, d)| {

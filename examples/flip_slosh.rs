@@ -12,12 +12,12 @@
 use bevy::prelude::*;
 use bevy_fluid::prelude::*;
 use bevy_fluid::render::{ColorScale, ParticleColoring};
-use bevy_fluid::scene::{SceneLibrary, scenes_dir};
+use bevy_fluid::scene::SceneLibrary;
 
 #[path = "common/app.rs"]
 mod app;
 
-use app::{Shot, fit_camera, screenshot};
+use app::{Shot, common_keys, default_plugins, fit_camera, load_scenes, scene_arg, screenshot};
 
 fn main() {
     let shot = Shot::from_args();
@@ -27,39 +27,32 @@ fn main() {
     } else {
         ParticleColoring::Speed
     };
-    let scenes: Vec<FluidScene> = ["flip_slosh", "flip_dam_break"]
-        .iter()
-        .map(|n| {
-            FluidScene::load(scenes_dir().join(format!("{n}.ron")))
-                .unwrap_or_else(|e| panic!("{e}"))
-        })
-        .collect();
-    let mut lib = SceneLibrary::new(scenes);
-    if let Some(i) = args.iter().position(|a| a == "--scene")
-        && let Some(n) = args.get(i + 1).and_then(|v| v.parse::<usize>().ok())
-    {
-        lib.select(n.saturating_sub(1));
-    }
     App::new()
-        .add_plugins(DefaultPlugins.set(WindowPlugin {
-            primary_window: Some(Window {
-                title: "bevy_fluid: FLIP slosh".into(),
-                resolution: (1280, 720).into(),
-                ..default()
-            }),
-            ..default()
-        }))
+        .add_plugins(default_plugins("bevy_fluid: FLIP slosh"))
         .add_plugins(FluidPlugins::default())
         .insert_resource(ClearColor(Color::srgb(0.06, 0.07, 0.09)))
-        .insert_resource(lib)
         .insert_resource(shot)
         .insert_resource(coloring)
         // The coursework's ramp spans 2–8 units/s; at this scale 0–3 m/s shows the slosh.
         .insert_resource(ColorScale(3.0))
-        .add_systems(Startup, |mut commands: Commands| {
-            commands.spawn(Camera2d);
-        })
-        .add_systems(Update, (keys, fit_camera, screenshot))
+        .add_systems(
+            Startup,
+            (
+                |mut commands: Commands| {
+                    commands.spawn(Camera2d);
+                },
+                load_scenes(&["flip_slosh", "flip_dam_break"], scene_arg()),
+            ),
+        )
+        .add_systems(
+            Update,
+            (
+                keys.run_if(resource_exists::<SceneLibrary>),
+                common_keys,
+                fit_camera,
+                screenshot,
+            ),
+        )
         .run();
 }
 

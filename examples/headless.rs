@@ -6,6 +6,7 @@ use bevy::diagnostic::DiagnosticsStore;
 use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
 use bevy_fluid::diagnostics::FluidProfile;
+use bevy_fluid::plugin::stage_names;
 use bevy_fluid::prelude::*;
 use bevy_fluid::scene::SceneLibrary;
 use std::collections::BTreeMap;
@@ -123,7 +124,7 @@ fn main() {
             &s.particles,
             s.memory_bytes(),
             s.stats.nonfinite_removed,
-            bevy_fluid::diagnostics::sph::stages().collect(),
+            stage_names::<bevy_fluid::core::sph::SphSolver>().collect(),
         )
     } else if let Some(f) = world.get_resource::<FlipFluid>() {
         let s = &f.solver;
@@ -131,7 +132,7 @@ fn main() {
             &s.particles,
             s.memory_bytes(),
             s.stats.nonfinite_removed,
-            bevy_fluid::diagnostics::flip::stages().collect(),
+            stage_names::<bevy_fluid::core::flip::FlipSolver>().collect(),
         )
     } else if let Some(f) = world.get_resource::<LbmFluid>() {
         let s = &f.solver;
@@ -142,7 +143,7 @@ fn main() {
             memory: s.memory_bytes(),
             nonfinite: s.nonfinite() as u64,
             forces: s.collider_forces().iter().map(|v| [v.x, v.y]).collect(),
-            stage_names: bevy_fluid::diagnostics::lbm::stages().collect(),
+            stage_names: stage_names::<bevy_fluid::core::lbm::LbmSolver>().collect(),
         }
     } else {
         eprintln!("error: the scene produced no solver (see the log above)");

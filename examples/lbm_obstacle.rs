@@ -16,7 +16,7 @@ mod lbm_common;
 fn main() {
     lbm_common::run(
         "bevy_fluid: LBM obstacle",
-        "lbm_obstacle",
+        &["lbm_obstacle"],
         bevy_fluid::render::LbmField::Vorticity,
     );
 }

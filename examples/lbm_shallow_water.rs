@@ -17,7 +17,7 @@ mod lbm_common;
 fn main() {
     lbm_common::run(
         "bevy_fluid: LBM shallow water",
-        "lbm_swe_default",
+        &["lbm_swe_default"],
         bevy_fluid::render::LbmField::Speed,
     );
 }

@@ -11,12 +11,12 @@ use bevy::camera::ScalingMode;
 use bevy::prelude::*;
 use bevy_fluid::prelude::*;
 use bevy_fluid::render::ParticleColoring;
-use bevy_fluid::scene::{SceneLibrary, scenes_dir};
+use bevy_fluid::scene::SceneLibrary;
 
 #[path = "common/app.rs"]
 mod app;
 
-use app::{Shot, fit_camera, screenshot};
+use app::{Shot, common_keys, default_plugins, fit_camera, load_scenes, scene_arg, screenshot};
 
 fn main() {
     let shot = Shot::from_args();
@@ -26,39 +26,31 @@ fn main() {
     } else {
         ParticleColoring::Speed
     };
-    let scenes: Vec<FluidScene> = ["sph_bath", "sph_jet", "sph_slides", "sph_fountain"]
-        .iter()
-        .map(|n| {
-            FluidScene::load(scenes_dir().join(format!("{n}.ron")))
-                .unwrap_or_else(|e| panic!("{e}"))
-        })
-        .collect();
     App::new()
-        .add_plugins(DefaultPlugins.set(WindowPlugin {
-            primary_window: Some(Window {
-                title: "bevy_fluid: SPH tap".into(),
-                resolution: (1280, 720).into(),
-                ..default()
-            }),
-            ..default()
-        }))
+        .add_plugins(default_plugins("bevy_fluid: SPH tap"))
         .add_plugins(FluidPlugins::default())
         .insert_resource(ClearColor(Color::srgb(0.06, 0.07, 0.09)))
-        .insert_resource({
-            // `--scene N` (1–4) picks the first scene.
-            let mut lib = SceneLibrary::new(scenes);
-            let args: Vec<String> = std::env::args().collect();
-            if let Some(i) = args.iter().position(|a| a == "--scene")
-                && let Some(n) = args.get(i + 1).and_then(|v| v.parse::<usize>().ok())
-            {
-                lib.select(n.saturating_sub(1));
-            }
-            lib
-        })
         .insert_resource(shot)
         .insert_resource(coloring)
-        .add_systems(Startup, camera)
-        .add_systems(Update, (keys, fit_camera, screenshot))
+        .add_systems(
+            Startup,
+            (
+                camera,
+                load_scenes(
+                    &["sph_bath", "sph_jet", "sph_slides", "sph_fountain"],
+                    scene_arg(),
+                ),
+            ),
+        )
+        .add_systems(
+            Update,
+            (
+                keys.run_if(resource_exists::<SceneLibrary>),
+                common_keys,
+                fit_camera,
+                screenshot,
+            ),
+        )
         .run();
 }
 

@@ -1,11 +1,11 @@
 //! parry2d colliders from [`FluidWall`] components.
 //!
 //! Shapes are rebuilt only when a wall's component changes; poses are read
-//! from `Transform` every step, and the pose of the previous step is kept so
-//! that the solver sees each wall's motion over the step.
+//! from `Transform` every update by the solver plugins' `sync_walls`, and the
+//! pose of the previous fluid update ([`LastPose`]) is kept so that the solver
+//! sees each wall's motion over the update.
 
 use crate::components::{FluidSink, FluidWall};
-use crate::core::boundary::{Collider, Contact, Sink};
 use bevy::prelude::*;
 use parry2d::math::Pose;
 use parry2d::shape::SharedShape;
@@ -72,60 +72,4 @@ fn build_sink_shapes(
             Err(err) => error!("sink {e}: {}", err.within("sink.shape")),
         }
     }
-}
-
-/// The walls a solver reads each step.
-pub type WallQuery<'w, 's> = Query<
-    'w,
-    's,
-    (
-        Entity,
-        &'static FluidWall,
-        &'static ColliderShape,
-        &'static Transform,
-        Option<&'static mut LastPose>,
-    ),
->;
-
-/// Collects the walls in entity order (deterministic) as solver colliders,
-/// each moving from its last pose to its current one.
-pub fn gather_colliders(walls: &mut WallQuery, commands: &mut Commands, out: &mut Vec<Collider>) {
-    let mut list: Vec<_> = walls.iter_mut().collect();
-    list.sort_by_key(|(e, ..)| *e);
-    out.clear();
-    for (e, w, shape, t, last) in list {
-        let pose = pose_of(t);
-        let mut c = Collider::new(
-            shape.0.clone(),
-            pose,
-            Contact {
-                restitution: w.restitution,
-                friction: w.friction,
-            },
-        );
-        match last {
-            Some(mut l) => {
-                c.prev = l.0;
-                l.0 = pose;
-            }
-            None => {
-                commands.entity(e).insert(LastPose(pose));
-            }
-        }
-        out.push(c);
-    }
-}
-
-/// Collects sinks.
-pub fn gather_sinks(
-    sinks: &Query<(Entity, &ColliderShape, &Transform), With<FluidSink>>,
-) -> Vec<Sink> {
-    let mut list: Vec<_> = sinks.iter().collect();
-    list.sort_by_key(|(e, ..)| *e);
-    list.into_iter()
-        .map(|(_, s, t)| Sink {
-            shape: s.0.clone(),
-            pose: pose_of(t),
-        })
-        .collect()
 }

@@ -7,11 +7,19 @@ use crate::core::flip::FlipParams;
 use crate::core::lbm::LbmParams;
 use crate::core::sph::SphParams;
 use bevy::prelude::*;
+use bevy::reflect::impl_reflect_opaque;
 use parry2d::shape::SharedShape;
 use serde::{Deserialize, Serialize};
 
+// The core's parameter types stay free of Bevy; they are reflected here as
+// whole values (inspectors and scene tools see them, serialised through serde).
+impl_reflect_opaque!((in bevy_fluid::core::sph) SphParams(Clone, Debug, PartialEq, Serialize, Deserialize));
+impl_reflect_opaque!((in bevy_fluid::core::flip) FlipParams(Clone, Debug, PartialEq, Serialize, Deserialize));
+impl_reflect_opaque!((in bevy_fluid::core::lbm) LbmParams(Clone, Debug, PartialEq, Serialize, Deserialize));
+impl_reflect_opaque!((in bevy_fluid::core::boundary) EdgeKind(Clone, Debug, PartialEq, Serialize, Deserialize));
+
 /// Which solver a domain runs, with its parameters.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Reflect)]
 pub enum SolverKind {
     /// Smoothed particle hydrodynamics.
     Sph(SphParams),
@@ -37,7 +45,6 @@ pub struct FluidDomain {
     /// Upper-right corner (m).
     pub max: Vec2,
     /// Left, right, bottom, top edge behaviour.
-    #[reflect(ignore)]
     pub edges: [EdgeKind; 4],
     /// Restitution of the domain's own walls.
     pub restitution: f32,
@@ -46,7 +53,6 @@ pub struct FluidDomain {
     /// Damped relaxation substeps applied after initial blocks are filled.
     pub initial_relaxation: u32,
     /// Solver and parameters.
-    #[reflect(ignore)]
     pub solver: SolverKind,
 }
 

@@ -35,7 +35,7 @@
 //! |---|---|
 //! | [`FluidSchedulePlugin`] | the fluid clock (pause, single-step, speed) and the [`FluidSystems`] sets |
 //! | [`FluidCollidersPlugin`] | turns [`FluidWall`] components into parry2d colliders and tracks their motion |
-//! | [`FluidDiagnosticsPlugin`] | registers every stage timer and counter in `DiagnosticsStore` |
+//! | [`FluidDiagnosticsPlugin`] | `DiagnosticsStore` and the [`diagnostics::FluidProfile`] (each solver plugin registers its own paths) |
 //! | [`SphPlugin`] | the SPH solver: allocates only when a domain asks for SPH |
 //! | [`FlipPlugin`] | the FLIP solver (PIC/FLIP/APIC, Jacobi or PCG projection): allocates only when a domain asks for FLIP |
 //! | [`LbmPlugin`] | the D2Q9 lattice Boltzmann solver (Navier–Stokes, shallow water): allocates only when a domain asks for LBM |
@@ -58,6 +58,7 @@ pub mod core;
 pub mod diagnostics;
 pub mod flip;
 pub mod lbm;
+pub mod plugin;
 #[cfg(feature = "render")]
 pub mod render;
 pub mod scene;
@@ -77,6 +78,7 @@ pub use components::{
 pub use diagnostics::FluidDiagnosticsPlugin;
 pub use flip::FlipPlugin;
 pub use lbm::LbmPlugin;
+pub use plugin::{Fluid, FluidEvent, FluidProblem, SolverPlugin};
 pub use scene::FluidScenePlugin;
 pub use schedule::{FluidClock, FluidSchedulePlugin, FluidSystems};
 pub use sph::SphPlugin;
@@ -146,6 +148,7 @@ pub mod prelude {
     pub use crate::core::sph::{PressureLinearSolver, PressureSolver, SphParams};
     pub use crate::flip::{FlipFluid, FlipPointer};
     pub use crate::lbm::LbmFluid;
+    pub use crate::plugin::{FluidEvent, FluidProblem};
     pub use crate::scene::{FluidScene, SceneError};
     pub use crate::sph::SphFluid;
     pub use crate::{

@@ -23,12 +23,14 @@ use crate::components::{
 };
 use crate::core::boundary::EdgeKind;
 use crate::core::error::ParamError;
+use bevy::asset::io::Reader;
+use bevy::asset::{AssetLoader, AssetPath, LoadContext};
 use bevy::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-/// A whole scene.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// A whole scene (also an asset: `asset_server.load::<FluidScene>("scenes/x.ron")`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Asset, TypePath)]
 #[serde(deny_unknown_fields)]
 pub struct FluidScene {
     /// Display name.
@@ -380,6 +382,115 @@ impl SceneLibrary {
     }
 }
 
+/// Loads `.ron` scene files through Bevy's asset server (a game's own
+/// `assets/` folder; hot reload with Bevy's `file_watcher` feature). Errors
+/// are the same `file:line:column` and field messages as [`FluidScene::load`].
+#[derive(Debug, Default, TypePath)]
+pub struct FluidSceneLoader;
+
+impl AssetLoader for FluidSceneLoader {
+    type Asset = FluidScene;
+    type Settings = ();
+    type Error = SceneError;
+
+    async fn load(
+        &self,
+        reader: &mut dyn Reader,
+        _settings: &(),
+        load_context: &mut LoadContext<'_>,
+    ) -> Result<FluidScene, SceneError> {
+        let file = load_context.path().to_string();
+        let mut bytes = Vec::new();
+        reader
+            .read_to_end(&mut bytes)
+            .await
+            .map_err(|e| SceneError::Io {
+                file: file.clone(),
+                message: e.to_string(),
+            })?;
+        let text = String::from_utf8(bytes).map_err(|e| SceneError::Io {
+            file: file.clone(),
+            message: format!("not UTF-8: {e}"),
+        })?;
+        FluidScene::from_ron(&text, &file)
+    }
+
+    fn extensions(&self) -> &[&str] {
+        &["ron"]
+    }
+}
+
+/// Scenes to load through the asset server, in library order. Once all are
+/// loaded they become the [`SceneLibrary`]; when a file changes on disk (hot
+/// reload), the library takes the new version and respawns it if it is active.
+#[derive(Resource, Debug, Clone, Default)]
+pub struct SceneAssets {
+    /// The scenes' handles, in library order.
+    pub handles: Vec<Handle<FluidScene>>,
+    /// The scene to start with.
+    pub first: usize,
+}
+
+impl SceneAssets {
+    /// Starts loading `paths` (relative to the asset folder, e.g. `scenes/sph_bath.ron`).
+    pub fn load<'a>(
+        server: &AssetServer,
+        paths: impl IntoIterator<Item = impl Into<AssetPath<'a>>>,
+    ) -> Self {
+        Self {
+            handles: paths
+                .into_iter()
+                .map(|p| server.load(p.into().into_owned()))
+                .collect(),
+            first: 0,
+        }
+    }
+}
+
+/// Builds the library once every scene asset is loaded; takes reloaded files.
+fn sync_scene_assets(
+    mut commands: Commands,
+    wanted: Option<Res<SceneAssets>>,
+    assets: Res<Assets<FluidScene>>,
+    mut events: MessageReader<AssetEvent<FluidScene>>,
+    lib: Option<ResMut<SceneLibrary>>,
+) {
+    let Some(wanted) = wanted else {
+        events.clear();
+        return;
+    };
+    let modified: Vec<AssetId<FluidScene>> = events
+        .read()
+        .filter_map(|e| match e {
+            AssetEvent::Modified { id } => Some(*id),
+            _ => None,
+        })
+        .collect();
+    let Some(scenes) = wanted
+        .handles
+        .iter()
+        .map(|h| assets.get(h).cloned())
+        .collect::<Option<Vec<_>>>()
+    else {
+        return;
+    };
+    match lib {
+        None => {
+            let mut lib = SceneLibrary::new(scenes);
+            lib.select(wanted.first);
+            commands.insert_resource(lib);
+        }
+        Some(mut lib) if !modified.is_empty() => {
+            let active = wanted.handles.get(lib.current).map(|h| h.id());
+            if active.is_some_and(|id| modified.contains(&id)) {
+                lib.reload = true;
+            }
+            lib.scenes = scenes;
+        }
+        Some(_) => {}
+    }
+}
+
 /// The project's `assets/scenes` folder (works from any working directory).
 pub fn scenes_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("assets/scenes")
@@ -390,6 +501,12 @@ pub struct FluidScenePlugin;
 
 impl Plugin for FluidScenePlugin {
     fn build(&self, app: &mut App) {
+        // Scenes as assets where the app has an asset server (headless runs read files).
+        if app.is_plugin_added::<AssetPlugin>() {
+            app.init_asset::<FluidScene>()
+                .init_asset_loader::<FluidSceneLoader>()
+                .add_systems(PreUpdate, sync_scene_assets.before(load_active_scene));
+        }
         app.register_type::<SceneMember>().add_systems(
             PreUpdate,
             load_active_scene

@@ -2,9 +2,11 @@
 //! at several frame rates, and the documented errors for bad input.
 
 use bevy::diagnostic::DiagnosticsStore;
+use bevy::ecs::message::Messages;
 use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
 use bevy_fluid::core::boundary::{Boundaries, DomainBox};
+use bevy_fluid::core::solver::SolverNotice;
 use bevy_fluid::core::sph::{SphParams, SphSolver};
 use bevy_fluid::diagnostics::{FluidProfile, sph as paths};
 use bevy_fluid::prelude::*;
@@ -251,7 +253,7 @@ fn lbm_domain_runs_alone_and_publishes_its_diagnostics() {
         "no SPH allocated"
     );
     let fluid = app.world().resource::<LbmFluid>();
-    assert_eq!(fluid.steps_last_update, 4);
+    assert_eq!(fluid.solver.steps_last_update(), 4);
     let drag = fluid.force_on(wall).expect("the wall touches the fluid");
     assert!(drag.x > 0.0, "flow pushes the cylinder downstream: {drag}");
     let store = app.world().resource::<DiagnosticsStore>();
@@ -414,12 +416,196 @@ fn flip_scene_runs_alone_and_publishes_its_stages() {
     assert!(
         fluid
             .last_error
-            .as_deref()
-            .unwrap_or("")
+            .as_ref()
+            .map(ToString::to_string)
+            .unwrap_or_default()
             .contains("flipness"),
         "{:?}",
         fluid.last_error
     );
     assert_eq!(fluid.len(), n, "particle count conserved");
     assert_eq!(fluid.solver.particles.nonfinite(), 0);
+}
+
+#[test]
+fn flip_emitters_add_particles_and_lbm_rejects_them() {
+    // FLIP: an emitter pours into an empty box, at its rate.
+    let mut app = app();
+    app.insert_resource(TimeUpdateStrategy::FixedTimesteps(1));
+    let p = FlipParams {
+        cell_size: 0.05,
+        ..Default::default()
+    };
+    app.world_mut()
+        .spawn(FluidDomain::flip(Vec2::ZERO, Vec2::new(2.0, 2.0), p));
+    let mut em = FluidEmitter::new(Vec2::NEG_Y, 1.0, 300.0);
+    em.width = 0.2;
+    let e = app
+        .world_mut()
+        .spawn((em, Transform::from_xyz(1.0, 1.5, 0.0)))
+        .id();
+    for _ in 0..60 {
+        app.update();
+    }
+    let emitted = app
+        .world()
+        .get::<bevy_fluid::components::EmitterCounter>(e)
+        .unwrap()
+        .emitted;
+    let t = app.world().resource::<FluidClock>().elapsed;
+    assert!(
+        (emitted as f64 - 300.0 * t).abs() <= 1.0,
+        "{emitted} emitted in {t} s at 300/s"
+    );
+    let fluid = app.world().resource::<FlipFluid>();
+    assert_eq!(
+        fluid.len() as u64,
+        emitted,
+        "every emitted particle is in the box"
+    );
+    let store = app.world().resource::<DiagnosticsStore>();
+    assert!(
+        store
+            .get(&bevy_fluid::diagnostics::flip::EMIT)
+            .and_then(|d| d.value())
+            .is_some(),
+        "the emit stage is timed"
+    );
+
+    // LBM: the emitter is rejected with a clear message, sent as a FluidEvent.
+    let mut app = self::app();
+    app.insert_resource(TimeUpdateStrategy::FixedTimesteps(1));
+    let params = LbmParams {
+        width: 16,
+        height: 16,
+        ..Default::default()
+    };
+    app.world_mut().spawn(FluidDomain::lbm(Vec2::ZERO, params));
+    let e = app
+        .world_mut()
+        .spawn((FluidEmitter::new(Vec2::X, 1.0, 10.0), Transform::default()))
+        .id();
+    app.update();
+    app.update();
+    let events = app.world().resource::<Messages<FluidEvent>>();
+    let ev = events
+        .iter_current_update_messages()
+        .find(|ev| ev.entity == e)
+        .expect("a FluidEvent names the emitter");
+    assert_eq!(ev.solver, "lbm");
+    assert!(
+        ev.problem.to_string().contains("no particles"),
+        "{}",
+        ev.problem
+    );
+    let fluid = app.world().resource::<LbmFluid>();
+    assert!(matches!(fluid.last_error, Some(FluidProblem::Rejected(_))));
+}
+
+#[test]
+fn capped_substeps_are_sent_as_events() {
+    // A Clavet block allowed 1 substep per 1/60 s: the stiffness bound wants more.
+    let mut app = app();
+    app.insert_resource(TimeUpdateStrategy::FixedTimesteps(1));
+    let p = SphParams {
+        max_substeps: 1,
+        ..Default::default()
+    };
+    app.world_mut()
+        .spawn(FluidDomain::sph(Vec2::ZERO, Vec2::new(1.0, 1.0), p));
+    app.world_mut().spawn(FluidBlock {
+        min: Vec2::new(0.0, 0.0),
+        max: Vec2::new(0.4, 0.4),
+        velocity: Vec2::ZERO,
+    });
+    app.update();
+    app.update();
+    let events = app.world().resource::<Messages<FluidEvent>>();
+    assert!(
+        events.iter_current_update_messages().any(|ev| matches!(
+            ev.problem,
+            FluidProblem::Bounded(SolverNotice::SubstepsCapped { max_substeps: 1 })
+        )),
+        "capped substeps reported"
+    );
+}
+
+/// Substeps of the update on which a block is filled while the wall moves to `x`.
+fn substeps_when_filling_with_the_wall_moved_to(x: f32) -> u32 {
+    let mut app = app();
+    app.insert_resource(TimeUpdateStrategy::FixedTimesteps(1));
+    app.world_mut().spawn(FluidDomain::sph(
+        Vec2::ZERO,
+        Vec2::new(4.0, 1.0),
+        SphParams::default(),
+    ));
+    let wall = app
+        .world_mut()
+        .spawn((
+            FluidWall::cuboid(Vec2::new(0.05, 0.05)),
+            Transform::from_xyz(3.5, 0.8, 0.0),
+        ))
+        .id();
+    // The solver and the wall's last pose exist before the block comes.
+    for _ in 0..3 {
+        app.update();
+    }
+    app.world_mut().spawn(FluidBlock {
+        min: Vec2::new(0.0, 0.0),
+        max: Vec2::new(0.3, 0.3),
+        velocity: Vec2::ZERO,
+    });
+    app.world_mut()
+        .get_mut::<Transform>(wall)
+        .unwrap()
+        .translation
+        .x = x;
+    app.update();
+    let fluid = app.world().resource::<SphFluid>();
+    assert!(fluid.len() > 100, "block filled");
+    fluid.solver.stats.substeps
+}
+
+#[test]
+fn a_wall_moving_on_the_frame_blocks_fill_keeps_its_sweep() {
+    // Filling the block must not consume the wall's motion: the update sees
+    // it sweep 3 m in 1/60 s (180 m/s), which bounds its substeps (CFL).
+    let still = substeps_when_filling_with_the_wall_moved_to(3.5);
+    let moved = substeps_when_filling_with_the_wall_moved_to(0.5);
+    assert!(
+        moved > still,
+        "substeps with the wall sweeping {moved}, at rest {still}"
+    );
+}
+
+#[test]
+fn scenes_load_through_the_asset_server() {
+    use bevy::asset::AssetPlugin;
+    use bevy_fluid::scene::SceneAssets;
+    let mut app = App::new();
+    app.add_plugins((
+        MinimalPlugins,
+        AssetPlugin {
+            file_path: concat!(env!("CARGO_MANIFEST_DIR"), "/assets").into(),
+            ..Default::default()
+        },
+        FluidPlugins::default().headless(),
+    ));
+    app.finish();
+    app.cleanup();
+    app.insert_resource(TimeUpdateStrategy::FixedTimesteps(1));
+    let server = app.world().resource::<AssetServer>().clone();
+    app.insert_resource(SceneAssets::load(&server, ["scenes/lbm_swe_default.ron"]));
+    for _ in 0..500 {
+        app.update();
+        if app.world().get_resource::<LbmFluid>().is_some() {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let fluid = app
+        .world()
+        .get_resource::<LbmFluid>()
+        .expect("the scene asset loaded and spawned its lattice");
+    assert_eq!(fluid.solver.size(), (65, 193));
 }

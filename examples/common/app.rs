@@ -1,10 +1,13 @@
 //! Pieces shared by the windowed examples (not an example itself): the
-//! `--screenshot PATH --frames N` option and a camera that fits the domain.
+//! `--screenshot PATH --frames N` option, a camera that fits the domain, and
+//! the keys every example binds (`F1` overlay, `Q`/`E` turn the held wall).
 
 use bevy::camera::ScalingMode;
 use bevy::prelude::*;
 use bevy::render::view::screenshot::{Screenshot, save_to_disk};
 use bevy_fluid::prelude::*;
+use bevy_fluid::render::WallDrag;
+use bevy_fluid::scene::SceneAssets;
 
 /// `--screenshot PATH --frames N`: save a screenshot after N frames, then exit.
 #[derive(Resource, Default)]
@@ -70,4 +73,69 @@ pub fn fit_camera(
             }
         }
     }
+}
+
+/// `F1` shows or hides the profiler overlay; `Q`/`E` turn the held wall.
+pub fn common_keys(
+    input: Res<ButtonInput<KeyCode>>,
+    #[cfg(feature = "egui")] mut overlay: ResMut<bevy_fluid::ui::OverlayState>,
+    mut drag: ResMut<WallDrag>,
+) {
+    #[cfg(feature = "egui")]
+    if input.just_pressed(KeyCode::F1) {
+        overlay.visible = !overlay.visible;
+    }
+    let turn = 90f32.to_radians();
+    drag.turn_rate = match (input.pressed(KeyCode::KeyQ), input.pressed(KeyCode::KeyE)) {
+        (true, false) => turn,
+        (false, true) => -turn,
+        _ => 0.0,
+    };
+}
+
+/// `DefaultPlugins` with a 1280 × 720 window titled `title` and the crate's assets.
+pub fn default_plugins(title: &str) -> bevy::app::PluginGroupBuilder {
+    DefaultPlugins
+        .set(WindowPlugin {
+            primary_window: Some(Window {
+                title: title.into(),
+                resolution: (1280, 720).into(),
+                ..default()
+            }),
+            ..default()
+        })
+        .set(assets())
+}
+
+/// The crate's `assets/` folder as the asset root, wherever the binary runs from.
+fn assets() -> AssetPlugin {
+    AssetPlugin {
+        file_path: concat!(env!("CARGO_MANIFEST_DIR"), "/assets").into(),
+        ..default()
+    }
+}
+
+/// A startup system loading `assets/scenes/<name>.ron` for each name through
+/// the asset server, starting with `names[first]`.
+pub fn load_scenes(
+    names: &'static [&'static str],
+    first: usize,
+) -> impl FnMut(Commands, Res<AssetServer>) {
+    move |mut commands: Commands, server: Res<AssetServer>| {
+        let mut scenes =
+            SceneAssets::load(&server, names.iter().map(|n| format!("scenes/{n}.ron")));
+        scenes.first = first;
+        commands.insert_resource(scenes);
+    }
+}
+
+/// `--scene N` (1-based) from the command line, as a 0-based index.
+#[allow(dead_code)] // the LBM examples have one scene
+pub fn scene_arg() -> usize {
+    let args: Vec<String> = std::env::args().collect();
+    args.iter()
+        .position(|a| a == "--scene")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|v| v.parse::<usize>().ok())
+        .map_or(0, |n| n.saturating_sub(1))
 }

@@ -1,34 +1,38 @@
 //! Shared app of the two LBM examples (not an example itself).
 
-use crate::app::{Shot, fit_camera, screenshot};
+use crate::app::{Shot, common_keys, default_plugins, fit_camera, load_scenes, screenshot};
 use bevy::prelude::*;
 use bevy_fluid::prelude::*;
 use bevy_fluid::render::{LbmField, LbmView};
-use bevy_fluid::scene::{SceneLibrary, scenes_dir};
+use bevy_fluid::scene::SceneLibrary;
 
 /// Opens a window on scene `assets/scenes/<scene>.ron`.
-pub fn run(title: &str, scene: &str, field: LbmField) {
+pub fn run(title: &str, scene: &'static [&'static str], field: LbmField) {
     let shot = Shot::from_args();
-    let scene = FluidScene::load(scenes_dir().join(format!("{scene}.ron")))
-        .unwrap_or_else(|e| panic!("{e}"));
     App::new()
-        .add_plugins(DefaultPlugins.set(WindowPlugin {
-            primary_window: Some(Window {
-                title: title.into(),
-                resolution: (1280, 720).into(),
-                ..default()
-            }),
-            ..default()
-        }))
+        .add_plugins(default_plugins(title))
         .add_plugins(FluidPlugins::default())
         .insert_resource(ClearColor(Color::srgb(0.06, 0.07, 0.09)))
-        .insert_resource(SceneLibrary::new(vec![scene]))
         .insert_resource(LbmView { field, ..default() })
         .insert_resource(shot)
-        .add_systems(Startup, |mut commands: Commands| {
-            commands.spawn(Camera2d);
-        })
-        .add_systems(Update, (keys, fit_camera, screenshot))
+        .add_systems(
+            Startup,
+            (
+                |mut commands: Commands| {
+                    commands.spawn(Camera2d);
+                },
+                load_scenes(scene, 0),
+            ),
+        )
+        .add_systems(
+            Update,
+            (
+                keys.run_if(resource_exists::<SceneLibrary>),
+                common_keys,
+                fit_camera,
+                screenshot,
+            ),
+        )
         .run();
 }
 

@@ -16,7 +16,9 @@
 //! | [`particles`] | particle state (positions, velocities, stable ids) |
 //! | [`boundary`] | domain box, parry2d colliders with continuous collision, sinks |
 //! | [`emitter`] | exact-rate particle emitters |
-//! | [`timing`] | per-stage timers that the Bevy layer turns into diagnostics |
+//! | [`substep`] | the CFL substep partition the particle solvers share |
+//! | [`timing`] | stage enums and per-stage timers that the Bevy layer turns into diagnostics |
+//! | [`solver`] | [`solver::FluidSolver`], the interface the Bevy layer drives every solver through |
 //! | [`sph`] | the SPH solver: Clavet double-density relaxation and IISPH |
 //! | [`flip`] | the FLIP/PIC/APIC solver on a staggered grid with a free surface |
 //! | [`lbm`] | the D2Q9 lattice Boltzmann solver: Navier–Stokes and shallow water |
@@ -31,7 +33,9 @@ pub mod krylov;
 pub mod lbm;
 pub mod par;
 pub mod particles;
+pub mod solver;
 pub mod sph;
+pub mod substep;
 pub mod timing;
 
 pub use glam::Vec2;

@@ -1,7 +1,40 @@
-//! Per-stage timers. The core records wall time per named stage; the Bevy layer
-//! copies the figures into `DiagnosticsStore`.
+//! Per-stage timers. Each solver names its stages in an enum (made by
+//! [`stages!`](crate::stages)); the solver times each stage once, where it
+//! calls the stage's method, and the Bevy layer copies the figures into
+//! `DiagnosticsStore` under `fluid/<solver>/<stage>`.
 
+use std::marker::PhantomData;
 use std::time::{Duration, Instant};
+
+/// A solver's stage: one method of the solver, one profiler row, one
+/// diagnostic path, all with the same name.
+pub trait Stage: Copy + Eq + std::fmt::Debug + Send + Sync + 'static {
+    /// Every stage, in run order.
+    const ALL: &'static [Self];
+    /// The name shared by the solver's method, the profiler row and the diagnostic path.
+    fn name(self) -> &'static str;
+    /// Position in [`Stage::ALL`].
+    fn index(self) -> usize;
+}
+
+/// Declares a stage enum: `stages! { pub enum FlipStage { Sort = "sort", .. } }`.
+#[macro_export]
+macro_rules! stages {
+    ($(#[$m:meta])* $vis:vis enum $name:ident { $($(#[$vm:meta])* $var:ident = $s:literal),* $(,)? }) => {
+        $(#[$m])*
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+        $vis enum $name { $($(#[$vm])* $var),* }
+        impl $crate::core::timing::Stage for $name {
+            const ALL: &'static [Self] = &[$(Self::$var),*];
+            fn name(self) -> &'static str {
+                match self { $(Self::$var => $s),* }
+            }
+            fn index(self) -> usize {
+                self as usize
+            }
+        }
+    };
+}
 
 /// Time spent in one stage during the last update (summed over substeps).
 #[derive(Debug, Clone, Copy)]
@@ -14,27 +47,30 @@ pub struct StageTime {
     pub ran: bool,
 }
 
-/// A fixed list of stages, reset at the start of every update.
+/// The stages of one solver, reset at the start of every update.
 #[derive(Debug, Clone)]
-pub struct StageTimes {
+pub struct StageTimes<S: Stage> {
     stages: Vec<StageTime>,
+    _stage: PhantomData<S>,
 }
 
-impl StageTimes {
-    /// Stages in run order.
-    pub fn new(names: &[&'static str]) -> Self {
+impl<S: Stage> Default for StageTimes<S> {
+    fn default() -> Self {
         Self {
-            stages: names
+            stages: S::ALL
                 .iter()
-                .map(|&name| StageTime {
-                    name,
+                .map(|s| StageTime {
+                    name: s.name(),
                     time: Duration::ZERO,
                     ran: false,
                 })
                 .collect(),
+            _stage: PhantomData,
         }
     }
+}
 
+impl<S: Stage> StageTimes<S> {
     /// Zeroes every stage.
     pub fn reset(&mut self) {
         for s in &mut self.stages {
@@ -43,27 +79,25 @@ impl StageTimes {
         }
     }
 
-    /// Runs `f` as stage `index` and adds its wall time.
+    /// Runs `f` as `stage` and adds its wall time.
     #[inline]
-    pub fn time<R>(&mut self, index: usize, f: impl FnOnce() -> R) -> R {
+    pub fn time<R>(&mut self, stage: S, f: impl FnOnce() -> R) -> R {
         let start = Instant::now();
         let r = f();
-        let s = &mut self.stages[index];
-        s.time += start.elapsed();
-        s.ran = true;
+        self.add(stage, start.elapsed());
         r
     }
 
-    /// Adds `d` to stage `index` (measured by the caller).
-    pub fn add(&mut self, index: usize, d: Duration) {
-        let s = &mut self.stages[index];
+    /// Adds `d` to `stage` (measured by the caller).
+    pub fn add(&mut self, stage: S, d: Duration) {
+        let s = &mut self.stages[stage.index()];
         s.time += d;
         s.ran = true;
     }
 
-    /// Marks stage `index` as run (its work was fused into another stage's timer).
-    pub fn mark_ran(&mut self, index: usize) {
-        self.stages[index].ran = true;
+    /// Time of `stage` in this update.
+    pub fn get(&self, stage: S) -> Duration {
+        self.stages[stage.index()].time
     }
 
     /// The stages in run order.
@@ -74,5 +108,22 @@ impl StageTimes {
     /// Total time of all stages.
     pub fn total(&self) -> Duration {
         self.stages.iter().map(|s| s.time).sum()
+    }
+}
+
+/// A solver that times its stages: `self.timed(FlipStage::Sort, Self::sort)`
+/// runs the stage's method and adds its wall time to the stage's row.
+pub trait Timed: Sized {
+    /// The solver's stage enum.
+    type Stage: Stage;
+    /// The solver's timers.
+    fn stage_times(&mut self) -> &mut StageTimes<Self::Stage>;
+    /// Runs `f` as `stage`, timing it.
+    #[inline]
+    fn timed<R>(&mut self, stage: Self::Stage, f: impl FnOnce(&mut Self) -> R) -> R {
+        let start = Instant::now();
+        let r = f(self);
+        self.stage_times().add(stage, start.elapsed());
+        r
     }
 }

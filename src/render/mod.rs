@@ -53,6 +53,9 @@ pub struct PointerCaptured(pub bool);
 pub struct WallDrag {
     /// Dragged entity and the grab offset from its centre.
     pub active: Option<(Entity, Vec2)>,
+    /// Turn rate (rad/s, counter-clockwise) the game asks for the held wall,
+    /// e.g. from keys; the mouse wheel turns it too.
+    pub turn_rate: f32,
 }
 
 /// Speed (m/s) mapped to the top of the colour scale.
@@ -374,11 +377,11 @@ pub(crate) fn cursor_world(
         .find_map(|(c, t)| c.viewport_to_world_2d(t, cursor).ok())
 }
 
-/// Drags walls with the left button; wheel or Q/E rotate the held wall.
+/// Drags walls with the left button; the wheel or [`WallDrag::turn_rate`]
+/// rotate the held wall.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn drag_walls(
     buttons: Res<ButtonInput<MouseButton>>,
-    keys: Res<ButtonInput<KeyCode>>,
     mut wheel: MessageReader<MouseWheel>,
     windows: Query<&Window>,
     cameras: Query<(&Camera, &GlobalTransform)>,
@@ -406,13 +409,7 @@ pub(crate) fn drag_walls(
         && let Ok((_, _, _, mut t)) = walls.get_mut(e)
     {
         t.translation = (world + offset).extend(t.translation.z);
-        let mut turn = scroll * 5f32.to_radians();
-        if keys.pressed(KeyCode::KeyQ) {
-            turn += 90f32.to_radians() * time.delta_secs();
-        }
-        if keys.pressed(KeyCode::KeyE) {
-            turn -= 90f32.to_radians() * time.delta_secs();
-        }
+        let turn = scroll * 5f32.to_radians() + drag.turn_rate * time.delta_secs();
         if turn != 0.0 {
             t.rotate_z(turn);
         }

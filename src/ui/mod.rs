@@ -1,4 +1,6 @@
-//! The egui profiling overlay (feature `egui`), toggled with `F1`.
+//! The egui profiling overlay (feature `egui`), shown while
+//! [`OverlayState::visible`]. One panel per solver (`sph.rs`, `flip.rs`,
+//! `lbm.rs`) shows its figures and parameters.
 //!
 //! It shows the per-stage table (last / mean / max ms, share of the update,
 //! "skipped" for stages the scene makes no-ops), a stacked history plot of
@@ -7,14 +9,13 @@
 //! parameters, and the emitters. Stage figures come from `DiagnosticsStore`;
 //! while the pointer is over the window, wall drags are blocked.
 
+mod flip;
+mod lbm;
+mod sph;
+
 use crate::FluidDomain;
-use crate::components::FluidEmitter;
-use crate::core::flip::{Advection, FlipPressure, Transfer, TransferKernel};
-use crate::core::lbm::{Collision, LbmEdge, LbmModel};
-use crate::core::sph::{PressureLinearSolver, PressureSolver};
-use crate::diagnostics::flip as flip_paths;
-use crate::diagnostics::lbm as lbm_paths;
-use crate::diagnostics::{FluidProfile, HISTORY, sph as paths};
+use crate::components::{FluidEmitter, SolverKind};
+use crate::diagnostics::{FluidProfile, HISTORY};
 use crate::flip::FlipFluid;
 use crate::lbm::LbmFluid;
 use crate::render::{LbmField, LbmView, ParticleColoring, PointerCaptured};
@@ -30,7 +31,7 @@ use std::collections::VecDeque;
 /// Overlay state.
 #[derive(Resource, Debug, Clone)]
 pub struct OverlayState {
-    /// Shown or hidden (`F1`).
+    /// Shown or hidden (the examples bind `F1` to it).
     pub visible: bool,
     history: VecDeque<Vec<f64>>,
     last_update: u64,
@@ -58,14 +59,8 @@ impl Plugin for FluidOverlayPlugin {
             app.add_plugins(FrameTimeDiagnosticsPlugin::default());
         }
         app.init_resource::<OverlayState>()
-            .add_systems(Update, (toggle, record_history))
+            .add_systems(Update, record_history)
             .add_systems(EguiPrimaryContextPass, overlay);
-    }
-}
-
-fn toggle(keys: Res<ButtonInput<KeyCode>>, mut state: ResMut<OverlayState>) {
-    if keys.just_pressed(KeyCode::F1) {
-        state.visible = !state.visible;
     }
 }
 
@@ -91,7 +86,7 @@ fn overlay(
     state: Res<OverlayState>,
     store: Res<DiagnosticsStore>,
     profile: Res<FluidProfile>,
-    fluid: Option<Res<SphFluid>>,
+    sph: Option<Res<SphFluid>>,
     lbm: Option<Res<LbmFluid>>,
     flip: Option<Res<FlipFluid>>,
     mut view: ResMut<LbmView>,
@@ -138,7 +133,7 @@ fn overlay(
                 for s in &profile.stages {
                     ui.label(s.name);
                     if s.ran {
-                        let d = store.get(&DiagnosticPath::new(s.path.clone()));
+                        let d = store.get(&DiagnosticPath::new(s.path));
                         let mean = d.and_then(|d| d.average()).unwrap_or(0.0);
                         let max = d
                             .map(|d| d.values().cloned().fold(0.0, f64::max))
@@ -155,7 +150,8 @@ fn overlay(
             });
             // Stacked history of stage times (stages skipped in the last
             // step are left out of the legend, which must fit the plot).
-            let stages: Vec<(&str, bool)> = profile.stages.iter().map(|s| (s.name, s.ran)).collect();
+            let stages: Vec<(&str, bool)> =
+                profile.stages.iter().map(|s| (s.name, s.ran)).collect();
             Plot::new("stage_history")
                 .height(170.0)
                 .legend(
@@ -183,73 +179,17 @@ fn overlay(
                 });
             ui.separator();
             if let Some(l) = lbm.as_ref() {
-                ui.label(format!(
-                    "{} nodes   {:.1} MLUPS   memory {:.2} MB",
-                    value(&lbm_paths::NODES),
-                    value(&lbm_paths::MLUPS),
-                    value(&lbm_paths::MEMORY) / 1e6
-                ));
-                ui.label(format!(
-                    "mass drift {:+.4}%   max {} {:.3}   v_max {:.3} m/s",
-                    value(&lbm_paths::MASS_DRIFT),
-                    if profile.solver.contains("shallow") {
-                        "Froude"
-                    } else {
-                        "Mach"
-                    },
-                    value(&lbm_paths::MAX_NUMBER),
-                    value(&lbm_paths::MAX_SPEED)
-                ));
-                for (i, f) in l.solver.collider_forces().iter().enumerate() {
-                    ui.label(format!(
-                        "wall {i}: drag {:.4} N, lift {:.4} N",
-                        f.x, f.y
-                    ));
-                }
-                if let Some(err) = l.last_error.clone() {
-                    ui.colored_label(egui::Color32::LIGHT_RED, err);
-                }
+                lbm::stats(ui, &value, l, profile.solver);
             } else if let Some(f) = flip.as_ref() {
-                ui.label(format!(
-                    "particles {:.0}   fluid cells {:.0}   memory {:.2} MB",
-                    value(&flip_paths::PARTICLES),
-                    value(&flip_paths::FLUID_CELLS),
-                    value(&flip_paths::MEMORY) / 1e6
-                ));
-                ui.label(format!(
-                    "projection: {:.0} iterations, residual {:.1e}, divergence {:.1e}",
-                    value(&flip_paths::PRESSURE_ITERATIONS),
-                    value(&flip_paths::RESIDUAL),
-                    value(&flip_paths::DIVERGENCE),
-                ));
-                ui.label(format!(
-                    "volume drift {:+.2}%   CFL {:.2}   v_max {:.2} m/s   KE {:.3} J/m",
-                    value(&flip_paths::VOLUME_DRIFT),
-                    value(&flip_paths::MAX_CFL),
-                    value(&flip_paths::MAX_SPEED),
-                    value(&flip_paths::KINETIC_ENERGY),
-                ));
-                if let Some(err) = f.last_error.clone() {
-                    ui.colored_label(egui::Color32::LIGHT_RED, err);
-                }
-            } else {
-                ui.label(format!(
-                    "particles {:.0}   neighbours {:.1}   memory {:.2} MB",
-                    value(&paths::PARTICLES),
-                    value(&paths::MEAN_NEIGHBOURS),
-                    value(&paths::MEMORY) / 1e6
-                ));
-                ui.label(format!(
-                    "density error mean {:.3}% max {:.2}%   CFL {:.2}   v_max {:.2} m/s   iterations {:.0}",
-                    value(&paths::DENSITY_ERROR_MEAN),
-                    value(&paths::DENSITY_ERROR_MAX),
-                    value(&paths::MAX_CFL),
-                    value(&paths::MAX_SPEED),
-                    value(&paths::PRESSURE_ITERATIONS)
-                ));
+                flip::stats(ui, &value, f);
+            } else if let Some(f) = sph.as_ref() {
+                sph::stats(ui, &value, f);
             }
-            if let Some(err) = fluid.as_ref().and_then(|f| f.last_error.clone()) {
-                ui.colored_label(egui::Color32::LIGHT_RED, err);
+            let last_error = (lbm.as_ref().and_then(|f| f.last_error.as_ref()))
+                .or_else(|| flip.as_ref().and_then(|f| f.last_error.as_ref()))
+                .or_else(|| sph.as_ref().and_then(|f| f.last_error.as_ref()));
+            if let Some(err) = last_error {
+                ui.colored_label(egui::Color32::LIGHT_RED, err.to_string());
             }
             ui.separator();
             // Controls.
@@ -293,7 +233,11 @@ fn overlay(
                     ui.radio_value(&mut view.field, LbmField::Mask, "mask");
                     ui.checkbox(&mut view.bilinear, "bilinear");
                 });
-                ui.add(egui::Slider::new(&mut view.brush, 0.005..=0.5).logarithmic(true).text("brush (m)"));
+                ui.add(
+                    egui::Slider::new(&mut view.brush, 0.005..=0.5)
+                        .logarithmic(true)
+                        .text("brush (m)"),
+                );
             } else {
                 ui.horizontal(|ui| {
                     ui.label("colour");
@@ -303,214 +247,15 @@ fn overlay(
                 });
             }
             for mut d in &mut domains {
-                let Some(p0) = d.lbm_params().copied() else {
-                    continue;
-                };
-                let mut p = p0;
-                ui.horizontal(|ui| {
-                    // Switching the model rebuilds the lattice at rest-like
-                    // defaults: density 1 (NS) or 0.1 m of water (SWE).
-                    ui.label("model");
-                    let swe = matches!(p.model, LbmModel::ShallowWater(_));
-                    let value = |v: f32| {
-                        move |e: LbmEdge| match e {
-                            LbmEdge::Pressure { .. } => LbmEdge::Pressure { value: v },
-                            LbmEdge::Velocity { speed, profile, value: Some(_) } => {
-                                LbmEdge::Velocity { speed, profile, value: Some(v) }
-                            }
-                            other => other,
-                        }
-                    };
-                    if ui.radio(!swe, "Navier–Stokes").clicked() && swe {
-                        p.model = LbmModel::NavierStokes;
-                        p.initial_value = 1.0;
-                        p.edges = p.edges.map(value(1.0));
-                    }
-                    if ui.radio(swe, "shallow water").clicked() && !swe {
-                        p.model = LbmModel::ShallowWater(Default::default());
-                        p.initial_value = 0.1;
-                        p.edges = p.edges.map(value(0.1));
-                    }
-                });
-                ui.horizontal(|ui| {
-                    ui.label("collision");
-                    let trt = matches!(p.collision, Collision::Trt { .. });
-                    if ui.radio(!trt, "BGK").clicked() {
-                        p.collision = Collision::Bgk;
-                    }
-                    if ui.radio(trt, "TRT (Λ = 3/16)").clicked() && !trt {
-                        p.collision = Collision::TRT;
-                    }
-                });
-                ui.add(egui::Slider::new(&mut p.tau, 0.5001..=2.0).logarithmic(true).text("τ"));
-                ui.label(format!("ν = {:.3e} m²/s", p.viscosity()));
-                ui.add(egui::Slider::new(&mut p.smagorinsky, 0.0..=0.5).text("Smagorinsky C_s"));
-                let h0 = p.initial_value;
-                if let LbmModel::ShallowWater(sw) = &mut p.model {
-                    // 0 = the lattice everywhere; see `ShallowWater::front_depth`.
-                    ui.add(
-                        egui::Slider::new(&mut sw.front_depth, 0.0..=0.5 * h0)
-                            .text("wet/dry front depth (m)"),
-                    );
+                let mut solver = d.solver.clone();
+                match &mut solver {
+                    SolverKind::Sph(p) => sph::controls(ui, p),
+                    SolverKind::Flip(p) => flip::controls(ui, p),
+                    SolverKind::Lbm(p) => lbm::controls(ui, p),
                 }
-                let e = p.lattice_speed();
-                if let LbmEdge::Velocity { speed, .. } = &mut p.edges[0] {
-                    ui.add(egui::Slider::new(speed, 0.0..=0.3 * e).text("inlet speed (m/s)"));
-                }
-                if p != p0
-                    && let Some(dst) = d.lbm_params_mut()
-                {
-                    *dst = p;
-                }
-            }
-            for mut d in &mut domains {
-                let Some(p0) = d.flip_params().copied() else {
-                    continue;
-                };
-                let mut p = p0;
-                ui.horizontal(|ui| {
-                    ui.label("projection");
-                    ui.radio_value(&mut p.pressure, FlipPressure::Jacobi, "Jacobi");
-                    ui.radio_value(&mut p.pressure, FlipPressure::Sor, "SOR");
-                    ui.radio_value(&mut p.pressure, FlipPressure::Pcg, "PCG (MIC(0))");
-                });
-                match p.pressure {
-                    FlipPressure::Jacobi => {
-                        ui.add(
-                            egui::Slider::new(&mut p.jacobi_iterations, 1..=500)
-                                .logarithmic(true)
-                                .text("Jacobi sweeps"),
-                        );
-                    }
-                    FlipPressure::Sor => {
-                        ui.add(
-                            egui::Slider::new(&mut p.sor_iterations, 1..=500)
-                                .logarithmic(true)
-                                .text("SOR sweeps"),
-                        );
-                        ui.add(egui::Slider::new(&mut p.sor_omega, 0.5..=1.99).text("ω"));
-                    }
-                    FlipPressure::Pcg => {
-                        ui.add(
-                            egui::Slider::new(&mut p.tolerance, 1e-8..=1e-1)
-                                .logarithmic(true)
-                                .text("tolerance"),
-                        );
-                        ui.add(
-                            egui::Slider::new(&mut p.max_iterations, 1..=2000)
-                                .logarithmic(true)
-                                .text("max iterations"),
-                        );
-                    }
-                }
-                ui.horizontal(|ui| {
-                    ui.label("transfer");
-                    ui.radio_value(&mut p.transfer, Transfer::PicFlip, "PIC/FLIP");
-                    ui.radio_value(&mut p.transfer, Transfer::Apic, "APIC");
-                    ui.label("kernel");
-                    ui.radio_value(&mut p.kernel, TransferKernel::Linear, "linear");
-                    ui.radio_value(&mut p.kernel, TransferKernel::Quadratic, "quadratic");
-                });
-                if p.transfer == Transfer::PicFlip {
-                    ui.add(egui::Slider::new(&mut p.flipness, 0.0..=1.0).text("flipness"));
-                }
-                ui.horizontal(|ui| {
-                    ui.label("advection");
-                    ui.radio_value(&mut p.advection, Advection::Euler, "Euler");
-                    ui.radio_value(&mut p.advection, Advection::Rk2, "RK2");
-                    ui.radio_value(&mut p.advection, Advection::Rk3, "RK3");
-                });
-                ui.add(
-                    egui::Slider::new(&mut p.viscosity, 0.0..=0.1)
-                        .logarithmic(true)
-                        .text("viscosity ν (m²/s)"),
-                );
-                ui.horizontal(|ui| {
-                    ui.checkbox(&mut p.density_correction, "volume correction");
-                    ui.checkbox(&mut p.reseed, "reseed");
-                });
-                ui.add(egui::Slider::new(&mut p.max_substeps, 1..=64).text("max substeps"));
-                if p != p0
-                    && let Some(dst) = d.flip_params_mut()
-                {
-                    *dst = p;
-                }
-            }
-            for mut d in &mut domains {
-                let Some(p0) = d.sph_params().copied() else {
-                    continue;
-                };
-                let mut p = p0;
-                ui.horizontal(|ui| {
-                    ui.label("solver");
-                    ui.radio_value(&mut p.solver, PressureSolver::Clavet, "Clavet");
-                    ui.radio_value(
-                        &mut p.solver,
-                        PressureSolver::Incompressible,
-                        "incompressible",
-                    );
-                });
-                let s = p.particle_spacing;
-                ui.add(
-                    egui::Slider::new(&mut p.smoothing_radius, (1.5 * s)..=(3.5 * s)).text("h (m)"),
-                );
-                match p.solver {
-                    PressureSolver::Clavet => {
-                        ui.add(
-                            egui::Slider::new(&mut p.clavet.stiffness, 10.0..=2000.0)
-                                .logarithmic(true)
-                                .text("stiffness k"),
-                        );
-                        ui.add(
-                            egui::Slider::new(&mut p.clavet.near_stiffness, 0.0..=2000.0)
-                                .text("near stiffness"),
-                        );
-                        ui.add(
-                            egui::Slider::new(&mut p.clavet.linear_viscosity, 0.0..=20.0)
-                                .text("viscosity σ (1/s)"),
-                        );
-                    }
-                    PressureSolver::Incompressible => {
-                        let ls = &mut p.incompressible.linear_solver;
-                        ui.horizontal(|ui| {
-                            ui.radio_value(ls, PressureLinearSolver::Jacobi, "Jacobi");
-                            ui.radio_value(ls, PressureLinearSolver::Gmres, "GMRES");
-                        });
-                        if *ls == PressureLinearSolver::Gmres {
-                            ui.add(
-                                egui::Slider::new(&mut p.incompressible.residual, 1e-4..=0.1)
-                                    .logarithmic(true)
-                                    .text("relative residual"),
-                            );
-                            ui.add(
-                                egui::Slider::new(&mut p.incompressible.step_error, 1e-3..=0.1)
-                                    .logarithmic(true)
-                                    .text("max step compression"),
-                            );
-                        }
-                        ui.add(
-                            egui::Slider::new(&mut p.incompressible.tolerance, 1e-4..=1e-1)
-                                .logarithmic(true)
-                                .text("tolerance"),
-                        );
-                        ui.add(
-                            egui::Slider::new(&mut p.incompressible.max_iterations, 2..=500)
-                                .text("max iterations"),
-                        );
-                        ui.add(
-                            egui::Slider::new(&mut p.incompressible.viscosity, 0.0..=0.05)
-                                .text("viscosity ν (m²/s)"),
-                        );
-                    }
-                }
-                ui.add(
-                    egui::Slider::new(&mut p.max_substeps, p.min_substeps..=256)
-                        .text("max substeps"),
-                );
-                if p != p0
-                    && let Some(dst) = d.sph_params_mut()
-                {
-                    *dst = p;
+                // Only a real edit marks the domain changed (a rebuild or re-validation).
+                if solver != d.solver {
+                    d.solver = solver;
                 }
             }
             for (i, mut e) in emitters.iter_mut().enumerate() {

@@ -187,7 +187,7 @@ impl Coefs {
         let cost = |j: usize| (span[j].1 - span[j].0) as usize + 8;
         let total: usize = (0..span.len()).map(cost).sum();
         self.tasks =
-            super::balanced_rows(span.len(), (total / MAX_TASKS).max(CELLS_PER_TASK), 1, cost);
+            super::p2g::balanced_rows(span.len(), (total / MAX_TASKS).max(CELLS_PER_TASK), 1, cost);
         let Coefs {
             w64, w32, dg, span, ..
         } = self;
@@ -309,7 +309,7 @@ impl Op<'_> {
     ) {
         let (nx, flags, co) = (self.nx, self.flags, self.coefs);
         let rows = x.len() / nx;
-        let chunks = super::split_lens(out, co.tasks.iter().map(|&(a, b)| (b - a) * nx));
+        let chunks = super::p2g::split_lens(out, co.tasks.iter().map(|&(a, b)| (b - a) * nx));
         co.tasks
             .par_iter()
             .zip(chunks)

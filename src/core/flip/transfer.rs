@@ -7,6 +7,20 @@
 #[cfg(test)]
 use super::params::TransferKernel;
 use super::pressure::Real;
+use glam::Vec2;
+
+/// The transfer's state between substeps.
+#[derive(Debug, Default)]
+pub(super) struct TransferState {
+    /// APIC's velocity gradients (rows for `u` and `v`), empty for PIC/FLIP.
+    pub(super) cx: Vec<Vec2>,
+    pub(super) cy: Vec<Vec2>,
+    /// `g2p` left each particle's grid velocity (the advection's first stage)
+    /// in the cell index's scratch.
+    pub(super) k1_ready: bool,
+    /// The bands' local sums (P2G, cell weights), kept between substeps.
+    pub(super) bands: Vec<f32>,
+}
 
 /// `⌊x⌋` exactly, without a libm call (no SSE4.1 `roundss` in the
 /// baseline target): truncate, then step down for negative fractions.

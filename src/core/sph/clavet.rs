@@ -10,10 +10,7 @@
 //! half of every pair term, `Δx_i = −Σ_j dt² [½(P_i+P_j) q + ½(Pn_i+Pn_j) q²] r̂_ij`,
 //! which conserves momentum exactly and is independent of thread scheduling.
 
-use super::{
-    DENSITY, INTEGRATE, NEIGHBOURS, PRESSURE, SphSolver, VISCOSITY, WALLS, coincident_dir,
-    density_stats,
-};
+use super::{SphSolver, SphStage, coincident_dir, density_stats};
 use crate::core::grid::NeighbourGrid;
 use crate::core::par;
 use glam::Vec2;
@@ -32,7 +29,7 @@ impl SphSolver {
             let parts = &mut self.particles;
             let prev = &mut self.prev;
             prev.resize(parts.len(), Vec2::ZERO);
-            self.timers.time(INTEGRATE, || {
+            self.timers.time(SphStage::Predict, || {
                 prev.copy_from_slice(&parts.pos);
                 par::for_each2(&mut parts.pos, &mut parts.vel, |_, x, v| {
                     *v += g * dt;
@@ -49,7 +46,7 @@ impl SphSolver {
         self.dv.resize(n, Vec2::ZERO);
         {
             let (parts, lanes) = (&self.particles, &mut self.lanes);
-            self.timers.time(NEIGHBOURS, || {
+            self.timers.time(SphStage::Neighbours, || {
                 fill_lanes(
                     lanes,
                     |i| {
@@ -82,11 +79,10 @@ impl SphSolver {
         };
         {
             use rayon::prelude::*;
-            let stage = if viscous { VISCOSITY } else { DENSITY };
             let (dv, dens, near, nbrs) =
                 (&mut self.dv, &mut self.dens, &mut self.near, &mut self.nbrs);
             let lanes = &*lanes;
-            self.timers.time(stage, || {
+            self.timers.time(SphStage::Density, || {
                 dv.par_iter_mut()
                     .zip(dens.par_iter_mut())
                     .zip(near.par_iter_mut())
@@ -121,17 +117,13 @@ impl SphSolver {
                         *nb = c;
                     });
             });
-            if viscous {
-                // The fused pass also computed the densities.
-                self.timers.mark_ran(DENSITY);
-            }
         }
         {
             let dens = &self.dens;
             let near = &self.near;
             let press = &mut self.press;
             let near_press = &mut self.near_press;
-            self.timers.time(DENSITY, || {
+            self.timers.time(SphStage::Density, || {
                 par::gather(press, |i| k * (dens[i] - rest));
                 par::gather(near_press, |i| kn * near[i]);
                 // The pressures into the value lanes (positions stay).
@@ -151,7 +143,7 @@ impl SphSolver {
             out.resize(n, Vec2::ZERO);
             let dt2 = dt * dt;
             let c2 = Consts { dt: dt2, ..c1 };
-            self.timers.time(PRESSURE, || {
+            self.timers.time(SphStage::Pressure, || {
                 par::gather(out, |i| {
                     let xi = pos[i];
                     let (pi, pni) = (press[i], near_press[i]);
@@ -178,13 +170,13 @@ impl SphSolver {
         {
             let parts = &mut self.particles;
             let prev = &self.prev;
-            self.timers.time(INTEGRATE, || {
+            self.timers.time(SphStage::Integrate, || {
                 par::for_each2(&mut parts.pos, &mut parts.vel, |i, x, v| {
                     *v = (*x - prev[i]) / dt;
                 });
             });
             if b.has_walls() || vmax.is_some() {
-                self.timers.time(WALLS, || {
+                self.timers.time(SphStage::Walls, || {
                     par::for_each2(&mut parts.pos, &mut parts.vel, |i, x, v| {
                         let (nx, mut nv) = b.resolve(prev[i], *x, *v, dt);
                         if let Some(m) = vmax {

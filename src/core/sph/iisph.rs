@@ -25,9 +25,7 @@
 //!
 //! [`PressureLinearSolver`]: super::PressureLinearSolver
 
-use super::{
-    DENSITY, INTEGRATE, PRESSURE, PressureLinearSolver, SphSolver, VISCOSITY, WALLS, density_stats,
-};
+use super::{PressureLinearSolver, SphSolver, SphStage, density_stats};
 use crate::core::grid::NeighbourGrid;
 use crate::core::kernel::CubicSpline;
 use crate::core::krylov::Gmres;
@@ -93,7 +91,7 @@ impl SphSolver {
             let nbrs = &mut self.nbrs;
             let flux = &mut self.src;
             let support = &mut self.vadv;
-            self.timers.time(DENSITY, || {
+            self.timers.time(SphStage::Density, || {
                 dens.par_iter_mut()
                     .zip(bgrad.par_iter_mut())
                     .zip(nbrs.par_iter_mut())
@@ -131,7 +129,7 @@ impl SphSolver {
             if nu > 0.0 {
                 let eps = viscosity_eps(h);
                 let rate = &mut self.ap;
-                self.timers.time(VISCOSITY, || {
+                self.timers.time(SphStage::Viscosity, || {
                     vadv.par_iter_mut()
                         .zip(rate.par_iter_mut())
                         .with_min_len(par::MIN_LEN)
@@ -171,7 +169,7 @@ impl SphSolver {
             let aii = &mut self.aii;
             let press = &mut self.press;
             let dt2 = dt * dt;
-            self.timers.time(PRESSURE, || {
+            self.timers.time(SphStage::Pressure, || {
                 src.par_iter_mut()
                     .zip(aii.par_iter_mut())
                     .zip(press.par_iter_mut())
@@ -199,15 +197,12 @@ impl SphSolver {
                         };
                         *s = if gmres {
                             // The projection keeps `p ≥ 0`; an under-dense interior
-                            // particle lowers its pressure (without this, an accurate
-                            // solve let a settled column dilate by 14 % in 2 s).
+                            // particle lowers its pressure (else a settled column dilates).
                             rho0 - rho_star
                         } else {
                             // Compression only (as SPlisHSPlasH clamps ρ* ≥ ρ₀):
                             // Jacobi's `p ≥ 0` cannot pull an under-dense (surface,
-                            // expanding) particle back. Measured without it: a
-                            // blade stacking particles at 50 m/s diverged, and a
-                            // settled column's floor pressure was 2 % high.
+                            // expanding) particle back.
                             (rho0 - rho_star).min(0.0)
                         };
                         let gi = gsum * m;
@@ -226,8 +221,7 @@ impl SphSolver {
             iters = self.gmres_solve(dt);
             // The solve's density is first order in Δt; measure the moved state.
             let err = self.moved_compression(dt);
-            // The missed terms grow like Δt² (measured: 14.5 / 2.9 / 0.4 % after
-            // the first 16.7 / 8 / 4 ms step of a dam break).
+            // The missed terms grow like Δt²: the retry's step follows from that.
             let fit = if err > 0.0 {
                 0.9 * (ip.step_error / err).sqrt()
             } else {
@@ -262,7 +256,7 @@ impl SphSolver {
                 h2,
                 dt2,
             };
-            self.timers.time(PRESSURE, || {
+            self.timers.time(SphStage::Pressure, || {
                 loop {
                     pressure_acceleration(
                         accp, press, pos, dens, bgrad, grid, &kernel, m, rho0, h2,
@@ -305,7 +299,7 @@ impl SphSolver {
             // 140 m/s, i.e. h per capped substep, and it diverged); Jacobi's loose
             // solve never does, and keeps its bits.
             let cap = if gmres { speed_cap } else { f32::INFINITY };
-            self.timers.time(INTEGRATE, || {
+            self.timers.time(SphStage::Integrate, || {
                 prev.copy_from_slice(&parts.pos);
                 par::for_each2(&mut parts.pos, &mut parts.vel, |i, x, v| {
                     *v = vadv[i] + accp[i] * dt;
@@ -317,7 +311,7 @@ impl SphSolver {
             });
             let prev = &self.prev;
             if b.has_walls() || vmax.is_some() {
-                self.timers.time(WALLS, || {
+                self.timers.time(SphStage::Walls, || {
                     par::for_each2(&mut parts.pos, &mut parts.vel, |i, x, v| {
                         let (nx, mut nv) = b.resolve(prev[i], *x, *v, dt);
                         if let Some(mv) = vmax {
@@ -513,7 +507,7 @@ impl SphSolver {
         k.active.resize(n, false);
         k.next.resize(n, false);
         let mut apps = 0u32;
-        self.timers.time(PRESSURE, || {
+        self.timers.time(SphStage::Pressure, || {
             par::gather(&mut k.active, |i| src[i] < 0.0 || press[i] > 0.0);
             for _ in 0..PASSES {
                 let active = &k.active;

@@ -21,6 +21,7 @@
 mod clavet;
 mod iisph;
 pub mod params;
+mod update;
 
 pub use params::{
     ClavetParams, IncompressibleParams, PressureLinearSolver, PressureSolver, SphParams,
@@ -32,24 +33,32 @@ use crate::core::grid::NeighbourGrid;
 use crate::core::kernel::{CubicSpline, WallTable, WallVolume};
 use crate::core::par;
 use crate::core::particles::Particles;
+use crate::core::substep::{CapRule, Substeps};
+pub use crate::core::timing::Stage;
 use crate::core::timing::StageTimes;
 use glam::Vec2;
 
-/// Stage names in run order (indices used with [`StageTimes`]).
-pub const STAGES: [&str; 6] = [
-    "neighbours",
-    "density",
-    "viscosity",
-    "pressure",
-    "integrate",
-    "walls",
-];
-const NEIGHBOURS: usize = 0;
-const DENSITY: usize = 1;
-const VISCOSITY: usize = 2;
-const PRESSURE: usize = 3;
-const INTEGRATE: usize = 4;
-const WALLS: usize = 5;
+crate::stages! {
+    /// The SPH stages in run order; each is timed under `fluid/sph/<name>`.
+    /// Clavet's viscosity impulses are part of its density pass (one
+    /// neighbour loop), so its `viscosity` row shows as skipped.
+    pub enum SphStage {
+        /// Gravity and the position prediction (Clavet).
+        Predict = "predict",
+        /// Neighbour grid (counting sort) and the lane copies.
+        Neighbours = "neighbours",
+        /// Densities (Clavet: with the viscosity impulses; then pressures).
+        Density = "density",
+        /// Non-pressure accelerations (IISPH).
+        Viscosity = "viscosity",
+        /// Pressure solve or relaxation displacement.
+        Pressure = "pressure",
+        /// Velocities and positions.
+        Integrate = "integrate",
+        /// Wall and domain collisions.
+        Walls = "walls",
+    }
+}
 
 /// What the last update measured.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -130,7 +139,7 @@ pub struct SphSolver {
     sf: Vec<f32>,
     su: Vec<u32>,
     /// Per-stage wall time of the last update.
-    pub timers: StageTimes,
+    pub timers: StageTimes<SphStage>,
     /// Measurements of the last update.
     pub stats: SphStats,
 }
@@ -179,7 +188,7 @@ impl SphSolver {
             sf: Vec::new(),
             su: Vec::new(),
             lanes: Default::default(),
-            timers: StageTimes::new(&STAGES),
+            timers: StageTimes::default(),
             stats: SphStats::default(),
         };
         s.set_params(params)?;
@@ -339,19 +348,13 @@ impl SphSolver {
                 let ip = &p.incompressible;
                 if ip.viscosity > 0.0 {
                     dt = dt.min(if ip.linear_solver == PressureLinearSolver::Gmres {
-                        // Explicit viscosity `v += Δt L v` is stable while Δt λ_max(L) ≤ 2;
-                        // Gershgorin bounds λ_max by twice the largest row sum Σ_j c_ij
-                        // (`visc_rate`, measured each substep, a lattice estimate before
-                        // the first). The lattice rule below is 2.2× longer: tangential
-                        // zig-zag modes along the free surface, which no pressure resists,
-                        // grew into 0.5 m/s bursts in a column at rest.
+                        // Explicit viscosity is stable while Δt λ_max ≤ 2; Gershgorin bounds
+                        // λ_max by twice the largest row sum (`visc_rate`). The lattice rule
+                        // below lets surface zig-zag modes, which no pressure resists, grow.
                         1.0 / self.visc_rate.max(1e-12)
                     } else {
-                        // Jacobi keeps the lattice rule: its stop on the mean compression
-                        // loosens as Δt shrinks (the per-step compression it must remove
-                        // falls as Δt²), and the shorter steps of the bound above were
-                        // measured to let a settled column collapse and a blade stacking
-                        // particles at 50 m/s diverge.
+                        // Jacobi keeps the lattice rule: its mean-compression stop loosens
+                        // as Δt shrinks, and the shorter steps above destabilise it.
                         0.03 * h * h / ip.viscosity
                     });
                 }
@@ -379,54 +382,36 @@ impl SphSolver {
         self.timers.reset();
         self.wall_speed = self.boundaries.max_wall_speed(dt);
         let p = self.params;
-        let mut t = 0.0f32;
         let mut n = 0u32;
         let mut max_cfl = 0.0f32;
         let mut iters = 0u32;
-        self.stats.substeps_capped = false;
-        let min_dt = dt / p.max_substeps as f32;
-        let max_dt = dt / p.min_substeps as f32;
+        let mut steps = Substeps::new(dt, p.min_substeps, p.max_substeps, CapRule::BeforeSplit);
         // The speed measured after each substep bounds the next one.
         let mut vmax = self.max_speed();
-        while t < dt * (1.0 - 1e-6) {
-            let remaining = dt - t;
-            let mut stable = self.stable_dt(vmax).min(max_dt);
-            let capped = stable < min_dt;
-            if capped {
-                stable = min_dt;
-                self.stats.substeps_capped = true;
-            }
-            // Never a sliver: the last two substeps share what is left (a substep
-            // far shorter than the others turns a density error into a kick ∝ 1/Δt).
-            let sub = if stable >= remaining {
-                remaining
-            } else if stable * 2.0 >= remaining {
-                remaining * 0.5
-            } else {
-                stable
-            };
-            self.boundaries
-                .set_substep(t / dt, ((t + sub) / dt).min(1.0), sub);
+        while steps.remaining() {
+            let sub = steps.next(self.stable_dt(vmax));
+            self.boundaries.set_substep(sub.from, sub.to, sub.dt);
             // Past the cap the CFL bound cannot be met by shorter steps: the
             // displacement per substep is bounded instead.
-            let speed_cap = if capped {
-                p.cfl * p.smoothing_radius / sub
+            let speed_cap = if sub.capped {
+                p.cfl * p.smoothing_radius / sub.dt
             } else {
                 f32::INFINITY
             };
-            if !self.try_substep(sub, sub > min_dt, speed_cap) {
+            if !self.try_substep(sub.dt, sub.dt > steps.min_dt(), speed_cap) {
                 // Rejected before it moved anything: `solve_dt` now bounds the retry.
                 self.stats.rejected_substeps += 1;
                 continue;
             }
+            steps.take(&sub);
             vmax = self.max_speed();
-            max_cfl = max_cfl.max(vmax * sub / p.smoothing_radius);
+            max_cfl = max_cfl.max(vmax * sub.dt / p.smoothing_radius);
             iters += self.stats.pressure_iterations;
-            t += sub;
             n += 1;
-            self.stats.last_dt = sub;
+            self.stats.last_dt = sub.dt;
             self.stats.max_speed = vmax;
         }
+        self.stats.substeps_capped = steps.capped();
         for c in &mut self.boundaries.colliders {
             c.prev = c.pose;
         }
@@ -471,7 +456,7 @@ impl SphSolver {
         let (sv, sf, su) = (&mut self.sv, &mut self.sf, &mut self.su);
         let prev = &mut self.prev;
         let press = &mut self.press;
-        timers.time(NEIGHBOURS, || {
+        timers.time(SphStage::Neighbours, || {
             let pos = &parts.pos;
             grid.build(d.min, d.max, h, pos, |i| b.is_dead(pos[i]));
             grid.permute(&mut parts.pos, sv);

@@ -1,0 +1,74 @@
+//! The `advection` stage: particles move through the grid velocity (Euler,
+//! RK2, RK3) plus the volume correction's displacement, then continuous
+//! collision with the walls and the round container.
+
+use super::FlipSolver;
+use super::params::{Advection, Container};
+use glam::Vec2;
+use rayon::prelude::*;
+
+impl FlipSolver {
+    /// Moves the particles through the grid velocity, plus the correction's
+    /// displacement (at most half a cell) when it is on.
+    pub(super) fn advection(&mut self, dt: f32) {
+        if self.params.density_correction {
+            self.advect_k::<true>(dt);
+        } else {
+            self.advect_k::<false>(dt);
+        }
+    }
+
+    fn advect_k<const SHIFT: bool>(&mut self, dt: f32) {
+        let scheme = self.params.advection;
+        // `g2p` left the first stage in the index's scratch (hat kernel only).
+        let ready = self.transfer.k1_ready;
+        self.transfer.k1_ready = false;
+        let (grid, k1s, sd) = (&self.grid, &self.cells.sv, &self.volume.sd);
+        let target = |i: usize, x0: Vec2| {
+            let k1 = if ready { k1s[i] } else { grid.velocity_at(x0) };
+            let x = match scheme {
+                Advection::Euler => x0 + k1 * dt,
+                Advection::Rk2 => {
+                    let k2 = grid.velocity_at(x0 + k1 * (0.5 * dt));
+                    x0 + k2 * dt
+                }
+                Advection::Rk3 => {
+                    let k2 = grid.velocity_at(x0 + k1 * (0.5 * dt));
+                    let k3 = grid.velocity_at(x0 + k2 * (0.75 * dt));
+                    x0 + (k1 * (2.0 / 9.0) + k2 * (1.0 / 3.0) + k3 * (4.0 / 9.0)) * dt
+                }
+            };
+            if SHIFT { x + sd[i] } else { x }
+        };
+        // Continuous collision with the walls, then the container.
+        let (walls, container, skin) = (&self.boundaries, self.params.container, self.skin());
+        let parts = &mut self.particles;
+        parts
+            .pos
+            .par_iter_mut()
+            .zip(parts.vel.par_iter_mut())
+            .with_min_len(512)
+            .enumerate()
+            .for_each(|(i, (pos, vel))| {
+                let x0 = *pos;
+                let (x, v) = walls.resolve(x0, target(i, x0), *vel, dt);
+                (*pos, *vel) = contain(container, skin, x, v);
+            });
+    }
+}
+
+/// Keeps `x` inside the round container (minus `skin`), removing outward velocity.
+#[inline]
+fn contain(container: Container, skin: f32, x: Vec2, v: Vec2) -> (Vec2, Vec2) {
+    if let Container::Circle { centre, radius } = container {
+        let d = x - centre;
+        let r = radius - skin;
+        if d.length_squared() > r * r {
+            let len = d.length();
+            let n = d / len;
+            let vn = v.dot(n);
+            return (centre + n * r, if vn > 0.0 { v - n * vn } else { v });
+        }
+    }
+    (x, v)
+}

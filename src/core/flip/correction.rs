@@ -1,0 +1,229 @@
+//! The `correction` stage (volume preservation): the particle weight per
+//! cell against the rest weight gives a density excess `e`; a warm-started
+//! Jacobi solve of `∇²ψ = e` gives displacements `∇ψ` out of over-dense
+//! cells, applied with this substep's advection.
+
+use super::grid::MacGrid;
+use super::grid::{kind_at, rows_mut, zero_outside};
+use super::p2g::{bands, split_lens};
+use super::pressure::Op;
+use super::transfer::floor_i;
+use super::{AIR, FLUID, FlipSolver, SOLID};
+use rayon::prelude::*;
+
+/// The correction's buffers and the seeding's weights.
+pub(super) struct VolumeCorrection {
+    /// `ψ` of the last correction (the next one's warm start).
+    pub(super) psi: Vec<f64>,
+    /// Particle weight per cell.
+    pub(super) weight: Vec<f32>,
+    /// What solid neighbours would add to a cell's weight if full of fluid.
+    pub(super) ghost: Vec<f32>,
+    /// The displacement (in cells) on the faces.
+    pub(super) du: Vec<f32>,
+    pub(super) dv: Vec<f32>,
+    /// The displacement per particle (set by `g2p`, used by the advection).
+    pub(super) sd: Vec<glam::Vec2>,
+    /// Weight of a cell at rest and what a full face / corner neighbour adds.
+    pub(super) rest_weight: f32,
+    pub(super) ghost_face: f32,
+    pub(super) ghost_corner: f32,
+}
+
+impl VolumeCorrection {
+    /// Buffers for `cells` cells seeded `k × k` per cell.
+    pub(super) fn new(cells: usize, k: u32) -> Self {
+        let (rest_weight, ghost_face, ghost_corner) = seed_weights(k);
+        Self {
+            psi: vec![0.0; cells],
+            weight: vec![0.0; cells],
+            ghost: vec![0.0; cells],
+            du: Vec::new(),
+            dv: Vec::new(),
+            sd: Vec::new(),
+            rest_weight,
+            ghost_face,
+            ghost_corner,
+        }
+    }
+}
+
+impl VolumeCorrection {
+    /// What solid neighbours would add to each cell's particle weight if
+    /// they were full of fluid.
+    pub(super) fn ghost_weights(&mut self, grid: &MacGrid) {
+        let (nx, ny, out) = (grid.nx, grid.ny, grid.outside);
+        let kind = &grid.kind;
+        let (gf, gc) = (self.ghost_face, self.ghost_corner);
+        rows_mut(&mut self.ghost, nx, grid.rows).for_each(|(j, row)| {
+            let jj = j as isize;
+            for (i, g) in row.iter_mut().enumerate() {
+                let ii = i as isize;
+                let mut w = 0.0;
+                for (di, dj) in [(-1, 0), (1, 0), (0, -1), (0, 1)] {
+                    if kind_at(kind, nx, ny, out, ii + di, jj + dj) == SOLID {
+                        w += gf;
+                    }
+                }
+                for (di, dj) in [(-1, -1), (1, -1), (-1, 1), (1, 1)] {
+                    if kind_at(kind, nx, ny, out, ii + di, jj + dj) == SOLID {
+                        w += gc;
+                    }
+                }
+                *g = w;
+            }
+        });
+    }
+
+    /// Bytes held by the correction's grid buffers (`sd` is per particle).
+    pub(super) fn memory_bytes(&self) -> usize {
+        self.psi.capacity() * 8
+            + (self.weight.capacity()
+                + self.ghost.capacity()
+                + self.du.capacity()
+                + self.dv.capacity())
+                * 4
+    }
+}
+
+/// Rest weight of a cell and the weights a full face / corner neighbour adds
+/// (hat kernel, `k × k` particles per cell on the seeding lattice).
+pub(super) fn seed_weights(k: u32) -> (f32, f32, f32) {
+    let offsets: Vec<f32> = (0..k).map(|a| (a as f32 + 0.5) / k as f32 - 0.5).collect();
+    let hat = |r: f32| (1.0 - r.abs()).max(0.0);
+    let own: f32 = offsets.iter().map(|&o| hat(o)).sum();
+    let next: f32 = offsets.iter().map(|&o| hat(1.0 + o)).sum();
+    let rest = (own + 2.0 * next) * (own + 2.0 * next);
+    (rest, next * own, next * next)
+}
+
+impl FlipSolver {
+    /// Particle weight of every cell (hat kernel to the cell centre) from a
+    /// fresh sort, plus in fluid cells the weight solid neighbours would add
+    /// if they were full of fluid.
+    pub(super) fn cell_weights(&mut self) {
+        let (nx, ny) = (self.grid.nx, self.grid.ny);
+        let (origin, inv) = (self.grid.origin, 1.0 / self.grid.h);
+        {
+            let (pos, start) = (&self.particles.pos, &self.cells.start);
+            // Bands of rows, each scattering the particles that can reach it
+            // (in sorted order, so the sums do not depend on the threads).
+            // Band-local sums with two guard rows each side and a guard
+            // column: a particle of the rows next to the band lands in them
+            // when it reaches no row of the band, so the taps carry no branches.
+            let stride = nx + 3;
+            let bb = bands(start, nx, &mut self.volume.weight);
+            let lens: Vec<usize> = bb
+                .iter()
+                .map(|(_, w)| (w.len() / nx + 4) * stride)
+                .collect();
+            let total = lens.iter().sum();
+            self.transfer.bands.resize(total, 0.0);
+            let lws = split_lens(&mut self.transfer.bands[..total], lens);
+            bb.into_par_iter().zip(lws).for_each(|((r0, w), lw)| {
+                lw.fill(0.0);
+                let rows = w.len() / nx;
+                // Cell centres at j + 0.5: rows r0 − 1 ..= r0 + rows reach the band.
+                let y0 = r0.saturating_sub(1);
+                let y1 = (r0 + rows).min(ny - 1);
+                let top = rows as isize + 2;
+                for &p in &pos[start[y0 * nx] as usize..start[(y1 + 1) * nx] as usize] {
+                    let g = (p - origin) * inv;
+                    // Cell centres at i + 0.5; no clamping at the edges
+                    // (the ghost weights stand for what lies beyond).
+                    let x = (g.x - 0.5).clamp(-1.0, nx as f32);
+                    let y = g.y - 0.5;
+                    let (i0, j0) = (floor_i(x), floor_i(y));
+                    let (fx, fy) = (x - i0 as f32, y - j0 as f32);
+                    let jr = (j0 - r0 as isize + 2).clamp(0, top) as usize;
+                    let at = jr * stride + (i0 + 1) as usize;
+                    let (a, b) = lw[at..].split_at_mut(stride);
+                    a[0] += (1.0 - fy) * (1.0 - fx);
+                    a[1] += (1.0 - fy) * fx;
+                    b[0] += fy * (1.0 - fx);
+                    b[1] += fy * fx;
+                }
+                for r in 0..rows {
+                    w[r * nx..][..nx].copy_from_slice(&lw[(r + 2) * stride + 1..][..nx]);
+                }
+            });
+        }
+        let (kind, ghost) = (&self.grid.kind, &self.volume.ghost);
+        self.volume
+            .weight
+            .par_iter_mut()
+            .with_min_len(4096)
+            .enumerate()
+            .for_each(|(c, w)| {
+                // Ghost weight only where there is fluid (an air cell by a
+                // wall holds no volume).
+                *w = match kind[c] {
+                    SOLID => 0.0,
+                    FLUID => *w + ghost[c],
+                    _ => *w,
+                };
+            });
+    }
+
+    /// Volume preservation, on the fresh sort and classification: solves
+    /// `∇²ψ = e` with the density excess `e` (interior cells both ways,
+    /// surface cells only when compressed). `ψ` gives the displacement that
+    /// this substep's advection adds (interpolated by `g2p`). The Poisson
+    /// operator built here serves the projection too (same cells).
+    pub(super) fn correction(&mut self) {
+        let nx = self.grid.nx;
+        self.cell_weights();
+        let (ny, out) = (self.grid.ny, self.grid.outside);
+        let (kind, weight, rest) = (
+            &self.grid.kind,
+            &self.volume.weight,
+            self.volume.rest_weight,
+        );
+        let rhs = &mut self.pressure.rhs;
+        zero_outside(rhs, nx, self.grid.rows);
+        rows_mut(rhs, nx, self.grid.rows).for_each(|(j, row)| {
+            for (i, b) in row.iter_mut().enumerate() {
+                let c = j * nx + i;
+                if kind[c] != FLUID {
+                    *b = 0.0;
+                    continue;
+                }
+                let (ii, jj) = (i as isize, j as isize);
+                let surface = (-1..=1).any(|dj| {
+                    (-1..=1).any(|di| kind_at(kind, nx, ny, out, ii + di, jj + dj) == AIR)
+                });
+                let e = (weight[c] / rest).clamp(0.5, 1.5) - 1.0;
+                let e = if surface { e.max(0.0) } else { e };
+                *b = -(e as f64);
+            }
+        });
+        // The operator of this substep's cells, reused by the projection.
+        let pr = &mut self.pressure;
+        pr.build(&self.grid);
+        pr.ready = true;
+        let op = Op {
+            flags: &pr.flags,
+            coefs: &pr.coefs,
+            nx,
+        };
+        // Warm start from the last correction: a broad compression persists
+        // over many steps, and a few cold sweeps would only ever fix its edges.
+        op.cold_if_worse_than_zero(&pr.rhs, &mut self.volume.psi, &mut pr.scratch);
+        // Jacobi for either pressure solver: the correction only removes the
+        // drift the projection leaves, and the warm start carries it over steps.
+        op.jacobi_sweeps(
+            &pr.rhs,
+            &mut self.volume.psi,
+            self.params.correction_iterations,
+            &mut pr.scratch,
+        );
+        self.volume.du.resize(self.grid.u.len(), 0.0);
+        self.volume.dv.resize(self.grid.v.len(), 0.0);
+        self.grid.gradient_into(
+            &self.volume.psi,
+            &mut self.volume.du,
+            &mut self.volume.dv,
+            false,
+        );
+    }
+}

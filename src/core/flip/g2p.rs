@@ -1,0 +1,124 @@
+//! The `g2p` stage: face velocities back onto the particles, as the PIC/FLIP
+//! blend or APIC (velocity and affine matrix), with the volume correction's
+//! displacement interpolated for the advection.
+
+use super::params::{Transfer, TransferKernel};
+use super::{FLIP_RATE, FlipSolver};
+use glam::Vec2;
+use rayon::prelude::*;
+
+impl FlipSolver {
+    pub(super) fn g2p(&mut self, dt: f32) {
+        match (self.params.kernel, self.params.density_correction) {
+            (TransferKernel::Linear, false) => self.g2p_k::<false, false>(dt),
+            (TransferKernel::Linear, true) => self.g2p_k::<false, true>(dt),
+            (TransferKernel::Quadratic, false) => self.g2p_k::<true, false>(dt),
+            (TransferKernel::Quadratic, true) => self.g2p_k::<true, true>(dt),
+        }
+    }
+
+    /// `SHIFT`: also interpolates the correction's displacement (always with
+    /// the hat kernel, at most half a cell) for the advection.
+    pub(super) fn g2p_k<const QUAD: bool, const SHIFT: bool>(&mut self, dt: f32) {
+        let (ug, vg) = (self.grid.u_grid(), self.grid.v_grid());
+        let (u, v, u0, v0) = (&self.grid.u, &self.grid.v, &self.grid.u0, &self.grid.v0);
+        let (du, dv) = (&self.volume.du, &self.volume.dv);
+        let (origin, inv, h) = (self.grid.origin, 1.0 / self.grid.h, self.grid.h);
+        let pos = &self.particles.pos;
+        let n = pos.len();
+        // With the hat kernel the new grid velocity at the particle is the
+        // advection's first stage: kept (in the sort's scratch) for `advect`.
+        self.cells.sv.resize(n, Vec2::ZERO);
+        self.volume.sd.resize(if SHIFT { n } else { 0 }, Vec2::ZERO);
+        self.transfer.k1_ready = !QUAD;
+        let k1 = &mut self.cells.sv;
+        let sd = &mut self.volume.sd;
+        // The displacement on the hat stencils `su`, `sv` (the velocities'
+        // too with the hat kernel).
+        let shift =
+            |su, sv| (Vec2::new(ug.lerp(du, su), vg.lerp(dv, sv)) * h).clamp_length_max(0.5 * h);
+        match self.params.transfer {
+            Transfer::PicFlip => {
+                // `flipness` is the FLIP share per 1/60 s: the PIC share
+                // compounds per substep, so substepping does not add damping.
+                let pic = 1.0 - (self.params.flipness as f64).powf(dt as f64 * FLIP_RATE);
+                let flip = (1.0 - pic) as f32;
+                #[inline(always)]
+                fn blend(vel: &mut Vec2, k1: &mut Vec2, new: Vec2, old: Vec2, flip: f32) {
+                    let flipped = *vel + new - old;
+                    *vel = new + (flipped - new) * flip;
+                    *k1 = new;
+                }
+                let one = |p: usize, vel: &mut Vec2, k1: &mut Vec2| {
+                    let g = (pos[p] - origin) * inv;
+                    let (a, a0) = ug.value2::<QUAD>(u, u0, g);
+                    let (b, b0) = vg.value2::<QUAD>(v, v0, g);
+                    blend(vel, k1, Vec2::new(a, b), Vec2::new(a0, b0), flip);
+                };
+                let one_shift = |p: usize, vel: &mut Vec2, k1: &mut Vec2| {
+                    let g = (pos[p] - origin) * inv;
+                    let (su, sv) = (ug.bilinear(g), vg.bilinear(g));
+                    let ((a, a0), (b, b0)) = if QUAD {
+                        (ug.value2::<QUAD>(u, u0, g), vg.value2::<QUAD>(v, v0, g))
+                    } else {
+                        (
+                            (ug.lerp(u, su), ug.lerp(u0, su)),
+                            (vg.lerp(v, sv), vg.lerp(v0, sv)),
+                        )
+                    };
+                    blend(vel, k1, Vec2::new(a, b), Vec2::new(a0, b0), flip);
+                    shift(su, sv)
+                };
+                let it = self
+                    .particles
+                    .vel
+                    .par_iter_mut()
+                    .zip(k1.par_iter_mut())
+                    .with_min_len(512)
+                    .enumerate();
+                if SHIFT {
+                    it.zip(sd.par_iter_mut())
+                        .for_each(|((p, (vel, k1)), d)| *d = one_shift(p, vel, k1));
+                } else {
+                    it.for_each(|(p, (vel, k1))| one(p, vel, k1));
+                }
+            }
+            Transfer::Apic => {
+                let (cxs, cys) = (&mut self.transfer.cx, &mut self.transfer.cy);
+                let one =
+                    |p: usize, vel: &mut Vec2, cx: &mut Vec2, cy: &mut Vec2, k1: &mut Vec2| {
+                        let g = (pos[p] - origin) * inv;
+                        let (a, ga) = ug.sample::<QUAD>(u, g);
+                        let (b, gb) = vg.sample::<QUAD>(v, g);
+                        *vel = Vec2::new(a, b);
+                        *k1 = *vel;
+                        // C = Σ u ∇wᵀ for both kernels (the D⁻¹ moment form
+                        // with the quadratic kernel gained energy when sloshing).
+                        *cx = ga * inv;
+                        *cy = gb * inv;
+                        g
+                    };
+
+                let it = self
+                    .particles
+                    .vel
+                    .par_iter_mut()
+                    .zip(cxs.par_iter_mut().zip(cys.par_iter_mut()))
+                    .zip(k1.par_iter_mut())
+                    .with_min_len(512)
+                    .enumerate();
+                if SHIFT {
+                    it.zip(sd.par_iter_mut())
+                        .for_each(|((p, ((vel, (cx, cy)), k1)), d)| {
+                            let g = one(p, vel, cx, cy, k1);
+                            *d = shift(ug.bilinear(g), vg.bilinear(g))
+                        });
+                } else {
+                    it.for_each(|(p, ((vel, (cx, cy)), k1))| {
+                        one(p, vel, cx, cy, k1);
+                    });
+                }
+            }
+        }
+    }
+}

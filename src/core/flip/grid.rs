@@ -1,0 +1,619 @@
+//! The staggered (MAC) grid: cell kinds (solid, fluid, air) with the solids'
+//! velocities, face velocities `u` (x faces) and `v` (y faces) with their
+//! FLIP reference and validity, and the grid-only operations on them
+//! (solid faces, extrapolation, viscosity, divergence, pressure gradient).
+
+use super::params::{Container, TransferKernel};
+use super::pressure::Real;
+use super::transfer::Staggered;
+use super::{AIR, FLUID, SOLID};
+use crate::core::boundary::{Collider, DomainBox, EdgeKind};
+use glam::Vec2;
+use rayon::prelude::*;
+
+/// Rows per rayon task in the row-parallel grid loops (a task per row costs
+/// more to hand out than the row's work).
+pub(super) const ROWS_PER_TASK: usize = 8;
+
+/// The grid and its fields.
+pub(super) struct MacGrid {
+    /// World position of the grid's lower-left corner (m).
+    pub(super) origin: Vec2,
+    pub(super) nx: usize,
+    pub(super) ny: usize,
+    /// Cell size (m).
+    pub(super) h: f32,
+    /// Kind of the cells beyond the left, right, bottom and top edges.
+    pub(super) outside: [u8; 4],
+    pub(super) kind: Vec<u8>,
+    /// Cells outside the box or the round container.
+    pub(super) static_solid: Vec<bool>,
+    pub(super) solid_vel: Vec<Vec2>,
+    /// Cell rows `[lo, hi)` the grid passes cover: the fluid's rows and a
+    /// margin for the kernels, the extrapolation and one substep's motion.
+    /// Faces beyond are never read.
+    pub(super) rows: (usize, usize),
+    // Face velocities in f64: the projection's divergence is then measured
+    // to the solver's tolerance, not to f32 rounding.
+    pub(super) u: Vec<f64>,
+    pub(super) v: Vec<f64>,
+    /// The FLIP reference (the velocities after P2G).
+    pub(super) u0: Vec<f64>,
+    pub(super) v0: Vec<f64>,
+    pub(super) uvalid: Vec<u8>,
+    pub(super) vvalid: Vec<u8>,
+    pub(super) tmp: Vec<f64>,
+    pub(super) tmp_valid: Vec<u8>,
+}
+
+impl MacGrid {
+    /// An `nx × ny` grid of cells `h` wide from `origin`, with the box's and
+    /// the container's solid cells.
+    pub(super) fn new(
+        origin: Vec2,
+        (nx, ny): (usize, usize),
+        h: f32,
+        domain: &DomainBox,
+        container: Container,
+    ) -> Self {
+        let cells = nx * ny;
+        let mut g = Self {
+            origin,
+            nx,
+            ny,
+            h,
+            outside: domain
+                .edges
+                .map(|e| if e == EdgeKind::Wall { SOLID } else { AIR }),
+            kind: vec![AIR; cells],
+            static_solid: vec![false; cells],
+            solid_vel: vec![Vec2::ZERO; cells],
+            rows: (0, 0),
+            u: vec![0.0; (nx + 1) * ny],
+            v: vec![0.0; nx * (ny + 1)],
+            u0: vec![0.0; (nx + 1) * ny],
+            v0: vec![0.0; nx * (ny + 1)],
+            uvalid: vec![0; (nx + 1) * ny],
+            vvalid: vec![0; nx * (ny + 1)],
+            tmp: Vec::new(),
+            tmp_valid: Vec::new(),
+        };
+        // Solid cells of the container and of the box (cells past the
+        // domain's edge when the grid overhangs it).
+        for j in 0..ny {
+            for i in 0..nx {
+                let c = g.cell_centre(i, j);
+                let outside_box = c.x > domain.max.x || c.y > domain.max.y;
+                let outside_container = match container {
+                    Container::Box => false,
+                    Container::Circle { centre, radius } => c.distance(centre) > radius,
+                };
+                g.static_solid[j * nx + i] = outside_box || outside_container;
+            }
+        }
+        g
+    }
+
+    /// Bytes held by the grid's fields.
+    pub(super) fn memory_bytes(&self) -> usize {
+        (self.u.capacity()
+            + self.v.capacity()
+            + self.u0.capacity()
+            + self.v0.capacity()
+            + self.tmp.capacity())
+            * 8
+            + self.kind.capacity()
+            + self.static_solid.capacity()
+            + self.uvalid.capacity()
+            + self.vvalid.capacity()
+            + self.tmp_valid.capacity()
+            + self.solid_vel.capacity() * 8
+    }
+
+    /// Classifies the cells from the sorted particles (`start`: each cell's
+    /// first particle) and the colliders; returns the fluid cell count.
+    pub(super) fn classify(
+        &mut self,
+        dt: f32,
+        colliders: &[Collider],
+        start: &[u32],
+        margin: usize,
+    ) -> usize {
+        let (nx, h) = (self.nx, self.h);
+        let reach = 0.5 * h;
+        let stat = &self.static_solid;
+        let origin = self.origin;
+        self.kind
+            .par_chunks_mut(nx)
+            .zip(self.solid_vel.par_chunks_mut(nx))
+            .with_min_len(ROWS_PER_TASK)
+            .enumerate()
+            .for_each(|(j, (krow, vrow))| {
+                if colliders.is_empty() {
+                    // The container and the box only (no per-cell geometry).
+                    for (i, k) in krow.iter_mut().enumerate() {
+                        let c = j * nx + i;
+                        *k = if stat[c] {
+                            SOLID
+                        } else if start[c + 1] > start[c] {
+                            FLUID
+                        } else {
+                            AIR
+                        };
+                    }
+                    vrow.fill(Vec2::ZERO);
+                    return;
+                }
+                for i in 0..nx {
+                    let c = j * nx + i;
+                    let x = origin + Vec2::new(i as f32 + 0.5, j as f32 + 0.5) * h;
+                    let mut k = if stat[c] { SOLID } else { AIR };
+                    let mut vel = Vec2::ZERO;
+                    if k != SOLID {
+                        for col in colliders {
+                            let (lo, hi) = col.swept_aabb();
+                            if x.x < lo.x - reach
+                                || x.y < lo.y - reach
+                                || x.x > hi.x + reach
+                                || x.y > hi.y + reach
+                            {
+                                continue;
+                            }
+                            let (_, p1) = col.substep_poses();
+                            // Cells within half a cell of a wall are solid, so
+                            // walls thinner than a cell still block the grid flow.
+                            if col.shape.distance_to_point(&p1, x, true) <= reach {
+                                k = SOLID;
+                                vel = col.velocity_at(x, dt);
+                                break;
+                            }
+                        }
+                    }
+                    if k != SOLID && start[c + 1] > start[c] {
+                        k = FLUID;
+                    }
+                    krow[i] = k;
+                    vrow[i] = vel;
+                }
+            });
+        let fluid = self.kind.iter().filter(|&&k| k == FLUID).count();
+        let ny = self.ny;
+        let occupied = |r: usize| start[(r + 1) * nx] > start[r * nx];
+        self.rows = match (
+            (0..ny).find(|&r| occupied(r)),
+            (0..ny).rfind(|&r| occupied(r)),
+        ) {
+            (Some(a), Some(b)) => (a.saturating_sub(margin), (b + 1 + margin).min(ny)),
+            _ => (0, 0),
+        };
+        fluid
+    }
+
+    /// `u −= ∂φ` on the faces between two non-solid cells with fluid on one side.
+    pub(super) fn subtract_gradient(&mut self, phi: &[f64]) {
+        let (mut u, mut v) = (std::mem::take(&mut self.u), std::mem::take(&mut self.v));
+        self.gradient_into(phi, &mut u, &mut v, true);
+        self.u = u;
+        self.v = v;
+    }
+
+    /// After a projection, valid faces are solid faces and faces next to fluid.
+    pub(super) fn mark_valid_after_projection(&mut self) {
+        let (nx, ny, out) = (self.nx, self.ny, self.outside);
+        let kind = &self.kind;
+        let (ur, vr) = self.face_rows();
+        let mark = |valid: &mut [u8], fx: usize, axis: usize, rows| {
+            rows_mut(valid, fx, rows).for_each(|(j, row)| {
+                let j = j as isize;
+                for (i, f) in row.iter_mut().enumerate() {
+                    let i = i as isize;
+                    let (a, b) = face_cells(kind, nx, ny, out, axis, i, j);
+                    *f = (a == SOLID || b == SOLID || a == FLUID || b == FLUID) as u8;
+                }
+            });
+        };
+        mark(&mut self.uvalid, nx + 1, 0, ur);
+        mark(&mut self.vvalid, nx, 1, vr);
+    }
+
+    pub(super) fn cell_centre(&self, i: usize, j: usize) -> Vec2 {
+        self.origin + Vec2::new(i as f32 + 0.5, j as f32 + 0.5) * self.h
+    }
+
+    /// Face rows `[lo, hi)` of `u` and of `v` that the grid passes cover.
+    pub(super) fn face_rows(&self) -> ((usize, usize), (usize, usize)) {
+        let (lo, hi) = self.rows;
+        ((lo, hi), (lo, if hi > lo { hi + 1 } else { lo }))
+    }
+
+    pub(super) fn u_grid(&self) -> Staggered {
+        Staggered {
+            nx: self.nx + 1,
+            ny: self.ny,
+            offset: Vec2::new(0.0, 0.5),
+        }
+    }
+
+    pub(super) fn v_grid(&self) -> Staggered {
+        Staggered {
+            nx: self.nx,
+            ny: self.ny + 1,
+            offset: Vec2::new(0.5, 0.0),
+        }
+    }
+
+    /// Faces touching a solid cell take the solid's normal velocity
+    /// (free slip, no penetration; moving walls push the fluid).
+    pub(super) fn enforce_solids(&mut self) {
+        let (nx, ny) = (self.nx, self.ny);
+        let out = self.outside;
+        let kind = &self.kind;
+        let sv = &self.solid_vel;
+        let ks = |i: isize, j: isize| kind_at(kind, nx, ny, out, i, j);
+        let vel = |i: isize, j: isize| -> Vec2 {
+            if i < 0 || j < 0 || i >= nx as isize || j >= ny as isize {
+                Vec2::ZERO
+            } else {
+                sv[j as usize * nx + i as usize]
+            }
+        };
+        let (ur, vr) = self.face_rows();
+        rows_mut(&mut self.u, nx + 1, ur).for_each(|(j, row)| {
+            let j = j as isize;
+            for (i, u) in row.iter_mut().enumerate() {
+                let i = i as isize;
+                let (l, r) = (ks(i - 1, j) == SOLID, ks(i, j) == SOLID);
+                if l && r {
+                    *u = 0.5 * (vel(i - 1, j).x + vel(i, j).x) as f64;
+                } else if l {
+                    *u = vel(i - 1, j).x as f64;
+                } else if r {
+                    *u = vel(i, j).x as f64;
+                }
+            }
+        });
+        rows_mut(&mut self.v, nx, vr).for_each(|(j, row)| {
+            let j = j as isize;
+            for (i, v) in row.iter_mut().enumerate() {
+                let i = i as isize;
+                let (b, t) = (ks(i, j - 1) == SOLID, ks(i, j) == SOLID);
+                if b && t {
+                    *v = 0.5 * (vel(i, j - 1).y + vel(i, j).y) as f64;
+                } else if b {
+                    *v = vel(i, j - 1).y as f64;
+                } else if t {
+                    *v = vel(i, j).y as f64;
+                }
+            }
+        });
+    }
+
+    pub(super) fn mark_solid_faces_valid(&mut self) {
+        let (nx, ny) = (self.nx, self.ny);
+        let out = self.outside;
+        let kind = &self.kind;
+        let ks = |i: isize, j: isize| kind_at(kind, nx, ny, out, i, j);
+        let (ur, vr) = self.face_rows();
+        rows_mut(&mut self.uvalid, nx + 1, ur).for_each(|(j, row)| {
+            let j = j as isize;
+            for (i, f) in row.iter_mut().enumerate() {
+                let i = i as isize;
+                if ks(i - 1, j) == SOLID || ks(i, j) == SOLID {
+                    *f = 1;
+                }
+            }
+        });
+        rows_mut(&mut self.vvalid, nx, vr).for_each(|(j, row)| {
+            let j = j as isize;
+            for (i, f) in row.iter_mut().enumerate() {
+                let i = i as isize;
+                if ks(i, j - 1) == SOLID || ks(i, j) == SOLID {
+                    *f = 1;
+                }
+            }
+        });
+    }
+
+    /// Fills faces without a value from their valid neighbours, two layers
+    /// deep (three for the quadratic kernel), so particles near the surface
+    /// interpolate sensible velocities.
+    pub(super) fn extrapolate(&mut self, kernel: TransferKernel) {
+        let layers = match kernel {
+            TransferKernel::Linear => 2,
+            TransferKernel::Quadratic => 3,
+        };
+        let (nx, ny) = (self.nx, self.ny);
+        let (ur, vr) = self.face_rows();
+        for _ in 0..layers {
+            extrapolate_layer(
+                &mut self.u,
+                &mut self.uvalid,
+                (nx + 1, ny),
+                ur,
+                &mut self.tmp,
+                &mut self.tmp_valid,
+            );
+            extrapolate_layer(
+                &mut self.v,
+                &mut self.vvalid,
+                (nx, ny + 1),
+                vr,
+                &mut self.tmp,
+                &mut self.tmp_valid,
+            );
+        }
+    }
+
+    /// Implicit diffusion `(1 − νΔt∇²) u = u*` by Jacobi sweeps on faces
+    /// next to fluid; a neighbour that is not such a face mirrors the centre
+    /// (zero gradient).
+    pub(super) fn viscosity(&mut self, dt: f32, nu: f32, iterations: u32) {
+        let a = (nu * dt / (self.h * self.h)) as f64;
+        let (nx, ny) = (self.nx, self.ny);
+        let out = self.outside;
+        for axis in 0..2 {
+            let (fx, fy) = if axis == 0 {
+                (nx + 1, ny)
+            } else {
+                (nx, ny + 1)
+            };
+            // Which faces diffuse: not solid, and next to a fluid cell.
+            let kind = &self.kind;
+            let active: Vec<bool> = (0..fx * fy)
+                .into_par_iter()
+                .with_min_len(1024)
+                .map(|f| {
+                    let (i, j) = ((f % fx) as isize, (f / fx) as isize);
+                    let (a, b) = face_cells(kind, nx, ny, out, axis, i, j);
+                    a != SOLID && b != SOLID && (a == FLUID || b == FLUID)
+                })
+                .collect();
+            let field = if axis == 0 { &mut self.u } else { &mut self.v };
+            let old = field.clone();
+            let mut cur = field.clone();
+            let mut next = field.clone();
+            for _ in 0..iterations {
+                next.par_chunks_mut(fx).enumerate().for_each(|(j, row)| {
+                    for (i, o) in row.iter_mut().enumerate() {
+                        let f = j * fx + i;
+                        if !active[f] {
+                            continue;
+                        }
+                        let (sum, n) = masked_neighbours(&cur, fx, fy, i, j, |g| active[g]);
+                        *o = (old[f] + a * sum) / (1.0 + a * n as f64);
+                    }
+                });
+                std::mem::swap(&mut cur, &mut next);
+            }
+            *field = cur;
+        }
+    }
+
+    pub(super) fn divergence_into(&self, out: &mut [f64]) {
+        let nx = self.nx;
+        let (u, v, kind) = (&self.u, &self.v, &self.kind);
+        zero_outside(out, nx, self.rows);
+        rows_mut(out, nx, self.rows).for_each(|(j, row)| {
+            for (i, o) in row.iter_mut().enumerate() {
+                let c = j * nx + i;
+                *o = if kind[c] == FLUID {
+                    (u[j * (nx + 1) + i + 1] - u[j * (nx + 1) + i])
+                        + (v[(j + 1) * nx + i] - v[j * nx + i])
+                } else {
+                    0.0
+                };
+            }
+        });
+    }
+
+    /// `u -= ∂φ` on faces between two non-solid cells with fluid on one side
+    /// (`φ = 0` in air). With `velocity = false` the gradient is written to
+    /// the faces instead (the correction's displacement field).
+    pub(super) fn gradient_into<T: Real>(
+        &self,
+        phi: &[f64],
+        u: &mut [T],
+        v: &mut [T],
+        velocity: bool,
+    ) {
+        let (nx, ny) = (self.nx, self.ny);
+        let out = self.outside;
+        let kind = &self.kind;
+        let ks = |i: isize, j: isize| kind_at(kind, nx, ny, out, i, j);
+        let ph = |i: isize, j: isize| -> f64 {
+            if i < 0 || j < 0 || i >= nx as isize || j >= ny as isize {
+                0.0
+            } else {
+                phi[j as usize * nx + i as usize]
+            }
+        };
+        let face = |a: u8, b: u8| a != SOLID && b != SOLID && (a == FLUID || b == FLUID);
+        let (ur, vr) = self.face_rows();
+        if !velocity {
+            zero_outside(u, nx + 1, ur);
+            zero_outside(v, nx, vr);
+        }
+        rows_mut(u, nx + 1, ur).for_each(|(j, row)| {
+            let j = j as isize;
+            for (i, u) in row.iter_mut().enumerate() {
+                let i = i as isize;
+                let active = face(ks(i - 1, j), ks(i, j));
+                let g = if active { ph(i, j) - ph(i - 1, j) } else { 0.0 };
+                if velocity {
+                    // x + (−g) is x − g exactly.
+                    *u = *u + T::from_f64(-g);
+                } else {
+                    *u = T::from_f64(g);
+                }
+            }
+        });
+        rows_mut(v, nx, vr).for_each(|(j, row)| {
+            let j = j as isize;
+            for (i, v) in row.iter_mut().enumerate() {
+                let i = i as isize;
+                let active = face(ks(i, j - 1), ks(i, j));
+                let g = if active { ph(i, j) - ph(i, j - 1) } else { 0.0 };
+                if velocity {
+                    *v = *v + T::from_f64(-g);
+                } else {
+                    *v = T::from_f64(g);
+                }
+            }
+        });
+    }
+
+    #[inline]
+    pub(super) fn velocity_at(&self, p: Vec2) -> Vec2 {
+        let g = (p - self.origin) / self.h;
+        Vec2::new(
+            self.u_grid().value::<false, f64>(&self.u, g),
+            self.v_grid().value::<false, f64>(&self.v, g),
+        )
+    }
+}
+
+/// Rows `[lo, hi)` of a `width`-wide buffer with their row index.
+pub(super) fn rows_mut<T: Send>(
+    buf: &mut [T],
+    width: usize,
+    (lo, hi): (usize, usize),
+) -> impl IndexedParallelIterator<Item = (usize, &mut [T])> {
+    buf[lo * width..hi * width]
+        .par_chunks_mut(width)
+        .with_min_len(ROWS_PER_TASK)
+        .enumerate()
+        .map(move |(k, row)| (lo + k, row))
+}
+
+/// Zeroes the rows of a `width`-wide buffer outside `[lo, hi)`.
+pub(super) fn zero_outside<T: Copy + Default>(
+    buf: &mut [T],
+    width: usize,
+    (lo, hi): (usize, usize),
+) {
+    buf[..lo * width].fill(T::default());
+    buf[hi * width..].fill(T::default());
+}
+
+/// Kind of cell `(i, j)`; outside the grid, the edge's kind.
+#[inline]
+pub(super) fn kind_at(
+    kind: &[u8],
+    nx: usize,
+    ny: usize,
+    outside: [u8; 4],
+    i: isize,
+    j: isize,
+) -> u8 {
+    if i < 0 {
+        outside[0]
+    } else if i >= nx as isize {
+        outside[1]
+    } else if j < 0 {
+        outside[2]
+    } else if j >= ny as isize {
+        outside[3]
+    } else {
+        kind[j as usize * nx + i as usize]
+    }
+}
+
+/// Kinds of the two cells a face of component `axis` separates (left/right
+/// for `u`, below/above for `v`).
+#[inline]
+pub(super) fn face_cells(
+    kind: &[u8],
+    nx: usize,
+    ny: usize,
+    outside: [u8; 4],
+    axis: usize,
+    i: isize,
+    j: isize,
+) -> (u8, u8) {
+    let (di, dj) = if axis == 0 { (1, 0) } else { (0, 1) };
+    (
+        kind_at(kind, nx, ny, outside, i - di, j - dj),
+        kind_at(kind, nx, ny, outside, i, j),
+    )
+}
+
+/// `(Σ field, count)` over the 4-neighbours of face `f = (i, j)` in an
+/// `fx × fy` face grid that `take` accepts.
+#[inline]
+pub(super) fn masked_neighbours(
+    field: &[f64],
+    fx: usize,
+    fy: usize,
+    i: usize,
+    j: usize,
+    take: impl Fn(usize) -> bool,
+) -> (f64, u32) {
+    let f = j * fx + i;
+    let mut sum = 0.0;
+    let mut n = 0;
+    let mut add = |g: usize| {
+        if take(g) {
+            sum += field[g];
+            n += 1;
+        }
+    };
+    if i > 0 {
+        add(f - 1);
+    }
+    if i + 1 < fx {
+        add(f + 1);
+    }
+    if j > 0 {
+        add(f - fx);
+    }
+    if j + 1 < fy {
+        add(f + fx);
+    }
+    (sum, n)
+}
+
+/// One layer of extrapolation: every invalid face with valid 4-neighbours
+/// takes their mean and becomes valid.
+pub(super) fn extrapolate_layer(
+    field: &mut Vec<f64>,
+    valid: &mut Vec<u8>,
+    (fx, fy): (usize, usize),
+    (lo, hi): (usize, usize),
+    tmp: &mut Vec<f64>,
+    tmp_valid: &mut Vec<u8>,
+) {
+    tmp.resize(field.len(), 0.0);
+    tmp_valid.resize(field.len(), 0);
+    // Rows outside `[lo, hi)` keep their values (in both buffers).
+    tmp[..lo * fx].copy_from_slice(&field[..lo * fx]);
+    tmp[hi * fx..].copy_from_slice(&field[hi * fx..]);
+    tmp_valid[..lo * fx].copy_from_slice(&valid[..lo * fx]);
+    tmp_valid[hi * fx..].copy_from_slice(&valid[hi * fx..]);
+    let (src, ok) = (&*field, &*valid);
+    tmp[lo * fx..hi * fx]
+        .par_chunks_mut(fx)
+        .zip(tmp_valid[lo * fx..hi * fx].par_chunks_mut(fx))
+        .with_min_len(ROWS_PER_TASK)
+        .enumerate()
+        .map(|(k, r)| (lo + k, r))
+        .for_each(|(j, (row, vrow))| {
+            for i in 0..fx {
+                let f = j * fx + i;
+                if ok[f] != 0 {
+                    row[i] = src[f];
+                    vrow[i] = 1;
+                    continue;
+                }
+                let (sum, n) = masked_neighbours(src, fx, fy, i, j, |g| ok[g] != 0);
+                if n > 0 {
+                    row[i] = sum / n as f64;
+                    vrow[i] = 1;
+                } else {
+                    row[i] = src[f];
+                    vrow[i] = 0;
+                }
+            }
+        });
+    std::mem::swap(field, tmp);
+    std::mem::swap(valid, tmp_valid);
+}

@@ -1,0 +1,127 @@
+//! The `projection` stage: the pressure Poisson solve with a free surface
+//! (`p = 0` in air; solid faces keep the solid's velocity) by Jacobi,
+//! red-black SOR or MIC(0)-PCG, the velocity update and the divergence left.
+
+use super::grid::MacGrid;
+use super::params::FlipPressure;
+use super::pressure::{Coefs, Op, Poisson, PoissonScratch};
+use super::{FLUID, FlipSolver};
+use crate::core::par;
+use rayon::prelude::*;
+
+/// The projection's buffers.
+pub(super) struct Projection {
+    /// Pressure × Δt / ρ of the last solve (the next one's warm start).
+    pub(super) phi: Vec<f64>,
+    /// The substep length `phi` was solved for.
+    pub(super) phi_dt: f32,
+    pub(super) rhs: Vec<f64>,
+    pub(super) flags: Vec<u8>,
+    pub(super) coefs: Coefs,
+    pub(super) scratch: PoissonScratch,
+    /// The operator is built for this substep's cells.
+    pub(super) ready: bool,
+}
+
+impl Projection {
+    /// Buffers for `cells` cells.
+    pub(super) fn new(cells: usize) -> Self {
+        Self {
+            phi: vec![0.0; cells],
+            phi_dt: 0.0,
+            rhs: vec![0.0; cells],
+            flags: vec![0; cells],
+            coefs: Coefs::default(),
+            scratch: PoissonScratch::default(),
+            ready: false,
+        }
+    }
+}
+
+impl FlipSolver {
+    pub(super) fn projection(&mut self, dt: f32) {
+        let grid = &mut self.grid;
+        let pr = &mut self.pressure;
+        grid.divergence_into(&mut pr.rhs);
+        let rhs = &mut pr.rhs;
+        let before = par::sum(rhs.len(), |i| rhs[i] * rhs[i]).sqrt();
+        rhs.par_iter_mut().with_min_len(4096).for_each(|b| *b = -*b);
+        // Warm start: φ scales with the substep length for the same pressure.
+        let scale = if pr.phi_dt > 0.0 {
+            (dt / pr.phi_dt) as f64
+        } else {
+            0.0
+        };
+        pr.phi
+            .par_iter_mut()
+            .zip(grid.kind.par_iter())
+            .with_min_len(4096)
+            .for_each(|(p, &k)| *p = if k == FLUID { *p * scale } else { 0.0 });
+        if !pr.ready {
+            pr.build(grid);
+        }
+        pr.ready = false;
+        let op = Op {
+            flags: &pr.flags,
+            coefs: &pr.coefs,
+            nx: grid.nx,
+        };
+        // A warm start worse than zero (the flow changed a lot since the last
+        // step) would make a few Jacobi sweeps add divergence: start cold then.
+        op.cold_if_worse_than_zero(&pr.rhs, &mut pr.phi, &mut pr.scratch);
+        let p = &self.params;
+        let report = match p.pressure {
+            FlipPressure::Jacobi => {
+                op.jacobi(&pr.rhs, &mut pr.phi, p.jacobi_iterations, &mut pr.scratch)
+            }
+            FlipPressure::Sor => op.sor(
+                &pr.rhs,
+                &mut pr.phi,
+                p.sor_iterations,
+                p.sor_omega as f64,
+                &mut pr.scratch,
+            ),
+            FlipPressure::Pcg => op.pcg(
+                &pr.rhs,
+                &mut pr.phi,
+                p.tolerance as f64,
+                p.max_iterations,
+                &mut pr.scratch,
+            ),
+        };
+        pr.phi_dt = dt;
+        self.stats.pressure_iterations = report.iterations;
+        self.stats.residual = report.residual;
+        grid.subtract_gradient(&pr.phi);
+        grid.divergence_into(&mut pr.rhs);
+        let rhs = &pr.rhs;
+        let after = par::sum(rhs.len(), |i| rhs[i] * rhs[i]).sqrt();
+        self.stats.divergence = if before > 0.0 { after / before } else { 0.0 };
+        grid.mark_valid_after_projection();
+        grid.extrapolate(p.kernel);
+    }
+}
+
+impl Projection {
+    /// Bytes held by the projection's buffers.
+    pub(super) fn memory_bytes(&self) -> usize {
+        (self.phi.capacity() + self.rhs.capacity()) * 8
+            + self.flags.capacity()
+            + self.scratch.memory_bytes()
+            + self.coefs.memory_bytes()
+    }
+
+    /// Rebuilds the Poisson operator's flags and coefficients from the
+    /// grid's current cell kinds.
+    pub(super) fn build(&mut self, grid: &MacGrid) {
+        Poisson {
+            kind: &grid.kind,
+            nx: grid.nx,
+            ny: grid.ny,
+            outside: grid.outside,
+            rows: grid.rows,
+        }
+        .flags(&mut self.flags);
+        self.coefs.build(&self.flags, grid.nx);
+    }
+}

@@ -1,0 +1,104 @@
+//! The `sort` stage: the particles' cell index, a counting sort by cell every
+//! substep, so each cell's particles are contiguous (`start[c]..start[c + 1]`).
+
+use super::FlipSolver;
+use super::transfer::cell_index;
+use crate::core::grid::{CellSort, DEAD, permute};
+use crate::core::par;
+use glam::Vec2;
+use rayon::prelude::*;
+
+/// The cell index and the permutation scratch.
+pub(super) struct CellIndex {
+    /// Cell of each particle (or `DEAD`).
+    pub(super) of: Vec<u32>,
+    /// The sort's permutation.
+    pub(super) order: Vec<u32>,
+    /// First particle of each cell, and the count at the end.
+    pub(super) start: Vec<u32>,
+    pub(super) sorter: CellSort,
+    /// Permutation scratch; between `g2p` and the advection it holds each
+    /// particle's grid velocity (the advection's first stage).
+    pub(super) sv: Vec<Vec2>,
+    pub(super) su: Vec<u32>,
+    /// Particles kept by the last sort.
+    pub(super) alive: usize,
+}
+
+impl CellIndex {
+    /// An index over `cells` cells.
+    pub(super) fn new(cells: usize) -> Self {
+        Self {
+            of: Vec::new(),
+            order: Vec::new(),
+            start: vec![0; cells + 1],
+            sorter: CellSort::default(),
+            sv: Vec::new(),
+            su: Vec::new(),
+            alive: 0,
+        }
+    }
+}
+
+impl FlipSolver {
+    /// Counting sort by cell; particles that left (open edge, sink) or hold a
+    /// non-finite value are dropped (the latter counted as an instability).
+    pub(super) fn sort(&mut self) {
+        let n = self.particles.len();
+        let cells = self.grid.nx * self.grid.ny;
+        let (origin, inv, nx, ny) = (
+            self.grid.origin,
+            1.0 / self.grid.h,
+            self.grid.nx,
+            self.grid.ny,
+        );
+        let pos = &self.particles.pos;
+        let vel = &self.particles.vel;
+        let b = &self.boundaries;
+        self.cells.of.resize(n, 0);
+        self.cells
+            .of
+            .par_iter_mut()
+            .with_min_len(1024)
+            .enumerate()
+            .for_each(|(i, c)| {
+                let p = pos[i];
+                *c = if !p.is_finite() || !vel[i].is_finite() || b.is_dead(p) {
+                    DEAD
+                } else {
+                    let g = (p - origin) * inv;
+                    let x = cell_index(g.x, nx - 1);
+                    let y = cell_index(g.y, ny - 1);
+                    (y * nx + x) as u32
+                };
+            });
+        self.stats.nonfinite_removed +=
+            par::count(n, |i| !(pos[i].is_finite() && vel[i].is_finite())) as u64;
+        self.cells.alive = self
+            .cells
+            .sorter
+            .count(&self.cells.of, cells, &mut self.cells.start);
+        // Already in cell order (nothing moved across a cell since the last
+        // sort): the permutation is the identity.
+        let cell_of = &self.cells.of;
+        if self.cells.alive == n
+            && (1..n)
+                .into_par_iter()
+                .with_min_len(4096)
+                .all(|i| cell_of[i - 1] <= cell_of[i])
+        {
+            return;
+        }
+        self.cells
+            .sorter
+            .place(&self.cells.of, &mut self.cells.order);
+        let (order, alive) = (&self.cells.order, self.cells.alive);
+        permute(order, alive, &mut self.particles.pos, &mut self.cells.sv);
+        permute(order, alive, &mut self.particles.vel, &mut self.cells.sv);
+        permute(order, alive, &mut self.particles.id, &mut self.cells.su);
+        if !self.transfer.cx.is_empty() {
+            permute(order, alive, &mut self.transfer.cx, &mut self.cells.sv);
+            permute(order, alive, &mut self.transfer.cy, &mut self.cells.sv);
+        }
+    }
+}

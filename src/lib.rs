@@ -39,7 +39,7 @@
 //! | [`SphPlugin`] | the SPH solver: allocates only when a domain asks for SPH |
 //! | [`FlipPlugin`] | the FLIP solver (PIC/FLIP/APIC, Jacobi or PCG projection): allocates only when a domain asks for FLIP |
 //! | [`LbmPlugin`] | the D2Q9 lattice Boltzmann solver (Navier–Stokes, shallow water): allocates only when a domain asks for LBM |
-//! | [`FluidScenePlugin`] | loads RON scenes from `assets/scenes` and spawns them |
+//! | [`FluidScenePlugin`] | RON scenes from files or through the asset server ([`scene::SceneAssets`]), spawned from a [`scene::SceneLibrary`] |
 //! | `FluidRenderPlugin` (feature `render`) | one dynamic mesh for all particles, wall meshes, wall dragging |
 //! | `FluidOverlayPlugin` (feature `egui`) | the egui profiling overlay with controls |
 //!
@@ -48,8 +48,10 @@
 //!
 //! # Architecture
 //!
-//! [`core`] is the engine-free solver core (no Bevy imports). Everything else is
-//! a thin Bevy layer over it.
+//! [`core`] is the engine-free solver core (no Bevy imports); every solver
+//! implements [`core::solver::FluidSolver`]. [`plugin::SolverPlugin`] is the one
+//! Bevy layer over any of them ([`SphPlugin`], [`FlipPlugin`] and [`LbmPlugin`]
+//! are it, for their solver); problems reach the game as [`FluidEvent`]s.
 #![warn(missing_docs)]
 
 pub mod colliders;

@@ -15,7 +15,9 @@
 //! `cargo bench --bench lbm` (sizes: `LBM_BENCH_SIZES=64,256,1024,2048`;
 //! `LBM_BENCH_MODELS=ns_bgk,ns_trt,swe`, `LBM_BENCH_THREADS=1,2`).
 
-use bevy_fluid::core::lbm::{Collision, LbmEdge, LbmModel, LbmParams, LbmSolver, ShallowWater};
+use bevy_fluid::core::lbm::{
+    Collision, LbmEdge, LbmModel, LbmParams, LbmSolver, LbmStage, ShallowWater,
+};
 use glam::Vec2;
 use std::time::Instant;
 
@@ -236,7 +238,7 @@ fn front(thread_counts: &[usize]) {
             }
         });
         let dt = t.elapsed().as_secs_f64() / steps as f64;
-        let front = s.timers().stages()[0].time.as_secs_f64() / steps as f64;
+        let front = s.timers().get(LbmStage::Front).as_secs_f64() / steps as f64;
         let shallow = (0..n)
             .flat_map(|y| (0..n).map(move |x| (x, y)))
             .filter(|&(x, y)| s.node(x, y).0 < 0.2 * h0)

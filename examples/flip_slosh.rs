@@ -17,10 +17,9 @@ use bevy_fluid::scene::SceneLibrary;
 #[path = "common/app.rs"]
 mod app;
 
-use app::{Shot, common_keys, default_plugins, fit_camera, load_scenes, scene_arg, screenshot};
+use app::{ExamplePlugin, default_plugins, scene_arg};
 
 fn main() {
-    let shot = Shot::from_args();
     let args: Vec<String> = std::env::args().collect();
     let coloring = if args.iter().any(|a| a == "--water") {
         ParticleColoring::Water
@@ -30,29 +29,17 @@ fn main() {
     App::new()
         .add_plugins(default_plugins("bevy_fluid: FLIP slosh"))
         .add_plugins(FluidPlugins::default())
-        .insert_resource(ClearColor(Color::srgb(0.06, 0.07, 0.09)))
-        .insert_resource(shot)
+        .add_plugins(ExamplePlugin {
+            scenes: &["flip_slosh", "flip_dam_break"],
+            first: scene_arg(),
+        })
         .insert_resource(coloring)
         // The coursework's ramp spans 2–8 units/s; at this scale 0–3 m/s shows the slosh.
         .insert_resource(ColorScale(3.0))
-        .add_systems(
-            Startup,
-            (
-                |mut commands: Commands| {
-                    commands.spawn(Camera2d);
-                },
-                load_scenes(&["flip_slosh", "flip_dam_break"], scene_arg()),
-            ),
-        )
-        .add_systems(
-            Update,
-            (
-                keys.run_if(resource_exists::<SceneLibrary>),
-                common_keys,
-                fit_camera,
-                screenshot,
-            ),
-        )
+        .add_systems(Startup, |mut commands: Commands| {
+            commands.spawn(Camera2d);
+        })
+        .add_systems(Update, keys.run_if(resource_exists::<SceneLibrary>))
         .run();
 }
 

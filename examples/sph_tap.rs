@@ -16,10 +16,9 @@ use bevy_fluid::scene::SceneLibrary;
 #[path = "common/app.rs"]
 mod app;
 
-use app::{Shot, common_keys, default_plugins, fit_camera, load_scenes, scene_arg, screenshot};
+use app::{ExamplePlugin, default_plugins, scene_arg};
 
 fn main() {
-    let shot = Shot::from_args();
     // `--water`: start with the water look (threshold + foam) instead of speed colours.
     let coloring = if std::env::args().any(|a| a == "--water") {
         ParticleColoring::Water
@@ -29,28 +28,13 @@ fn main() {
     App::new()
         .add_plugins(default_plugins("bevy_fluid: SPH tap"))
         .add_plugins(FluidPlugins::default())
-        .insert_resource(ClearColor(Color::srgb(0.06, 0.07, 0.09)))
-        .insert_resource(shot)
+        .add_plugins(ExamplePlugin {
+            scenes: &["sph_bath", "sph_jet", "sph_slides", "sph_fountain"],
+            first: scene_arg(),
+        })
         .insert_resource(coloring)
-        .add_systems(
-            Startup,
-            (
-                camera,
-                load_scenes(
-                    &["sph_bath", "sph_jet", "sph_slides", "sph_fountain"],
-                    scene_arg(),
-                ),
-            ),
-        )
-        .add_systems(
-            Update,
-            (
-                keys.run_if(resource_exists::<SceneLibrary>),
-                common_keys,
-                fit_camera,
-                screenshot,
-            ),
-        )
+        .add_systems(Startup, camera)
+        .add_systems(Update, keys.run_if(resource_exists::<SceneLibrary>))
         .run();
 }
 

@@ -415,10 +415,11 @@ fn emit<S: SolverIntegration>(
     let start = Instant::now();
     let f = &mut *fluid;
     f.emitted = false;
+    let spacing = f.solver.particle_spacing();
     let mut list: Vec<_> = emitters.iter_mut().collect();
     list.sort_by_key(|(e, ..)| *e);
     for (e, em, t, mut counter) in list {
-        let Some(spacing) = f.solver.particle_spacing() else {
+        let Some(spacing) = spacing else {
             let error = ParamError::new(
                 "emitter",
                 e,

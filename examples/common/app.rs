@@ -11,7 +11,7 @@ use bevy_fluid::scene::SceneAssets;
 
 /// `--screenshot PATH --frames N`: save a screenshot after N frames, then exit.
 #[derive(Resource, Default)]
-pub struct Shot {
+struct Shot {
     path: Option<String>,
     frames: u32,
     frame: u32,
@@ -19,7 +19,7 @@ pub struct Shot {
 
 impl Shot {
     /// From the command line.
-    pub fn from_args() -> Self {
+    fn from_args() -> Self {
         let mut shot = Shot {
             frames: 180,
             ..default()
@@ -37,11 +37,7 @@ impl Shot {
 }
 
 /// Saves the screenshot and exits when asked to.
-pub fn screenshot(
-    mut commands: Commands,
-    mut shot: ResMut<Shot>,
-    mut exit: MessageWriter<AppExit>,
-) {
+fn screenshot(mut commands: Commands, mut shot: ResMut<Shot>, mut exit: MessageWriter<AppExit>) {
     let Some(path) = shot.path.clone() else {
         return;
     };
@@ -57,7 +53,7 @@ pub fn screenshot(
 }
 
 /// Centres the camera on a new or changed domain and fits it in the window.
-pub fn fit_camera(
+fn fit_camera(
     domains: Query<&FluidDomain, Changed<FluidDomain>>,
     mut cams: Query<(&mut Transform, &mut Projection), With<Camera2d>>,
 ) {
@@ -76,7 +72,7 @@ pub fn fit_camera(
 }
 
 /// `F1` shows or hides the profiler overlay; `Q`/`E` turn the held wall.
-pub fn common_keys(
+fn common_keys(
     input: Res<ButtonInput<KeyCode>>,
     #[cfg(feature = "egui")] mut overlay: ResMut<bevy_fluid::ui::OverlayState>,
     mut drag: ResMut<WallDrag>,
@@ -115,9 +111,28 @@ fn assets() -> AssetPlugin {
     }
 }
 
+/// What every windowed example shares: the screenshot option, the
+/// background, the scenes (`assets/scenes/<name>.ron` through the asset
+/// server, starting with `names[first]`), the common keys and the fitted camera.
+pub struct ExamplePlugin {
+    /// Scene file names, in key order.
+    pub scenes: &'static [&'static str],
+    /// The scene to start with.
+    pub first: usize,
+}
+
+impl Plugin for ExamplePlugin {
+    fn build(&self, app: &mut App) {
+        app.insert_resource(Shot::from_args())
+            .insert_resource(ClearColor(Color::srgb(0.06, 0.07, 0.09)))
+            .add_systems(Startup, load_scenes(self.scenes, self.first))
+            .add_systems(Update, (common_keys, fit_camera, screenshot));
+    }
+}
+
 /// A startup system loading `assets/scenes/<name>.ron` for each name through
 /// the asset server, starting with `names[first]`.
-pub fn load_scenes(
+fn load_scenes(
     names: &'static [&'static str],
     first: usize,
 ) -> impl FnMut(Commands, Res<AssetServer>) {

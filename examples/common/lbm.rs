@@ -1,6 +1,6 @@
 //! Shared app of the two LBM examples (not an example itself).
 
-use crate::app::{Shot, common_keys, default_plugins, fit_camera, load_scenes, screenshot};
+use crate::app::{ExamplePlugin, default_plugins};
 use bevy::prelude::*;
 use bevy_fluid::prelude::*;
 use bevy_fluid::render::{LbmField, LbmView};
@@ -8,31 +8,18 @@ use bevy_fluid::scene::SceneLibrary;
 
 /// Opens a window on scene `assets/scenes/<scene>.ron`.
 pub fn run(title: &str, scene: &'static [&'static str], field: LbmField) {
-    let shot = Shot::from_args();
     App::new()
         .add_plugins(default_plugins(title))
         .add_plugins(FluidPlugins::default())
-        .insert_resource(ClearColor(Color::srgb(0.06, 0.07, 0.09)))
+        .add_plugins(ExamplePlugin {
+            scenes: scene,
+            first: 0,
+        })
         .insert_resource(LbmView { field, ..default() })
-        .insert_resource(shot)
-        .add_systems(
-            Startup,
-            (
-                |mut commands: Commands| {
-                    commands.spawn(Camera2d);
-                },
-                load_scenes(scene, 0),
-            ),
-        )
-        .add_systems(
-            Update,
-            (
-                keys.run_if(resource_exists::<SceneLibrary>),
-                common_keys,
-                fit_camera,
-                screenshot,
-            ),
-        )
+        .add_systems(Startup, |mut commands: Commands| {
+            commands.spawn(Camera2d);
+        })
+        .add_systems(Update, keys.run_if(resource_exists::<SceneLibrary>))
         .run();
 }
 

@@ -87,6 +87,15 @@ pub fn check_open(field: &str, value: f32, lo: f32, hi: f32) -> Result<(), Param
     }
 }
 
+/// Checks an update's time step: finite and > 0 s.
+pub fn check_dt(dt: f32) -> Result<(), ParamError> {
+    if dt.is_finite() && dt > 0.0 {
+        Ok(())
+    } else {
+        Err(ParamError::new("dt", dt, "a finite time step > 0 s"))
+    }
+}
+
 /// Checks that both components are finite.
 pub fn check_finite_vec(field: &str, v: glam::Vec2) -> Result<(), ParamError> {
     if v.is_finite() {

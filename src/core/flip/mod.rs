@@ -231,11 +231,7 @@ impl FlipSolver {
     /// changes with a new solver.
     pub fn set_params(&mut self, params: FlipParams) -> Result<(), ParamError> {
         params.validate()?;
-        let o = &self.params;
-        if params.cell_size != o.cell_size
-            || params.particles_per_cell != o.particles_per_cell
-            || params.container != o.container
-        {
+        if !self.keeps_grid(&params) {
             return Err(ParamError::new(
                 "cell_size",
                 params.cell_size,
@@ -251,6 +247,15 @@ impl FlipSolver {
         }
         self.params = params;
         Ok(())
+    }
+
+    /// `true` when `p` keeps the grid this solver was built for (cell size,
+    /// seeding and container).
+    pub fn keeps_grid(&self, p: &FlipParams) -> bool {
+        let o = &self.params;
+        p.cell_size == o.cell_size
+            && p.particles_per_cell == o.particles_per_cell
+            && p.container == o.container
     }
 
     /// Grid size in cells.
@@ -378,9 +383,7 @@ impl FlipSolver {
     }
 
     fn step_inner(&mut self, dt: f32) -> Result<(), ParamError> {
-        if !(dt.is_finite() && dt > 0.0) {
-            return Err(ParamError::new("dt", dt, "a finite time step > 0 s"));
-        }
+        crate::core::error::check_dt(dt)?;
         self.timers.reset();
         let p = self.params;
         let wall = self.boundaries.max_wall_speed(dt);

@@ -33,11 +33,7 @@ impl FluidSolver for FlipSolver {
 
     /// The grid is built for one cell size, seeding, container and box.
     fn needs_rebuild(&self, p: &FlipParams, b: &Boundaries) -> bool {
-        let o = &self.params;
-        o.cell_size != p.cell_size
-            || o.particles_per_cell != p.particles_per_cell
-            || o.container != p.container
-            || self.boundaries.domain != b.domain
+        !self.keeps_grid(p) || self.boundaries.domain != b.domain
     }
 
     fn set_domain(&mut self, b: &Boundaries) {

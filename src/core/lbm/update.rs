@@ -62,9 +62,7 @@ impl FluidSolver for LbmSolver {
     }
 
     fn update(&mut self, dt: f32, notices: &mut Vec<SolverNotice>) -> Result<(), SolverError> {
-        if !(dt.is_finite() && dt > 0.0) {
-            return Err(ParamError::new("dt", dt, "a finite time step > 0 s").into());
-        }
+        crate::core::error::check_dt(dt)?;
         self.timers.reset();
         self.steps_last_update = 0;
         let walls = std::mem::take(&mut self.walls);

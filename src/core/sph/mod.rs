@@ -376,9 +376,7 @@ impl SphSolver {
     }
 
     fn step_inner(&mut self, dt: f32) -> Result<(), ParamError> {
-        if !(dt.is_finite() && dt > 0.0) {
-            return Err(ParamError::new("dt", dt, "a finite time step > 0 s"));
-        }
+        crate::core::error::check_dt(dt)?;
         self.timers.reset();
         self.wall_speed = self.boundaries.max_wall_speed(dt);
         let p = self.params;

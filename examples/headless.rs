@@ -1,14 +1,11 @@
-//! Runs a scene without a window and reports timings and diagnostics.
+//! Runs a scene without a window and reports timings, diagnostics and every
+//! problem the solver reported. Exits 1 on a bad scene or output path, 3 when
+//! the run ended frozen or with non-finite values (see [`bevy_fluid::headless`]).
 //!
 //! `cargo run --release --example headless -- --scene assets/scenes/sph_dam_break_50k.ron --steps 100 [--threads 2] [--json out.json] [--dump particles.csv]`
 
-use bevy::diagnostic::DiagnosticsStore;
-use bevy::prelude::*;
-use bevy::time::TimeUpdateStrategy;
-use bevy_fluid::diagnostics::FluidProfile;
-use bevy_fluid::plugin::stage_names;
+use bevy_fluid::headless::HeadlessRun;
 use bevy_fluid::prelude::*;
-use bevy_fluid::scene::SceneLibrary;
 use std::collections::BTreeMap;
 use std::io::Write;
 
@@ -69,95 +66,31 @@ fn main() {
             std::process::exit(1);
         }
     };
-    let mut app = App::new();
-    app.add_plugins((MinimalPlugins, FluidPlugins::default().headless()))
-        .insert_resource(Time::<Fixed>::from_seconds(scene.time_step as f64))
-        .insert_resource(TimeUpdateStrategy::FixedTimesteps(1))
-        .insert_resource(SceneLibrary::new(vec![scene.clone()]));
-    app.finish();
-    app.cleanup();
-    let mut stage_sum: BTreeMap<String, (f64, bool)> = BTreeMap::new();
-    let mut update_ms = 0.0;
-    let mut substeps = 0u64;
-    let mut guard = 0;
-    while app.world().resource::<FluidClock>().updates < args.steps && guard < args.steps + 10 {
-        let before = app.world().resource::<FluidClock>().updates;
-        app.update();
-        guard += 1;
-        if app.world().resource::<FluidClock>().updates > before {
-            let p = app.world().resource::<FluidProfile>();
-            update_ms += p.update_ms;
-            substeps += p.substeps as u64;
-            for s in &p.stages {
-                let e = stage_sum.entry(s.name.to_string()).or_insert((0.0, false));
-                e.0 += s.ms;
-                e.1 |= s.ran;
-            }
+    // Fail before the run, not after it, when an output cannot be written.
+    for path in [&args.json, &args.dump].into_iter().flatten() {
+        if let Err(e) = std::fs::File::create(path) {
+            eprintln!("error: cannot write {path}: {e}");
+            std::process::exit(1);
         }
     }
-    let world = app.world();
-    let updates = world.resource::<FluidClock>().updates.max(1);
-    // What the active solver holds, whichever it is.
-    struct Summary {
-        elements: usize,
-        unit: &'static str,
-        memory: usize,
-        nonfinite: u64,
-        forces: Vec<[f32; 2]>,
-        stage_names: Vec<&'static str>,
-    }
-    // The particle solvers report alike.
-    let particles = |p: &bevy_fluid::core::particles::Particles,
-                     memory: usize,
-                     removed: u64,
-                     stage_names: Vec<&'static str>| Summary {
-        elements: p.len(),
-        unit: "particles",
-        memory,
-        nonfinite: p.nonfinite() as u64 + removed,
-        forces: Vec::new(),
-        stage_names,
-    };
-    let summary = if let Some(f) = world.get_resource::<SphFluid>() {
-        let s = &f.solver;
-        particles(
-            &s.particles,
-            s.memory_bytes(),
-            s.stats.nonfinite_removed,
-            stage_names::<bevy_fluid::core::sph::SphSolver>().collect(),
-        )
-    } else if let Some(f) = world.get_resource::<FlipFluid>() {
-        let s = &f.solver;
-        particles(
-            &s.particles,
-            s.memory_bytes(),
-            s.stats.nonfinite_removed,
-            stage_names::<bevy_fluid::core::flip::FlipSolver>().collect(),
-        )
-    } else if let Some(f) = world.get_resource::<LbmFluid>() {
-        let s = &f.solver;
-        let (w, h) = s.size();
-        Summary {
-            elements: w * h,
-            unit: "lattice nodes",
-            memory: s.memory_bytes(),
-            nonfinite: s.nonfinite() as u64,
-            forces: s.collider_forces().iter().map(|v| [v.x, v.y]).collect(),
-            stage_names: stage_names::<bevy_fluid::core::lbm::LbmSolver>().collect(),
+    let run = match HeadlessRun::new(&scene).run(args.steps) {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("error: {}: {e}", args.scene);
+            std::process::exit(1);
         }
-    } else {
-        eprintln!("error: the scene produced no solver (see the log above)");
-        std::process::exit(1);
     };
+    let r = &run.report;
+    let updates = r.updates.max(1);
     let threads = rayon::current_num_threads();
     println!(
         "scene {:?}: {} updates, {} solver steps, {} {}, {} threads",
-        scene.name, updates, substeps, summary.elements, summary.unit, threads
+        r.scene, r.updates, r.substeps, r.elements, r.unit, threads
     );
     println!("{:<12} {:>10} {:>7}", "stage", "ms/update", "share");
-    let total: f64 = stage_sum.values().map(|v| v.0).sum::<f64>().max(1e-12);
-    for &name in &summary.stage_names {
-        if let Some((ms, ran)) = stage_sum.get(name) {
+    let total: f64 = r.stages.values().map(|v| v.0).sum::<f64>().max(1e-12);
+    for &name in &r.stage_names {
+        if let Some((ms, ran)) = r.stages.get(name) {
             if *ran {
                 println!(
                     "{name:<12} {:>10.3} {:>6.1}%",
@@ -169,25 +102,21 @@ fn main() {
             }
         }
     }
-    let ms_per_update = update_ms / updates as f64;
-    let ms_per_step = update_ms / substeps.max(1) as f64;
+    let ms_per_update = r.update_ms / updates as f64;
+    let ms_per_step = r.update_ms / r.substeps.max(1) as f64;
     println!("ms/update {ms_per_update:.3}  ms/step {ms_per_step:.4}");
-    let store = world.resource::<DiagnosticsStore>();
-    let mut diag = BTreeMap::new();
-    for d in store.iter() {
-        let path = d.path().as_str();
-        if path.starts_with("fluid/")
-            && let Some(v) = d.value()
-        {
-            diag.insert(path.to_string(), v);
-        }
-    }
-    for (k, v) in &diag {
+    for (k, v) in &r.diagnostics {
         println!("  {k} = {v}");
     }
-    let nonfinite = summary.nonfinite;
+    for p in &r.problems {
+        println!(
+            "{}: {} (×{}, first at update {})",
+            p.kind, p.message, p.count, p.first_update
+        );
+    }
     if let Some(path) = &args.json {
-        let stages: BTreeMap<_, _> = stage_sum
+        let stages: BTreeMap<_, _> = r
+            .stages
             .iter()
             .map(|(k, v)| {
                 (
@@ -196,60 +125,83 @@ fn main() {
                 )
             })
             .collect();
+        let problems: Vec<_> = r
+            .problems
+            .iter()
+            .map(|p| {
+                serde_json::json!({
+                    "kind": p.kind,
+                    "message": p.message,
+                    "count": p.count,
+                    "first_update": p.first_update,
+                })
+            })
+            .collect();
         let j = serde_json::json!({
-            "scene": scene.name,
+            "scene": r.scene,
             "file": args.scene,
-            "steps": updates,
+            "steps": r.updates,
             "threads": threads,
-            "elements": summary.elements,
-            "element_kind": summary.unit,
+            "elements": r.elements,
+            "element_kind": r.unit,
             "ms_per_step": ms_per_step,
-            "substeps": substeps,
+            "substeps": r.substeps,
             "ms_per_update": ms_per_update,
             "stages": stages,
-            "skipped": stage_sum.iter().filter(|(_, v)| !v.1).map(|(k, _)| k.clone()).collect::<Vec<_>>(),
-            "nonfinite": nonfinite,
-            "memory_bytes": summary.memory,
-            "bytes_per_element": summary.memory as f64 / summary.elements.max(1) as f64,
-            "collider_forces": summary.forces,
-            "diagnostics": diag,
+            "skipped": r.stages.iter().filter(|(_, v)| !v.1).map(|(k, _)| k.clone()).collect::<Vec<_>>(),
+            "nonfinite": r.nonfinite,
+            "frozen": r.frozen,
+            "problems": problems,
+            "exit_code": r.exit_code(),
+            "memory_bytes": r.memory,
+            "bytes_per_element": r.memory as f64 / r.elements.max(1) as f64,
+            "collider_forces": r.forces,
+            "diagnostics": r.diagnostics,
         });
-        std::fs::write(path, serde_json::to_string_pretty(&j).unwrap()).expect("write json");
+        if let Err(e) = std::fs::write(path, serde_json::to_string_pretty(&j).unwrap()) {
+            eprintln!("error: cannot write {path}: {e}");
+            std::process::exit(1);
+        }
     }
-    if let Some(path) = &args.dump {
-        let mut f = std::io::BufWriter::new(std::fs::File::create(path).expect("create csv"));
-        let particles = world
-            .get_resource::<SphFluid>()
-            .map(|f| &f.solver.particles)
-            .or(world
-                .get_resource::<FlipFluid>()
-                .map(|f| &f.solver.particles));
-        if let Some(p) = particles {
-            writeln!(f, "id,x,y,vx,vy").unwrap();
-            for i in 0..p.len() {
-                writeln!(
-                    f,
-                    "{},{},{},{},{}",
-                    p.id[i], p.pos[i].x, p.pos[i].y, p.vel[i].x, p.vel[i].y
-                )
-                .unwrap();
-            }
-        } else if let Some(fluid) = world.get_resource::<LbmFluid>() {
-            // Node centres (m); density (NS, lattice units) or depth (m); velocity (m/s).
-            let s = &fluid.solver;
-            let (w, h) = s.size();
-            writeln!(f, "x,y,value,u,v,solid").unwrap();
-            for y in 0..h {
-                for x in 0..w {
-                    let p = s.node_pos(x, y);
-                    let (r, u, solid) = s.node(x, y);
-                    writeln!(f, "{},{},{},{},{},{}", p.x, p.y, r, u.x, u.y, solid as u8).unwrap();
-                }
+    if let Some(path) = &args.dump
+        && let Err(e) = dump(&run, path)
+    {
+        eprintln!("error: cannot write {path}: {e}");
+        std::process::exit(1);
+    }
+    if r.nonfinite > 0 {
+        eprintln!("error: {} non-finite values", r.nonfinite);
+    }
+    if r.frozen {
+        eprintln!("error: the run ended frozen (its last update failed)");
+    }
+    std::process::exit(r.exit_code());
+}
+
+/// Particles (`id,x,y,vx,vy`) or lattice nodes (`x,y,value,u,v,solid`) as CSV.
+fn dump(run: &HeadlessRun, path: &str) -> std::io::Result<()> {
+    let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
+    if let Some(p) = run.particles() {
+        writeln!(f, "id,x,y,vx,vy")?;
+        for i in 0..p.len() {
+            writeln!(
+                f,
+                "{},{},{},{},{}",
+                p.id[i], p.pos[i].x, p.pos[i].y, p.vel[i].x, p.vel[i].y
+            )?;
+        }
+    } else if let Some(fluid) = run.app.world().get_resource::<LbmFluid>() {
+        // Node centres (m); density (NS, lattice units) or depth (m); velocity (m/s).
+        let s = &fluid.solver;
+        let (w, h) = s.size();
+        writeln!(f, "x,y,value,u,v,solid")?;
+        for y in 0..h {
+            for x in 0..w {
+                let p = s.node_pos(x, y);
+                let (r, u, solid) = s.node(x, y);
+                writeln!(f, "{},{},{},{},{},{}", p.x, p.y, r, u.x, u.y, solid as u8)?;
             }
         }
     }
-    if nonfinite > 0 {
-        eprintln!("error: {nonfinite} non-finite values");
-        std::process::exit(3);
-    }
+    f.flush()
 }

@@ -2,9 +2,12 @@
 //! initial fluid blocks.
 
 use crate::core::boundary::{Contact, EdgeKind};
-use crate::core::error::{ParamError, check_min, check_range};
+use crate::core::error::{ParamError, check_range};
 use crate::core::flip::FlipParams;
 use crate::core::lbm::LbmParams;
+use crate::core::limits::{
+    MAX_EMITTER_RATE, MAX_ITERATIONS, MAX_LENGTH, MAX_SPEED, MIN_LENGTH, check_count, check_length,
+};
 use crate::core::sph::SphParams;
 use bevy::prelude::*;
 use bevy::reflect::impl_reflect_opaque;
@@ -170,23 +173,49 @@ impl FluidDomain {
     /// Validates sizes and contact parameters (solver parameters are checked by the solver).
     pub fn validate(&self) -> Result<(), ParamError> {
         crate::core::error::check_finite_vec("min", self.min)?;
+        // An LBM domain's box follows from its lattice: the lattice is the field at fault.
+        if let SolverKind::Lbm(p) = &self.solver {
+            return p.validate().map_err(|e| e.within("solver"));
+        }
         crate::core::error::check_finite_vec("max", self.max)?;
-        if !(self.max.x > self.min.x && self.max.y > self.min.y) {
+        let size = self.max - self.min;
+        if !(size.x > 0.0 && size.y > 0.0 && size.max_element() <= MAX_LENGTH) {
             return Err(ParamError::new(
                 "max",
                 self.max,
                 format!(
-                    "greater than min {} on both axes (a non-empty box)",
+                    "greater than min {} on both axes (a non-empty box), at most {MAX_LENGTH} m across",
                     self.min
                 ),
             ));
         }
         check_range("restitution", self.restitution, 0.0, 1.0)?;
         check_range("friction", self.friction, 0.0, 1.0)?;
+        check_count(
+            "initial_relaxation",
+            self.initial_relaxation,
+            0,
+            MAX_ITERATIONS,
+        )?;
         match &self.solver {
-            SolverKind::Sph(p) => p.validate().map_err(|e| e.within("sph")),
-            SolverKind::Lbm(p) => p.validate().map_err(|e| e.within("lbm")),
-            SolverKind::Flip(p) => p.validate().map_err(|e| e.within("flip")),
+            SolverKind::Sph(p) => p.validate().map_err(|e| e.within("solver")),
+            SolverKind::Lbm(_) => Ok(()),
+            SolverKind::Flip(p) => {
+                p.validate().map_err(|e| e.within("solver"))?;
+                // The grid the solver would build (checked here, not only in the log).
+                crate::core::flip::FlipSolver::grid_for(p, size)
+                    .map(|_| ())
+                    .map_err(|e| e.within("solver"))
+            }
+        }
+    }
+
+    /// Particle spacing of a particle solver (m).
+    pub fn particle_spacing(&self) -> Option<f32> {
+        match &self.solver {
+            SolverKind::Sph(p) => Some(p.particle_spacing),
+            SolverKind::Flip(p) => Some(p.cell_size / (p.seeds_per_axis().max(1) as f32)),
+            SolverKind::Lbm(_) => None,
         }
     }
 }
@@ -223,25 +252,23 @@ impl WallShape {
     pub fn to_shared(&self) -> Result<SharedShape, ParamError> {
         match self {
             WallShape::Cuboid { half_extents: h } => {
-                check_min("half_extents.x", h.x, 0.0, false)?;
-                check_min("half_extents.y", h.y, 0.0, false)?;
+                check_length("half_extents.x", h.x)?;
+                check_length("half_extents.y", h.y)?;
                 Ok(SharedShape::cuboid(h.x, h.y))
             }
             WallShape::Ball { radius } => {
-                check_min("radius", *radius, 0.0, false)?;
+                check_length("radius", *radius)?;
                 Ok(SharedShape::ball(*radius))
             }
             WallShape::Capsule {
                 half_length,
                 radius,
             } => {
-                check_min("half_length", *half_length, 0.0, true)?;
-                check_min("radius", *radius, 0.0, false)?;
+                check_range("half_length", *half_length, 0.0, MAX_LENGTH)?;
+                check_length("radius", *radius)?;
                 Ok(SharedShape::capsule_x(*half_length, *radius))
             }
-            WallShape::Polygon { points } => SharedShape::convex_hull(points).ok_or_else(|| {
-                ParamError::new("points", points.len(), "at least 3 non-collinear points")
-            }),
+            WallShape::Polygon { points } => polygon(points),
         }
     }
 
@@ -385,9 +412,9 @@ impl FluidEmitter {
                 "a non-zero vector",
             ));
         }
-        check_min("speed", self.speed, 0.0, true)?;
-        check_min("rate", self.rate, 0.0, true)?;
-        check_min("width", self.width, 0.0, true)
+        check_range("speed", self.speed, 0.0, MAX_SPEED)?;
+        check_range("rate", self.rate, 0.0, MAX_EMITTER_RATE)?;
+        check_range("width", self.width, 0.0, MAX_LENGTH)
     }
 }
 
@@ -420,4 +447,60 @@ pub struct FluidBlock {
     pub max: Vec2,
     /// Initial velocity (m/s).
     pub velocity: Vec2,
+}
+
+/// Most vertices of a polygon shape.
+pub const MAX_POLYGON_POINTS: usize = 1024;
+
+/// The convex hull of `points`, after the checks that keep parry2d's hull
+/// builder from panicking: 3 to [`MAX_POLYGON_POINTS`] finite points spanning
+/// at least [`MIN_LENGTH`] and not all on one line.
+fn polygon(points: &[Vec2]) -> Result<SharedShape, ParamError> {
+    let bad = || {
+        Err(ParamError::new(
+            "points",
+            format!("{} points", points.len()),
+            format!(
+                "3 to {MAX_POLYGON_POINTS} finite points spanning at least {MIN_LENGTH} m, not all on one line"
+            ),
+        ))
+    };
+    if points.len() < 3 || points.len() > MAX_POLYGON_POINTS {
+        return bad();
+    }
+    if let Some(i) = points
+        .iter()
+        .position(|p| !p.is_finite() || p.abs().max_element() > MAX_LENGTH)
+    {
+        return Err(ParamError::new(
+            format!("points[{i}]"),
+            points[i],
+            format!("finite components within ±{MAX_LENGTH} m"),
+        ));
+    }
+    // Farthest point from the first, then the largest distance off that line.
+    let p0 = points[0];
+    let p1 = points
+        .iter()
+        .copied()
+        .max_by(|a, b| a.distance_squared(p0).total_cmp(&b.distance_squared(p0)))
+        .unwrap_or(p0);
+    let span = p0.distance(p1);
+    if span < MIN_LENGTH {
+        return bad();
+    }
+    let axis = (p1 - p0) / span;
+    let off = points
+        .iter()
+        .map(|p| axis.perp_dot(*p - p0).abs())
+        .fold(0.0f32, f32::max);
+    if off < MIN_LENGTH.max(1e-6 * span) {
+        return bad();
+    }
+    // The checks above are what parry2d needs; the guard keeps a panic out
+    // of the caller should a point set still trip it.
+    let hull = std::panic::catch_unwind(|| SharedShape::convex_hull(points))
+        .ok()
+        .flatten();
+    hull.map_or_else(bad, Ok)
 }

@@ -59,6 +59,7 @@ pub mod components;
 pub mod core;
 pub mod diagnostics;
 pub mod flip;
+pub mod headless;
 pub mod lbm;
 pub mod plugin;
 #[cfg(feature = "render")]

@@ -20,6 +20,7 @@ use crate::components::{
 use crate::core::boundary::{Collider, Contact, Sink};
 use crate::core::emitter::EmitterSpec;
 use crate::core::error::ParamError;
+use crate::core::limits::{MAX_ITERATIONS, MAX_PARTICLES, MAX_SPEED, check_magnitude};
 use crate::core::solver::{FluidSolver, SolverError, SolverNotice};
 use crate::core::timing::Stage;
 use crate::diagnostics::{FluidProfile, HISTORY, StageReport};
@@ -81,6 +82,8 @@ pub struct Fluid<S: FluidSolver> {
     pub update_time: Duration,
     /// The last problem (invalid parameter, instability, bounded work), for UIs.
     pub last_error: Option<FluidProblem>,
+    /// Problems reported since the domain was created.
+    pub problems: u64,
 }
 
 impl<S: FluidSolver> Fluid<S> {
@@ -93,6 +96,7 @@ impl<S: FluidSolver> Fluid<S> {
             emitted: false,
             update_time: Duration::ZERO,
             last_error: None,
+            problems: 0,
         }
     }
 
@@ -125,6 +129,7 @@ impl<S: FluidSolver> Fluid<S> {
             problem: problem.clone(),
         });
         self.last_error = Some(problem);
+        self.problems += 1;
     }
 }
 
@@ -164,6 +169,8 @@ pub struct SolverPaths {
     pub substeps: DiagnosticPath,
     /// Bytes held by the solver.
     pub memory: DiagnosticPath,
+    /// Problems reported since the domain was created.
+    pub problems: DiagnosticPath,
     /// The solver's own counters, with their suffixes.
     pub counters: &'static [(DiagnosticPath, &'static str)],
 }
@@ -235,9 +242,13 @@ impl<S: SolverIntegration> Plugin for SolverPlugin<S> {
                     .with_max_history_length(HISTORY),
             );
         }
-        let counters = [(&paths.substeps, ""), (&paths.memory, " B")]
-            .into_iter()
-            .chain(paths.counters.iter().map(|(p, s)| (p, *s)));
+        let counters = [
+            (&paths.substeps, ""),
+            (&paths.memory, " B"),
+            (&paths.problems, ""),
+        ]
+        .into_iter()
+        .chain(paths.counters.iter().map(|(p, s)| (p, *s)));
         for (path, suffix) in counters {
             app.register_diagnostic(
                 Diagnostic::new(path.clone())
@@ -388,19 +399,46 @@ fn fill_blocks<S: SolverIntegration>(
     mut fluid: ResMut<Fluid<S>>,
     blocks: Query<(Entity, &FluidBlock)>,
     domains: Query<&FluidDomain>,
+    mut events: MessageWriter<FluidEvent>,
 ) {
     if blocks.is_empty() || fluid.solver.particle_spacing().is_none() {
         return;
     }
     let mut list: Vec<_> = blocks.iter().collect();
     list.sort_by_key(|(e, _)| *e);
+    let domain = domains.get(fluid.domain).ok();
+    let (dmin, dmax) = domain.map_or((Vec2::MIN, Vec2::MAX), |d| (d.min, d.max));
+    let spacing = fluid.solver.particle_spacing().unwrap_or(1.0) as f64;
     for (e, b) in list {
-        fluid.solver.fill_rect(b.min, b.max, b.velocity);
         commands.entity(e).despawn();
+        // Filled inside the domain only, and never past the particle limit.
+        let (min, max) = (b.min.max(dmin), b.max.min(dmax));
+        let size = (max - min).max(Vec2::ZERO);
+        let count = (size.x as f64 / spacing).floor() * (size.y as f64 / spacing).floor();
+        let room = MAX_PARTICLES.saturating_sub(fluid.solver.elements()) as f64;
+        let problem = if !(b.min.is_finite() && b.max.is_finite()) {
+            Some(ParamError::new("block", (b.min, b.max), "finite corners"))
+        } else if let Err(err) = check_magnitude("velocity", b.velocity, MAX_SPEED, "m/s") {
+            Some(err.within("block"))
+        } else if count.is_nan() || count > room {
+            Some(ParamError::new(
+                "block",
+                format!("{count:.3e} particles"),
+                format!("at most {MAX_PARTICLES} particles in the domain ({room} more)"),
+            ))
+        } else {
+            None
+        };
+        match problem {
+            Some(error) => fluid.report(e, FluidProblem::Rejected(error), &mut events),
+            None if size.x > 0.0 && size.y > 0.0 => {
+                fluid.solver.fill_rect(min, max, b.velocity);
+            }
+            None => {}
+        }
     }
-    let relax = domains
-        .get(fluid.domain)
-        .map(|d| d.initial_relaxation)
+    let relax = domain
+        .map(|d| d.initial_relaxation.min(MAX_ITERATIONS))
         .unwrap_or(0);
     fluid.solver.relax(relax);
 }
@@ -442,7 +480,12 @@ fn emit<S: SolverIntegration>(
             speed: em.speed,
             rate: em.rate,
             width: em.width.max(spacing),
-            max_particles: em.max_particles,
+            // Every emitter stops at the crate's particle limit.
+            max_particles: Some(
+                em.max_particles
+                    .unwrap_or(u32::MAX)
+                    .min(MAX_PARTICLES as u32),
+            ),
         };
         let alive = f.solver.elements();
         let solver = &mut f.solver;
@@ -509,6 +552,7 @@ fn write_diagnostics<S: SolverIntegration>(
     diagnostics.add_measurement(&paths.step, || ms(fluid.update_time));
     diagnostics.add_measurement(&paths.substeps, || s.substeps() as f64);
     diagnostics.add_measurement(&paths.memory, || s.memory_bytes() as f64);
+    diagnostics.add_measurement(&paths.problems, || fluid.problems as f64);
     S::write_counters(&fluid, &mut diagnostics);
     *profile = FluidProfile {
         solver: s.label(),

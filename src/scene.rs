@@ -23,6 +23,12 @@ use crate::components::{
 };
 use crate::core::boundary::EdgeKind;
 use crate::core::error::ParamError;
+use crate::core::limits::{MAX_PARTICLES, MAX_SPEED};
+
+/// Largest scene file (bytes).
+pub const MAX_SCENE_BYTES: usize = 1 << 20;
+/// Most backslash escapes in a scene file.
+pub const MAX_ESCAPES: usize = 10_000;
 use bevy::asset::io::Reader;
 use bevy::asset::{AssetLoader, AssetPath, LoadContext};
 use bevy::prelude::*;
@@ -199,6 +205,20 @@ pub enum SceneError {
 impl FluidScene {
     /// Parses and validates RON text; `file` names the source in errors.
     pub fn from_ron(text: &str, file: &str) -> Result<Self, SceneError> {
+        // Scene files are small; RON's string unescaping is quadratic in the
+        // escapes, so a hostile file is refused before parsing.
+        let escapes = text.bytes().filter(|&b| b == b'\\').count();
+        if text.len() > MAX_SCENE_BYTES || escapes > MAX_ESCAPES {
+            return Err(SceneError::Parse {
+                file: file.to_string(),
+                line: 1,
+                column: 1,
+                message: format!(
+                    "a scene file holds at most {MAX_SCENE_BYTES} bytes and {MAX_ESCAPES} backslash escapes (this one: {} bytes, {escapes} escapes)",
+                    text.len()
+                ),
+            });
+        }
         let scene: FluidScene = ron::from_str(text).map_err(|e| SceneError::Parse {
             file: file.to_string(),
             line: e.position.line,
@@ -216,22 +236,41 @@ impl FluidScene {
     pub fn load(path: impl AsRef<Path>) -> Result<Self, SceneError> {
         let path = path.as_ref();
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| SceneError::Io {
+        let bytes = std::fs::read(path).map_err(|e| SceneError::Io {
             file: file.clone(),
             message: e.to_string(),
         })?;
-        Self::from_ron(&text, &file)
+        let text = std::str::from_utf8(&bytes).map_err(|e| {
+            // Where the first invalid byte is, as a line and column.
+            let ok = &bytes[..e.valid_up_to()];
+            let line = ok.iter().filter(|&&b| b == b'\n').count() + 1;
+            let column = ok.iter().rev().take_while(|&&b| b != b'\n').count() + 1;
+            SceneError::Parse {
+                file: file.clone(),
+                line,
+                column,
+                message: "invalid UTF-8 (scene files are UTF-8 text)".to_string(),
+            }
+        })?;
+        Self::from_ron(text, &file)
     }
 
     /// Checks every value, naming the field.
     pub fn validate(&self) -> Result<(), ParamError> {
+        use crate::core::error::check_finite_vec;
         crate::core::error::check_range("time_step", self.time_step, 1e-6, 1.0)?;
-        self.domain_component()
-            .validate()
-            .map_err(|e| e.within("domain"))?;
+        // Solver errors keep their own path (`solver.*`, as in the file).
+        self.domain_component().validate().map_err(|e| {
+            if e.field.starts_with("solver.") {
+                e
+            } else {
+                e.within("domain")
+            }
+        })?;
         for (i, w) in self.walls.iter().enumerate() {
             let at = format!("walls[{i}]");
-            crate::core::error::check_finite_vec("position", w.position)
+            check_finite_vec("position", w.position).map_err(|e| e.within(&at))?;
+            crate::core::error::check_range("rotation", w.rotation, -1e6, 1e6)
                 .map_err(|e| e.within(&at))?;
             self.wall_component(w)
                 .validate()
@@ -239,25 +278,44 @@ impl FluidScene {
         }
         for (i, e) in self.emitters.iter().enumerate() {
             let at = format!("emitters[{i}]");
-            crate::core::error::check_finite_vec("position", e.position)
-                .map_err(|er| er.within(&at))?;
+            check_finite_vec("position", e.position).map_err(|er| er.within(&at))?;
             emitter_component(e)
                 .validate()
                 .map_err(|er| er.within(&at))?;
         }
         for (i, s) in self.sinks.iter().enumerate() {
+            let at = format!("sinks[{i}]");
+            check_finite_vec("position", s.position).map_err(|e| e.within(&at))?;
             s.shape
                 .to_shared()
-                .map_err(|e| e.within(&format!("sinks[{i}].shape")))?;
+                .map_err(|e| e.within(&format!("{at}.shape")))?;
         }
+        let domain = self.domain_component();
+        let mut particles = 0.0f64;
         for (i, b) in self.blocks.iter().enumerate() {
+            let at = format!("blocks[{i}]");
             if !(b.min.is_finite() && b.max.is_finite() && b.max.x > b.min.x && b.max.y > b.min.y) {
                 return Err(ParamError::new(
-                    format!("blocks[{i}].max"),
+                    format!("{at}.max"),
                     b.max,
                     format!("finite and greater than min {} on both axes", b.min),
                 ));
             }
+            crate::core::limits::check_magnitude("velocity", b.velocity, MAX_SPEED, "m/s")
+                .map_err(|e| e.within(&at))?;
+            // Blocks are filled only inside the domain.
+            if let Some(s) = domain.particle_spacing() {
+                let size = (b.max.min(domain.max) - b.min.max(domain.min)).max(Vec2::ZERO);
+                particles +=
+                    (size.x as f64 / s as f64).floor() * (size.y as f64 / s as f64).floor();
+            }
+        }
+        if particles > MAX_PARTICLES as f64 {
+            return Err(ParamError::new(
+                "blocks",
+                format!("{particles:.3e} particles"),
+                format!("at most {MAX_PARTICLES} particles in all blocks"),
+            ));
         }
         Ok(())
     }
@@ -521,6 +579,7 @@ fn load_active_scene(
     mut lib: ResMut<SceneLibrary>,
     members: Query<Entity, With<SceneMember>>,
     mut fixed: ResMut<Time<Fixed>>,
+    mut virt: ResMut<Time<Virtual>>,
 ) {
     if !lib.reload {
         return;
@@ -531,6 +590,12 @@ fn load_active_scene(
     }
     if let Some(scene) = lib.active() {
         fixed.set_timestep_seconds(scene.time_step as f64);
+        // Bevy clamps a frame's virtual time (0.25 s by default): a longer
+        // fluid step would then never complete.
+        let dt = std::time::Duration::from_secs_f64(scene.time_step as f64);
+        if virt.max_delta() < dt {
+            virt.set_max_delta(dt);
+        }
         scene.spawn(&mut commands);
         info!("scene {:?}", scene.name);
     }

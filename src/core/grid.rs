@@ -50,11 +50,12 @@ impl NeighbourGrid {
         let ext = (max - min).max(Vec2::splat(h));
         let mut cell = h;
         loop {
-            let nx = (ext.x / (0.5 * cell)).ceil().max(1.0) as usize;
-            let ny = (ext.y / cell).ceil().max(1.0) as usize;
-            if nx * ny <= MAX_CELLS {
-                self.nx = nx;
-                self.ny = ny;
+            // In f64: a huge domain's cell counts would overflow usize.
+            let nx = (ext.x as f64 / (0.5 * cell as f64)).ceil().max(1.0);
+            let ny = (ext.y as f64 / cell as f64).ceil().max(1.0);
+            if nx * ny <= MAX_CELLS as f64 {
+                self.nx = nx as usize;
+                self.ny = ny as usize;
                 break;
             }
             cell *= 2.0;

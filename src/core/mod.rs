@@ -31,6 +31,7 @@ pub mod grid;
 pub mod kernel;
 pub mod krylov;
 pub mod lbm;
+pub mod limits;
 pub mod par;
 pub mod particles;
 pub mod solver;

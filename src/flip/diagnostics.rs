@@ -34,6 +34,9 @@ crate::solver_paths! {
     KINETIC_ENERGY = "kinetic_energy",
     /// Bytes held by the solver.
     MEMORY = "memory_bytes",
+    /// Problems reported since the domain was created (rejected input,
+    /// failed updates, bounded work; see [`crate::FluidEvent`]).
+    PROBLEMS = "problems",
 }
 
 static COUNTERS: [(DiagnosticPath, &str); 9] = [
@@ -55,6 +58,7 @@ pub static PATHS: SolverPaths = SolverPaths {
     step: STEP,
     substeps: SUBSTEPS,
     memory: MEMORY,
+    problems: PROBLEMS,
     counters: &COUNTERS,
 };
 

@@ -26,6 +26,9 @@ crate::solver_paths! {
     MAX_SPEED = "max_speed",
     /// Bytes held by the lattice.
     MEMORY = "memory_bytes",
+    /// Problems reported since the domain was created (rejected input,
+    /// failed updates, bounded work; see [`crate::FluidEvent`]).
+    PROBLEMS = "problems",
     /// Drag (x force) on the first wall (N; NS per metre of depth).
     FORCE_X = "force_x",
     /// Lift (y force) on the first wall.
@@ -49,6 +52,7 @@ pub static PATHS: SolverPaths = SolverPaths {
     step: STEP,
     substeps: STEPS,
     memory: MEMORY,
+    problems: PROBLEMS,
     counters: &COUNTERS,
 };
 

@@ -22,6 +22,9 @@ crate::solver_paths! {
     PRESSURE_ITERATIONS = "pressure_iterations",
     /// Bytes held by solver buffers.
     MEMORY = "memory_bytes",
+    /// Problems reported since the domain was created (rejected input,
+    /// failed updates, bounded work; see [`crate::FluidEvent`]).
+    PROBLEMS = "problems",
     /// Mean compression (%).
     DENSITY_ERROR_MEAN = "density_error_mean",
     /// Max compression (%).
@@ -52,6 +55,7 @@ pub static PATHS: SolverPaths = SolverPaths {
     step: STEP,
     substeps: SUBSTEPS,
     memory: MEMORY,
+    problems: PROBLEMS,
     counters: &COUNTERS,
 };
 

@@ -11,6 +11,11 @@ use crate::core::boundary::{Collider, DomainBox, EdgeKind};
 use glam::Vec2;
 use rayon::prelude::*;
 
+mod cells;
+pub(super) use cells::{
+    extrapolate_layer, face_cells, kind_at, masked_neighbours, rows_mut, zero_outside,
+};
+
 /// Rows per rayon task in the row-parallel grid loops (a task per row costs
 /// more to hand out than the row's work).
 pub(super) const ROWS_PER_TASK: usize = 8;
@@ -470,150 +475,4 @@ impl MacGrid {
             self.v_grid().value::<false, f64>(&self.v, g),
         )
     }
-}
-
-/// Rows `[lo, hi)` of a `width`-wide buffer with their row index.
-pub(super) fn rows_mut<T: Send>(
-    buf: &mut [T],
-    width: usize,
-    (lo, hi): (usize, usize),
-) -> impl IndexedParallelIterator<Item = (usize, &mut [T])> {
-    buf[lo * width..hi * width]
-        .par_chunks_mut(width)
-        .with_min_len(ROWS_PER_TASK)
-        .enumerate()
-        .map(move |(k, row)| (lo + k, row))
-}
-
-/// Zeroes the rows of a `width`-wide buffer outside `[lo, hi)`.
-pub(super) fn zero_outside<T: Copy + Default>(
-    buf: &mut [T],
-    width: usize,
-    (lo, hi): (usize, usize),
-) {
-    buf[..lo * width].fill(T::default());
-    buf[hi * width..].fill(T::default());
-}
-
-/// Kind of cell `(i, j)`; outside the grid, the edge's kind.
-#[inline]
-pub(super) fn kind_at(
-    kind: &[u8],
-    nx: usize,
-    ny: usize,
-    outside: [u8; 4],
-    i: isize,
-    j: isize,
-) -> u8 {
-    if i < 0 {
-        outside[0]
-    } else if i >= nx as isize {
-        outside[1]
-    } else if j < 0 {
-        outside[2]
-    } else if j >= ny as isize {
-        outside[3]
-    } else {
-        kind[j as usize * nx + i as usize]
-    }
-}
-
-/// Kinds of the two cells a face of component `axis` separates (left/right
-/// for `u`, below/above for `v`).
-#[inline]
-pub(super) fn face_cells(
-    kind: &[u8],
-    nx: usize,
-    ny: usize,
-    outside: [u8; 4],
-    axis: usize,
-    i: isize,
-    j: isize,
-) -> (u8, u8) {
-    let (di, dj) = if axis == 0 { (1, 0) } else { (0, 1) };
-    (
-        kind_at(kind, nx, ny, outside, i - di, j - dj),
-        kind_at(kind, nx, ny, outside, i, j),
-    )
-}
-
-/// `(Σ field, count)` over the 4-neighbours of face `f = (i, j)` in an
-/// `fx × fy` face grid that `take` accepts.
-#[inline]
-pub(super) fn masked_neighbours(
-    field: &[f64],
-    fx: usize,
-    fy: usize,
-    i: usize,
-    j: usize,
-    take: impl Fn(usize) -> bool,
-) -> (f64, u32) {
-    let f = j * fx + i;
-    let mut sum = 0.0;
-    let mut n = 0;
-    let mut add = |g: usize| {
-        if take(g) {
-            sum += field[g];
-            n += 1;
-        }
-    };
-    if i > 0 {
-        add(f - 1);
-    }
-    if i + 1 < fx {
-        add(f + 1);
-    }
-    if j > 0 {
-        add(f - fx);
-    }
-    if j + 1 < fy {
-        add(f + fx);
-    }
-    (sum, n)
-}
-
-/// One layer of extrapolation: every invalid face with valid 4-neighbours
-/// takes their mean and becomes valid.
-pub(super) fn extrapolate_layer(
-    field: &mut Vec<f64>,
-    valid: &mut Vec<u8>,
-    (fx, fy): (usize, usize),
-    (lo, hi): (usize, usize),
-    tmp: &mut Vec<f64>,
-    tmp_valid: &mut Vec<u8>,
-) {
-    tmp.resize(field.len(), 0.0);
-    tmp_valid.resize(field.len(), 0);
-    // Rows outside `[lo, hi)` keep their values (in both buffers).
-    tmp[..lo * fx].copy_from_slice(&field[..lo * fx]);
-    tmp[hi * fx..].copy_from_slice(&field[hi * fx..]);
-    tmp_valid[..lo * fx].copy_from_slice(&valid[..lo * fx]);
-    tmp_valid[hi * fx..].copy_from_slice(&valid[hi * fx..]);
-    let (src, ok) = (&*field, &*valid);
-    tmp[lo * fx..hi * fx]
-        .par_chunks_mut(fx)
-        .zip(tmp_valid[lo * fx..hi * fx].par_chunks_mut(fx))
-        .with_min_len(ROWS_PER_TASK)
-        .enumerate()
-        .map(|(k, r)| (lo + k, r))
-        .for_each(|(j, (row, vrow))| {
-            for i in 0..fx {
-                let f = j * fx + i;
-                if ok[f] != 0 {
-                    row[i] = src[f];
-                    vrow[i] = 1;
-                    continue;
-                }
-                let (sum, n) = masked_neighbours(src, fx, fy, i, j, |g| ok[g] != 0);
-                if n > 0 {
-                    row[i] = sum / n as f64;
-                    vrow[i] = 1;
-                } else {
-                    row[i] = src[f];
-                    vrow[i] = 0;
-                }
-            }
-        });
-    std::mem::swap(field, tmp);
-    std::mem::swap(valid, tmp_valid);
 }

@@ -172,6 +172,33 @@ pub struct FlipSolver {
 }
 
 impl FlipSolver {
+    /// The grid `(nx, ny)` of a domain of `size` (m), or why it cannot be
+    /// built: fewer than 3 cells a side, or more than [`MAX_CELLS`].
+    pub fn grid_for(params: &FlipParams, size: Vec2) -> Result<(usize, usize), ParamError> {
+        let h = params.cell_size as f64;
+        // In f64: a tiny cell or a huge domain would overflow usize.
+        let nx = (size.x as f64 / h).round().max(1.0);
+        let ny = (size.y as f64 / h).round().max(1.0);
+        if nx < 3.0 || ny < 3.0 {
+            return Err(ParamError::new(
+                "cell_size",
+                params.cell_size,
+                format!(
+                    "at most a third of the domain's smaller side ({} m)",
+                    size.min_element() / 3.0
+                ),
+            ));
+        }
+        if nx * ny > MAX_CELLS as f64 {
+            return Err(ParamError::new(
+                "cell_size",
+                params.cell_size,
+                format!("a grid of at most {MAX_CELLS} cells (got {nx:.3e} × {ny:.3e})"),
+            ));
+        }
+        Ok((nx as usize, ny as usize))
+    }
+
     /// A solver over `boundaries.domain` with no particles.
     pub fn new(params: FlipParams, boundaries: Boundaries) -> Result<Self, ParamError> {
         params.validate()?;
@@ -185,25 +212,7 @@ impl FlipSolver {
                 format!("greater than min {} on both axes", d.min),
             ));
         }
-        let nx = (size.x / h).round().max(1.0) as usize;
-        let ny = (size.y / h).round().max(1.0) as usize;
-        if nx < 3 || ny < 3 {
-            return Err(ParamError::new(
-                "cell_size",
-                h,
-                format!(
-                    "at most a third of the domain's smaller side ({} m)",
-                    size.min_element() / 3.0
-                ),
-            ));
-        }
-        if nx * ny > MAX_CELLS {
-            return Err(ParamError::new(
-                "cell_size",
-                h,
-                format!("a grid of at most {MAX_CELLS} cells (got {nx} × {ny})"),
-            ));
-        }
+        let (nx, ny) = Self::grid_for(&params, size)?;
         let cells = nx * ny;
         let s = Self {
             params,

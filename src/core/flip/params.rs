@@ -1,6 +1,9 @@
 //! FLIP parameters, their defaults and their validation.
 
 use crate::core::error::{ParamError, check_min, check_open, check_range};
+use crate::core::limits::{
+    MAX_ACCELERATION, MAX_ITERATIONS, check_count, check_length, check_magnitude,
+};
 use glam::Vec2;
 use serde::{Deserialize, Serialize};
 
@@ -178,7 +181,7 @@ impl FlipParams {
 
     /// Rejects NaN, non-positive sizes and out-of-range factors, naming the field.
     pub fn validate(&self) -> Result<(), ParamError> {
-        check_min("cell_size", self.cell_size, 0.0, false)?;
+        check_length("cell_size", self.cell_size)?;
         let k = self.seeds_per_axis();
         if !(1..=4).contains(&k) || k * k != self.particles_per_cell {
             return Err(ParamError::new(
@@ -187,8 +190,8 @@ impl FlipParams {
                 "a square number: 1, 4, 9 or 16",
             ));
         }
-        check_min("density", self.density, 0.0, false)?;
-        crate::core::error::check_finite_vec("gravity", self.gravity)?;
+        check_range("density", self.density, 1e-3, 1e5)?;
+        check_magnitude("gravity", self.gravity, MAX_ACCELERATION, "m/s²")?;
         check_range("flipness", self.flipness, 0.0, 1.0)?;
         if self.jacobi_iterations == 0 || self.jacobi_iterations > 10_000 {
             return Err(ParamError::new(
@@ -213,7 +216,7 @@ impl FlipParams {
                 "1 ..= 100000",
             ));
         }
-        check_min("viscosity", self.viscosity, 0.0, true)?;
+        check_range("viscosity", self.viscosity, 0.0, 1e6)?;
         if self.viscosity > 0.0 && self.viscosity_iterations == 0 {
             return Err(ParamError::new(
                 "viscosity_iterations",
@@ -221,6 +224,12 @@ impl FlipParams {
                 "≥ 1 when viscosity > 0",
             ));
         }
+        check_count(
+            "viscosity_iterations",
+            self.viscosity_iterations,
+            0,
+            MAX_ITERATIONS,
+        )?;
         if self.density_correction && self.correction_iterations == 0 {
             return Err(ParamError::new(
                 "correction_iterations",
@@ -228,6 +237,12 @@ impl FlipParams {
                 "≥ 1 when density_correction is on",
             ));
         }
+        check_count(
+            "correction_iterations",
+            self.correction_iterations,
+            0,
+            MAX_ITERATIONS,
+        )?;
         check_range("cfl", self.cfl, 1e-3, 5.0)?;
         if self.max_substeps == 0 || self.max_substeps > 10_000 {
             return Err(ParamError::new(

@@ -55,11 +55,11 @@ impl LbmSolver {
         fixed: [bool; 2],
         fields: bool,
     ) -> Vec<NodeStats> {
-        let (wp, h) = (self.wp, self.params.height);
+        let (wp, h) = (self.lat.wp, self.params.height);
         // The outputs (B and the macroscopic fields) leave `self` while the
         // rows read it.
-        let mut g = std::mem::take(&mut self.g);
-        let mut outs = [&mut self.rho, &mut self.ux, &mut self.uy].map(std::mem::take);
+        let mut g = std::mem::take(&mut self.lat.g);
+        let mut outs = [&mut self.lat.rho, &mut self.lat.ux, &mut self.lat.uy].map(std::mem::take);
         let src = self.sources(fixed, fields);
         let [rho, ux, uy] = &mut outs;
         let rows = g[9 * wp..9 * wp * (h + 1)]
@@ -76,19 +76,19 @@ impl LbmSolver {
                 row_kernel::<SWE, TRT, SMAG, MOVING>(&inp, out, wp, rho_o, ux_o, uy_o, k)
             })
             .collect();
-        self.g = g;
-        [self.rho, self.ux, self.uy] = outs;
+        self.lat.g = g;
+        [self.lat.rho, self.lat.ux, self.lat.uy] = outs;
         rows
     }
 
     /// What the row kernel reads (populations A, masks, wall velocities).
     pub(super) fn sources(&self, fixed: [bool; 2], fields: bool) -> Sources<'_> {
         Sources {
-            f: &self.f,
-            solid: &self.solid,
-            link_node: &self.link_node,
-            wall: (&self.wall_ux, &self.wall_uy),
-            wp: self.wp,
+            f: &self.lat.f,
+            solid: &self.solids.solid,
+            link_node: &self.solids.link_node,
+            wall: (&self.solids.wall_ux, &self.solids.wall_uy),
+            wp: self.lat.wp,
             w: self.params.width,
             ref_rho: self.params.initial_value,
             fixed,
@@ -107,7 +107,7 @@ impl LbmSolver {
     pub(super) fn own_density(&self, y: usize, x: usize) -> f32 {
         let mut r = self.params.initial_value;
         for q in 0..9 {
-            r += self.f[at(self.wp, y, q, x)];
+            r += self.lat.f[at(self.lat.wp, y, q, x)];
         }
         r
     }
@@ -116,23 +116,23 @@ impl LbmSolver {
     /// node of density `r`: `6 w_q ρ c_q·u_w`.
     pub(super) fn wall_term(&self, q: usize, s: usize, r: f32) -> f32 {
         let (cx, cy) = cxy(q);
-        6.0 * W[q] * r * (cx * self.wall_ux[s] + cy * self.wall_uy[s])
+        6.0 * W[q] * r * (cx * self.solids.wall_ux[s] + cy * self.solids.wall_uy[s])
     }
 
     /// Post-streaming (shifted) populations of node `(y, x)`: the scalar form
     /// of the kernel's pull, with half-way bounce-back (and the wall's
     /// momentum) where the source node is solid.
     pub(super) fn pull(&self, y: usize, x: usize) -> [f32; 9] {
-        let wp = self.wp;
+        let wp = self.lat.wp;
         let r = self.own_density(y, x);
         std::array::from_fn(|q| {
             let (cx, cy) = C[q];
             let (sy, sx) = ((y as i32 - cy) as usize, (x as i32 - cx) as usize);
             let s = sy * wp + sx;
-            if self.solid[s] != 0 {
-                self.f[at(wp, y, OPP[q], x)] + self.wall_term(q, s, r)
+            if self.solids.solid[s] != 0 {
+                self.lat.f[at(wp, y, OPP[q], x)] + self.wall_term(q, s, r)
             } else {
-                self.f[at(wp, sy, q, sx)]
+                self.lat.f[at(wp, sy, q, sx)]
             }
         })
     }

@@ -9,7 +9,7 @@ use super::*;
 impl LbmSolver {
     /// Ghost-frame solid flags and velocities from the edge kinds.
     pub(super) fn mark_edges(&mut self) {
-        let (wp, hp, w) = (self.wp, self.hp, self.params.width);
+        let (wp, hp, w) = (self.lat.wp, self.lat.hp, self.params.width);
         let e = self.params.lattice_speed();
         let edges = self.params.edges;
         let set = |s: &mut Self, p: usize, edge: LbmEdge, y: usize| {
@@ -29,10 +29,10 @@ impl LbmSolver {
                 LbmEdge::Pressure { .. } | LbmEdge::ZeroGradient => (true, Vec2::ZERO),
                 LbmEdge::Periodic => (false, Vec2::ZERO),
             };
-            s.owner[p] = if solid { EDGE } else { FLUID };
-            s.solid[p] = solid as u8;
-            s.wall_ux[p] = v.x;
-            s.wall_uy[p] = v.y;
+            s.solids.owner[p] = if solid { EDGE } else { FLUID };
+            s.solids.solid[p] = solid as u8;
+            s.solids.wall_ux[p] = v.x;
+            s.solids.wall_uy[p] = v.y;
         };
         for y in 0..hp {
             set(self, y * wp, edges[0], y);
@@ -59,7 +59,7 @@ impl LbmSolver {
     /// two columns), ghost rows as contiguous copies: this ran serially node
     /// by node, ~5 % of a 1024² step and idle time for the other threads.
     pub(super) fn sync_ghosts(&mut self) {
-        let (wp, hp) = (self.wp, self.hp);
+        let (wp, hp) = (self.lat.wp, self.lat.hp);
         let (w, h) = (self.params.width, self.params.height);
         let px = self.params.edges[0] == LbmEdge::Periodic;
         let py = self.params.edges[2] == LbmEdge::Periodic;
@@ -69,16 +69,20 @@ impl LbmSolver {
                 row[0] = row[w];
                 row[w + 1] = row[1];
             }
-            self.f[9 * wp..9 * wp * (h + 1)]
+            self.lat.f[9 * wp..9 * wp * (h + 1)]
                 .par_chunks_mut(wp)
                 .with_min_len(64)
                 .for_each(|row| wrap(row, w));
-            for v in [&mut self.wall_ux, &mut self.wall_uy, &mut self.rho] {
+            for v in [
+                &mut self.solids.wall_ux,
+                &mut self.solids.wall_uy,
+                &mut self.lat.rho,
+            ] {
                 v[wp..wp * (h + 1)]
                     .chunks_mut(wp)
                     .for_each(|row| wrap(row, w));
             }
-            for row in self.solid[wp..wp * (h + 1)].chunks_mut(wp) {
+            for row in self.solids.solid[wp..wp * (h + 1)].chunks_mut(wp) {
                 wrap(row, w);
             }
         }
@@ -100,9 +104,13 @@ impl LbmSolver {
                 }
             }
             for (dst, src) in [(0, h), (hp - 1, 1)] {
-                rows(&mut self.f, wp, 9, (x0, x1), dst, src);
-                rows(&mut self.solid, wp, 1, (x0, x1), dst, src);
-                for v in [&mut self.wall_ux, &mut self.wall_uy, &mut self.rho] {
+                rows(&mut self.lat.f, wp, 9, (x0, x1), dst, src);
+                rows(&mut self.solids.solid, wp, 1, (x0, x1), dst, src);
+                for v in [
+                    &mut self.solids.wall_ux,
+                    &mut self.solids.wall_uy,
+                    &mut self.lat.rho,
+                ] {
                     rows(v, wp, 1, (x0, x1), dst, src);
                 }
             }
@@ -115,7 +123,7 @@ impl LbmSolver {
         &mut self,
         k: &Collide,
     ) {
-        let (wp, w, h) = (self.wp, self.params.width, self.params.height);
+        let (wp, w, h) = (self.lat.wp, self.params.width, self.params.height);
         let rest = self.rest();
         let walls_y = self.params.edges[2] != LbmEdge::Periodic;
         for side in 0..2 {
@@ -130,15 +138,15 @@ impl LbmSolver {
                     };
                     for y in 1..=h {
                         let (p, pi) = (y * wp + x, y * wp + xi);
-                        if self.solid[p] != 0 || self.solid[pi] != 0 {
+                        if self.solids.solid[p] != 0 || self.solids.solid[pi] != 0 {
                             continue;
                         }
                         for q in 0..9 {
-                            self.g[at(wp, y, q, x)] = self.g[at(wp, y, q, xi)];
+                            self.lat.g[at(wp, y, q, x)] = self.lat.g[at(wp, y, q, xi)];
                         }
-                        self.rho[p] = self.rho[pi];
-                        self.ux[p] = self.ux[pi];
-                        self.uy[p] = self.uy[pi];
+                        self.lat.rho[p] = self.lat.rho[pi];
+                        self.lat.ux[p] = self.lat.ux[pi];
+                        self.lat.uy[p] = self.lat.uy[pi];
                     }
                 }
                 LbmEdge::Velocity { .. } | LbmEdge::Pressure { .. } => {
@@ -149,7 +157,7 @@ impl LbmSolver {
                     };
                     for y in y0..=y1 {
                         let p = y * wp + x;
-                        if self.solid[p] != 0 {
+                        if self.solids.solid[p] != 0 {
                             continue;
                         }
                         // Known populations pulled from the interior.
@@ -161,7 +169,7 @@ impl LbmSolver {
                         let (side_sum, tang) = (f[0] + f[2] + f[4], 0.5 * (f[2] - f[4]));
                         match (side, edge) {
                             (0, LbmEdge::Velocity { value, .. }) => {
-                                let u = self.wall_ux[y * wp];
+                                let u = self.solids.wall_ux[y * wp];
                                 let r = value
                                     .unwrap_or((side_sum + 2.0 * (f[3] + f[6] + f[7])) / (1.0 - u));
                                 f[1] = f[3] + 2.0 / 3.0 * r * u;
@@ -169,7 +177,7 @@ impl LbmSolver {
                                 f[8] = f[6] + tang + r * u / 6.0;
                             }
                             (1, LbmEdge::Velocity { value, .. }) => {
-                                let u = self.wall_ux[y * wp + w + 1];
+                                let u = self.solids.wall_ux[y * wp + w + 1];
                                 let r = value
                                     .unwrap_or((side_sum + 2.0 * (f[1] + f[5] + f[8])) / (1.0 + u));
                                 f[3] = f[1] - 2.0 / 3.0 * r * u;
@@ -199,18 +207,18 @@ impl LbmSolver {
                         if let LbmEdge::Velocity { value: Some(v), .. } = edge {
                             // Over-specified inlet: leave at the equilibrium of the
                             // prescribed depth/density and velocity.
-                            let u = self.wall_ux[y * wp + if side == 0 { 0 } else { w + 1 }];
+                            let u = self.solids.wall_ux[y * wp + if side == 0 { 0 } else { w + 1 }];
                             let r0 = self.params.initial_value;
                             n.f = equilibrium_shifted::<SWE>(v, v - r0, u, 0.0, k.g_eq);
                             n.rho = v;
                             n.u = [u, 0.0];
                         }
                         for q in 0..9 {
-                            self.g[at(wp, y, q, x)] = n.f[q];
+                            self.lat.g[at(wp, y, q, x)] = n.f[q];
                         }
-                        self.rho[p] = n.rho;
-                        self.ux[p] = n.u[0];
-                        self.uy[p] = n.u[1];
+                        self.lat.rho[p] = n.rho;
+                        self.lat.ux[p] = n.u[0];
+                        self.lat.uy[p] = n.u[1];
                     }
                 }
                 _ => {}

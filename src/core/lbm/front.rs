@@ -149,7 +149,7 @@ impl LbmSolver {
     fn neighbour(&self, y: usize, x: usize, cx: i32, cy: i32) -> usize {
         let (w, h) = (self.params.width as i32, self.params.height as i32);
         if x > 1 && (x as i32) < w && y > 1 && (y as i32) < h {
-            return ((y as i32 + cy) as usize) * self.wp + (x as i32 + cx) as usize;
+            return ((y as i32 + cy) as usize) * self.lat.wp + (x as i32 + cx) as usize;
         }
         let (mut nx, mut ny) = (x as i32 + cx, y as i32 + cy);
         if self.params.edges[0] == LbmEdge::Periodic {
@@ -158,7 +158,7 @@ impl LbmSolver {
         if self.params.edges[2] == LbmEdge::Periodic {
             ny = (ny - 1).rem_euclid(h) + 1;
         }
-        ny as usize * self.wp + nx as usize
+        ny as usize * self.lat.wp + nx as usize
     }
 
     /// Flags the front's finite-volume nodes, computes their new states from
@@ -167,12 +167,12 @@ impl LbmSolver {
     /// carry them). Sets `front.active`.
     pub(super) fn front_prepare(&mut self, k: &Collide, fixed: [bool; 2]) {
         let hw = self.front_depth();
-        let (wp, w, h) = (self.wp, self.params.width, self.params.height);
+        let (wp, w, h) = (self.lat.wp, self.params.width, self.params.height);
         let on_edge = |x: usize| (fixed[0] && x == 1) || (fixed[1] && x == w);
         // Shallow nodes.
         {
-            let (rho, solid) = (&self.rho, &self.solid);
-            self.link_node[wp..wp * (h + 1)]
+            let (rho, solid) = (&self.lat.rho, &self.solids.solid);
+            self.solids.link_node[wp..wp * (h + 1)]
                 .par_chunks_mut(wp)
                 .enumerate()
                 .for_each(|(r, row)| {
@@ -186,7 +186,9 @@ impl LbmSolver {
         }
         // Lattice nodes with no lattice neighbour (nothing to stream with but
         // coupled links) join the finite volumes.
-        let lattice = |s: &Self, p: usize| s.solid[p] == 0 && s.link_node[p] & FINITE_VOLUME == 0;
+        let lattice = |s: &Self, p: usize| {
+            s.solids.solid[p] == 0 && s.solids.link_node[p] & FINITE_VOLUME == 0
+        };
         let isolated: Vec<Vec<u32>> = (1..=h)
             .into_par_iter()
             .map(|y| {
@@ -204,7 +206,7 @@ impl LbmSolver {
             })
             .collect();
         for p in isolated.into_iter().flatten() {
-            self.link_node[p as usize] |= FINITE_VOLUME;
+            self.solids.link_node[p as usize] |= FINITE_VOLUME;
         }
         // New states and coupling populations, row by row (gathered: each
         // finite-volume node computes only its own).
@@ -217,9 +219,9 @@ impl LbmSolver {
             ([cx as f32 / len, cy as f32 / len], 6.0 * W[q] * len)
         });
         let side = |s: &Self, p: usize| {
-            let hh = s.rho[p];
+            let hh = s.lat.rho[p];
             let u = if hh > eps {
-                [s.ux[p], s.uy[p]]
+                [s.lat.ux[p], s.lat.uy[p]]
             } else {
                 [0.0; 2]
             };
@@ -239,14 +241,14 @@ impl LbmSolver {
                 writes.clear();
                 for x in 1..=w {
                     let p = y * wp + x;
-                    if s.link_node[p] & FINITE_VOLUME == 0 {
+                    if s.solids.link_node[p] & FINITE_VOLUME == 0 {
                         continue;
                     }
                     let me = side(s, p);
                     if me.h == 0.0
                         && C[1..].iter().all(|&(cx, cy)| {
                             let m = s.neighbour(y, x, cx, cy);
-                            s.solid[m] != 0 || s.rho[m].is_nan() || s.rho[m] <= 0.0
+                            s.solids.solid[m] != 0 || s.lat.rho[m].is_nan() || s.lat.rho[m] <= 0.0
                         })
                     {
                         // Dry among dry nodes and walls: no flux (most of a
@@ -264,9 +266,9 @@ impl LbmSolver {
                         let (cx, cy) = C[q];
                         let m = s.neighbour(y, x, cx, cy);
                         let (n, wq) = links[q];
-                        let flux = if s.solid[m] != 0 {
+                        let flux = if s.solids.solid[m] != 0 {
                             // Reflective ghost moving with the wall.
-                            let (wx, wy) = (s.wall_ux[m], s.wall_uy[m]);
+                            let (wx, wy) = (s.solids.wall_ux[m], s.solids.wall_uy[m]);
                             let un = (me.u[0] - wx) * n[0] + (me.u[1] - wy) * n[1];
                             let ghost = Side {
                                 h: me.h,
@@ -283,12 +285,12 @@ impl LbmSolver {
                         dh += out[0];
                         djx += out[1];
                         djy += out[2];
-                        if s.solid[m] == 0 && s.link_node[m] & FINITE_VOLUME == 0 {
+                        if s.solids.solid[m] == 0 && s.solids.link_node[m] & FINITE_VOLUME == 0 {
                             // The lattice node m pulls lane q from here: the
                             // net mass over the link, A_q(p) − A_q̄(m), is
                             // the flux.
                             let (my, mx) = (m / wp, m % wp);
-                            let v = s.f[at(wp, my, OPP[q], mx)] + out[0];
+                            let v = s.lat.f[at(wp, my, OPP[q], mx)] + out[0];
                             writes.push((at(wp, y, q, x) as u32, v));
                         }
                     }
@@ -318,8 +320,8 @@ impl LbmSolver {
         for (nodes, writes) in &front.rows {
             front.active |= !nodes.is_empty();
             for &(i, v) in writes {
-                front.saved.push((i, self.f[i as usize]));
-                self.f[i as usize] = v;
+                front.saved.push((i, self.lat.f[i as usize]));
+                self.lat.f[i as usize] = v;
             }
         }
         self.front = front;
@@ -330,17 +332,17 @@ impl LbmSolver {
     /// them); returns their statistics (the kernel left them out). A dry node
     /// (h = 0) is a valid state here.
     pub(super) fn front_finish(&mut self, k: &Collide) -> NodeStats {
-        let (wp, h, r0) = (self.wp, self.params.height, self.params.initial_value);
+        let (wp, h, r0) = (self.lat.wp, self.params.height, self.params.initial_value);
         let eps = self.still_depth();
         let g_eq = k.g_eq;
         let rows = &self.front.rows;
-        let per_row: Vec<NodeStats> = self.g[9 * wp..9 * wp * (h + 1)]
+        let per_row: Vec<NodeStats> = self.lat.g[9 * wp..9 * wp * (h + 1)]
             .par_chunks_mut(9 * wp)
             .zip(
-                self.rho[wp..wp * (h + 1)]
+                self.lat.rho[wp..wp * (h + 1)]
                     .par_chunks_mut(wp)
-                    .zip(self.ux[wp..wp * (h + 1)].par_chunks_mut(wp))
-                    .zip(self.uy[wp..wp * (h + 1)].par_chunks_mut(wp)),
+                    .zip(self.lat.ux[wp..wp * (h + 1)].par_chunks_mut(wp))
+                    .zip(self.lat.uy[wp..wp * (h + 1)].par_chunks_mut(wp)),
             )
             .zip(rows.par_iter())
             .map(|((out, ((rho, ux), uy)), (nodes, _))| {
@@ -383,7 +385,7 @@ impl LbmSolver {
     /// Puts back the lattice-A entries the coupling overwrote (a rejected step).
     pub(super) fn front_undo(&mut self) {
         for &(i, v) in self.front.saved.iter().rev() {
-            self.f[i as usize] = v;
+            self.lat.f[i as usize] = v;
         }
         self.front.saved.clear();
     }

@@ -124,12 +124,11 @@ struct Link {
     qw: f32,
 }
 
-/// The lattice solver.
+/// The lattice: two population buffers (A read, B written, swapped after a
+/// step) and the macroscopic fields, all with a one-node ghost frame.
 #[derive(Debug, Clone)]
-pub struct LbmSolver {
-    params: LbmParams,
-    /// World position of the lattice's lower-left corner (m).
-    origin: Vec2,
+struct Lattice {
+    /// Row pitch (interior width + ghosts + padding) and rows (height + ghosts).
     wp: usize,
     hp: usize,
     f: Vec<f32>,
@@ -137,6 +136,12 @@ pub struct LbmSolver {
     rho: Vec<f32>,
     ux: Vec<f32>,
     uy: Vec<f32>,
+}
+
+/// What is solid and why: the edge and painted masks, the rasterised
+/// colliders with their wall velocities, links and forces.
+#[derive(Debug, Clone)]
+struct Solids {
     owner: Vec<u16>,
     solid: Vec<u8>,
     /// Scratch: the solid mask before the last re-rasterisation.
@@ -157,9 +162,51 @@ pub struct LbmSolver {
     /// bit `LINKED`, an interpolated collider link; bit `FINITE_VOLUME`, a
     /// wet/dry front node.
     link_node: Vec<u8>,
+    /// Force on each collider (N per m of depth).
+    forces: Vec<Vec2>,
+}
+
+impl Solids {
+    fn new(n: usize) -> Self {
+        Self {
+            owner: vec![FLUID; n],
+            solid: vec![0; n],
+            prev_solid: Vec::with_capacity(n),
+            painted: vec![0; n],
+            wall_ux: vec![0.0; n],
+            wall_uy: vec![0.0; n],
+            moving: false,
+            clamped_walls: 0,
+            links: Vec::new(),
+            shapes: Vec::new(),
+            shapes_at_rest: false,
+            link_node: vec![0; n],
+            forces: Vec::new(),
+        }
+    }
+
+    fn memory_bytes(&self) -> usize {
+        (self.wall_ux.capacity() + self.wall_uy.capacity()) * 4
+            + self.owner.capacity() * 2
+            + self.solid.capacity()
+            + self.prev_solid.capacity()
+            + self.link_node.capacity()
+            + self.painted.capacity()
+            + self.links.capacity() * std::mem::size_of::<Link>()
+    }
+}
+
+/// The lattice solver: the lattice, its solids, the wet/dry front, the
+/// statistics and the update's clock.
+#[derive(Debug, Clone)]
+pub struct LbmSolver {
+    params: LbmParams,
+    /// World position of the lattice's lower-left corner (m).
+    origin: Vec2,
+    lat: Lattice,
+    solids: Solids,
     /// The shallow-water wet/dry front (see [`front`]).
     front: Front,
-    forces: Vec<Vec2>,
     initial_mass: f64,
     stats: LbmStats,
     timers: StageTimes<LbmStage>,
@@ -201,27 +248,17 @@ impl LbmSolver {
         let mut s = Self {
             params,
             origin,
-            wp,
-            hp,
-            f: vec![0.0; 9 * n],
-            g: vec![0.0; 9 * n],
-            rho: vec![0.0; n],
-            ux: vec![0.0; n],
-            uy: vec![0.0; n],
-            owner: vec![FLUID; n],
-            solid: vec![0; n],
-            prev_solid: Vec::with_capacity(n),
-            painted: vec![0; n],
-            wall_ux: vec![0.0; n],
-            wall_uy: vec![0.0; n],
-            moving: false,
-            clamped_walls: 0,
-            links: Vec::new(),
-            shapes: Vec::new(),
-            shapes_at_rest: false,
-            link_node: vec![0; n],
+            lat: Lattice {
+                wp,
+                hp,
+                f: vec![0.0; 9 * n],
+                g: vec![0.0; 9 * n],
+                rho: vec![0.0; n],
+                ux: vec![0.0; n],
+                uy: vec![0.0; n],
+            },
+            solids: Solids::new(n),
             front: Front::default(),
-            forces: Vec::new(),
             initial_mass: 0.0,
             stats: LbmStats::default(),
             timers: StageTimes::default(),
@@ -241,11 +278,11 @@ impl LbmSolver {
         let e = self.params.lattice_speed();
         let g_eq = self.collide_consts().g_eq;
         let swe = self.is_swe();
-        let (wp, w, h) = (self.wp, self.params.width, self.params.height);
+        let (wp, w, h) = (self.lat.wp, self.params.width, self.params.height);
         for y in 1..=h {
             for x in 1..=w {
                 let p = y * wp + x;
-                let (r, u) = if self.solid[p] != 0 {
+                let (r, u) = if self.solids.solid[p] != 0 {
                     (self.params.initial_value, Vec2::ZERO)
                 } else {
                     field(self.node_pos(x - 1, y - 1))
@@ -266,13 +303,13 @@ impl LbmSolver {
         } else {
             equilibrium_shifted::<false>(r, dr, ux, uy, g_eq)
         };
-        let (y, x) = (p / self.wp, p % self.wp);
+        let (y, x) = (p / self.lat.wp, p % self.lat.wp);
         for (q, v) in fe.iter().enumerate() {
-            self.f[at(self.wp, y, q, x)] = *v;
+            self.lat.f[at(self.lat.wp, y, q, x)] = *v;
         }
-        self.rho[p] = r;
-        self.ux[p] = ux;
-        self.uy[p] = uy;
+        self.lat.rho[p] = r;
+        self.lat.ux[p] = ux;
+        self.lat.uy[p] = uy;
     }
 
     /// The parameters.
@@ -371,7 +408,7 @@ impl LbmSolver {
             self.timers.add(LbmStage::Front, t.elapsed());
         } else if self.front.active {
             // The front was just turned off: every node is the lattice's again.
-            for v in &mut self.link_node {
+            for v in &mut self.solids.link_node {
                 *v &= !FINITE_VOLUME;
             }
             self.front.active = false;
@@ -385,7 +422,7 @@ impl LbmSolver {
         macro_rules! run {
             ($swe:literal, $trt:literal, $smag:literal) => {{
                 let t = std::time::Instant::now();
-                let mut rows = if self.moving {
+                let mut rows = if self.solids.moving {
                     self.collide_stream::<$swe, $trt, $smag, true>(&k, fixed, fields)
                 } else {
                     self.collide_stream::<$swe, $trt, $smag, false>(&k, fixed, fields)
@@ -399,7 +436,7 @@ impl LbmSolver {
                     s.edge_fixups::<$swe, $trt, $smag>(&k)
                 });
                 // The interpolated wall links (and their forces) count as `forces`.
-                let walls = if self.params.interpolated_walls && !self.links.is_empty() {
+                let walls = if self.params.interpolated_walls && !self.solids.links.is_empty() {
                     self.timed(LbmStage::Forces, |s| {
                         s.wall_fixups::<$swe, $trt, $smag>(&k, fixed)
                     })
@@ -420,7 +457,7 @@ impl LbmSolver {
             (true, true, true) => run!(true, true, true),
         };
         rows.push(walls);
-        if !self.links.is_empty() && !self.params.interpolated_walls {
+        if !self.solids.links.is_empty() && !self.params.interpolated_walls {
             // Reads the pre-step populations (A).
             self.timed(LbmStage::Forces, Self::momentum_exchange);
         }
@@ -442,7 +479,7 @@ impl LbmSolver {
                 max_number: st.max_number,
             });
         }
-        std::mem::swap(&mut self.f, &mut self.g);
+        std::mem::swap(&mut self.lat.f, &mut self.lat.g);
         self.stats = LbmStats { steps, ..st };
         Ok(())
     }
@@ -464,12 +501,12 @@ impl LbmSolver {
 
     /// `(density or depth, velocity in m/s, solid)` of interior node `(x, y)`.
     pub fn node(&self, x: usize, y: usize) -> (f32, Vec2, bool) {
-        let p = (y + 1) * self.wp + x + 1;
+        let p = (y + 1) * self.lat.wp + x + 1;
         let e = self.params.lattice_speed();
         (
-            self.rho[p],
-            Vec2::new(self.ux[p], self.uy[p]) * e,
-            self.solid[p] != 0,
+            self.lat.rho[p],
+            Vec2::new(self.lat.ux[p], self.lat.uy[p]) * e,
+            self.solids.solid[p] != 0,
         )
     }
 
@@ -480,202 +517,27 @@ impl LbmSolver {
         if x == 0 || y == 0 || x + 1 >= w || y + 1 >= h {
             return 0.0;
         }
-        let p = (y + 1) * self.wp + x + 1;
-        let wp = self.wp;
+        let p = (y + 1) * self.lat.wp + x + 1;
+        let wp = self.lat.wp;
         if [p - 1, p + 1, p - wp, p + wp]
             .iter()
-            .any(|&n| self.solid[n] != 0)
+            .any(|&n| self.solids.solid[n] != 0)
         {
             return 0.0;
         }
         let e = self.params.lattice_speed();
-        let dvdx = (self.uy[p + 1] - self.uy[p - 1]) * 0.5;
-        let dudy = (self.ux[p + wp] - self.ux[p - wp]) * 0.5;
+        let dvdx = (self.lat.uy[p + 1] - self.lat.uy[p - 1]) * 0.5;
+        let dudy = (self.lat.ux[p + wp] - self.lat.ux[p - wp]) * 0.5;
         (dvdx - dudy) * e / self.params.spacing
     }
 
     /// Bytes held by the lattice buffers.
     pub fn memory_bytes(&self) -> usize {
-        (self.f.capacity() + self.g.capacity() + self.rho.capacity() * 3) * 4
-            + (self.wall_ux.capacity() + self.wall_uy.capacity()) * 4
-            + self.owner.capacity() * 2
-            + self.solid.capacity()
-            + self.prev_solid.capacity()
-            + self.link_node.capacity()
-            + self.painted.capacity()
-            + self.links.capacity() * std::mem::size_of::<Link>()
+        (self.lat.f.capacity() + self.lat.g.capacity() + self.lat.rho.capacity() * 3) * 4
+            + self.solids.memory_bytes()
             + self.front.memory_bytes()
     }
 }
 
 #[cfg(test)]
-mod tests {
-    use super::rows::*;
-    use super::*;
-    use crate::core::par::{SimdLevel, simd};
-
-    type Run =
-        fn(&RowIn, &mut [f32], usize, &mut [f32], &mut [f32], &mut [f32], &Collide) -> NodeStats;
-
-    /// Every row of `s` through each SIMD level this CPU has.
-    fn levels_agree<const SWE: bool, const TRT: bool, const SMAG: bool>(s: &LbmSolver) {
-        let k = s.collide_consts();
-        let wp = s.wp;
-        let portable: Run =
-            |i, o, wp, r, u, v, k| row_body::<SWE, TRT, SMAG, true, L>(i, o, wp, r, u, v, k);
-        let mut runs: Vec<(&str, Run)> = vec![("portable", portable)];
-        #[cfg(target_arch = "x86_64")]
-        {
-            if simd() != SimdLevel::None {
-                // SAFETY: AVX2 is present (checked just above).
-                runs.push(("avx2", |i, o, wp, r, u, v, k| unsafe {
-                    row_avx2::<SWE, TRT, SMAG, true>(i, o, wp, r, u, v, k)
-                }));
-            }
-            if simd() == SimdLevel::Avx512 {
-                // SAFETY: AVX-512F/VL are present (checked just above).
-                runs.push(("avx512", |i, o, wp, r, u, v, k| unsafe {
-                    row_avx512::<SWE, TRT, SMAG, true>(i, o, wp, r, u, v, k)
-                }));
-            }
-        }
-        assert!(runs.len() > 1 || simd() == SimdLevel::None);
-        // Without the fields (`advance`'s inner steps) the populations and
-        // statistics stay the same bits.
-        let (with, without) = (s.sources([false; 2], true), s.sources([false; 2], false));
-        for y in 1..=s.params.height {
-            let mut first: Option<(Vec<u32>, [u64; 3])> = None;
-            for ((name, run), store) in runs.iter().flat_map(|r| [(r, true), (r, false)]) {
-                let inp = if store { with.row(y) } else { without.row(y) };
-                let (mut o, mut r, mut u, mut v) = (
-                    vec![0.0; 9 * wp],
-                    vec![0.0; wp],
-                    vec![0.0; wp],
-                    vec![0.0; wp],
-                );
-                let st = run(&inp, &mut o, wp, &mut r, &mut u, &mut v, &k);
-                let bits: Vec<u32> = o
-                    .iter()
-                    .chain(&r)
-                    .chain(&u)
-                    .chain(&v)
-                    .map(|x| x.to_bits())
-                    .collect();
-                let sums = [
-                    st.mass.to_bits(),
-                    st.max_num2.to_bits() as u64,
-                    st.fluid as u64,
-                ];
-                let n = if store { bits.len() } else { 9 * wp };
-                match &first {
-                    None => first = Some((bits, sums)),
-                    Some((b0, s0)) => {
-                        assert!(
-                            b0[..n] == bits[..n],
-                            "{name} (fields {store}) differs from portable in row {y}"
-                        );
-                        assert_eq!(s0, &sums, "{name} statistics differ in row {y}");
-                    }
-                }
-            }
-        }
-    }
-
-    /// A batch of steps (fields stored by the last one only) ends in exactly
-    /// the state of as many single steps: populations, fields, statistics.
-    #[test]
-    fn advance_matches_single_steps_bit_for_bit() {
-        let p = LbmParams {
-            width: 70,
-            height: 24,
-            tau: 0.6,
-            collision: Collision::TRT,
-            smagorinsky: 0.1,
-            initial_velocity: Vec2::new(0.1, 0.0),
-            edges: [
-                LbmEdge::Velocity {
-                    speed: 0.1,
-                    profile: Profile::Parabolic,
-                    value: None,
-                },
-                LbmEdge::ZeroGradient,
-                LbmEdge::WALL,
-                LbmEdge::Wall {
-                    velocity: Vec2::new(0.2, 0.0),
-                },
-            ],
-            ..Default::default()
-        };
-        let mut a = LbmSolver::new(p, Vec2::ZERO).unwrap();
-        a.paint(a.node_pos(30, 12), 0.1, true);
-        let mut b = a.clone();
-        for _ in 0..37 {
-            a.step().unwrap();
-        }
-        b.advance(37).unwrap();
-        let bits = |s: &LbmSolver| -> Vec<u32> {
-            s.f.iter()
-                .chain(&s.rho)
-                .chain(&s.ux)
-                .chain(&s.uy)
-                .map(|v| v.to_bits())
-                .collect()
-        };
-        assert!(bits(&a) == bits(&b), "advance(37) differs from 37 steps");
-        assert_eq!(a.stats().mass.to_bits(), b.stats().mass.to_bits());
-        assert_eq!(a.stats().steps, b.stats().steps);
-        // An inner step really leaves (most) fields alone: same populations,
-        // older fields.
-        a.step().unwrap();
-        b.step_inner(false).unwrap();
-        assert!(a.f == b.f);
-        assert!(a.ux != b.ux, "an inner step stored the fields");
-    }
-
-    /// The kernel at each SIMD level agrees bit for bit (a painted disc and
-    /// a moving lid put near-wall chunks beside clean ones; 45 nodes per row
-    /// leave a moved-back last chunk at every width).
-    #[test]
-    fn simd_levels_agree_bit_for_bit() {
-        for (swe, trt, smag) in [
-            (false, false, false),
-            (false, true, true),
-            (true, false, true),
-        ] {
-            let mut p = LbmParams {
-                width: 45,
-                height: 13,
-                tau: 0.55,
-                smagorinsky: if smag { 0.18 } else { 0.0 },
-                initial_velocity: Vec2::new(0.2, 0.05),
-                edges: [
-                    LbmEdge::Periodic,
-                    LbmEdge::Periodic,
-                    LbmEdge::WALL,
-                    LbmEdge::Wall {
-                        velocity: Vec2::new(0.3, 0.0),
-                    },
-                ],
-                ..Default::default()
-            };
-            if trt {
-                p.collision = Collision::TRT;
-            }
-            if swe {
-                p.model = LbmModel::ShallowWater(Default::default());
-                p.initial_value = 0.1;
-            }
-            let mut s = LbmSolver::new(p, Vec2::ZERO).unwrap();
-            s.paint(s.node_pos(20, 6), 0.12, true);
-            for _ in 0..20 {
-                s.step().unwrap();
-            }
-            s.sync_ghosts();
-            match (swe, trt, smag) {
-                (false, false, false) => levels_agree::<false, false, false>(&s),
-                (false, true, true) => levels_agree::<false, true, true>(&s),
-                _ => levels_agree::<true, false, true>(&s),
-            }
-        }
-    }
-}
+mod tests;

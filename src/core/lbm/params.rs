@@ -1,6 +1,10 @@
 //! LBM parameters, in SI units, and their validation.
 
 use crate::core::error::{ParamError, check_finite_vec, check_min, check_range};
+use crate::core::limits::{check_length, check_memory};
+
+/// Memory per lattice node (bytes): two population sets, the fields and the masks.
+pub const BYTES_PER_NODE: f64 = 100.0;
 use glam::Vec2;
 use serde::{Deserialize, Serialize};
 
@@ -215,13 +219,41 @@ impl LbmParams {
         if self.height < 1 || self.height > 1 << 14 {
             return Err(ParamError::new("height", self.height, "1 to 16384 nodes"));
         }
-        check_min("spacing", self.spacing, 0.0, false)?;
-        check_min("time_step", self.time_step, 0.0, false)?;
-        check_min("tau", self.tau, 0.5, false)?;
+        // ~100 bytes per node: two population sets, the fields and the masks.
+        let nodes = (self.width as f64 + 2.0) * (self.height as f64 + 2.0);
+        check_memory(
+            "width×height",
+            &format!("{} × {}", self.width, self.height),
+            nodes * BYTES_PER_NODE,
+        )?;
+        check_length("spacing", self.spacing)?;
+        check_range("time_step", self.time_step, 1e-9, 10.0)?;
+        check_range("tau", self.tau, 0.5, 1e3)?;
+        if self.tau <= 0.5 {
+            return Err(ParamError::new("tau", self.tau, "a number > 0.5 (ν > 0)"));
+        }
         check_range("smagorinsky", self.smagorinsky, 0.0, 1.0)?;
         check_finite_vec("body_force", self.body_force)?;
         check_finite_vec("initial_velocity", self.initial_velocity)?;
-        check_min("initial_value", self.initial_value, 0.0, false)?;
+        // The Guo force adds F Δt²/Δx of lattice velocity per step: past a
+        // tenth, a few steps reach the lattice's speed limit.
+        let lat_force = self.body_force.length() * self.time_step * self.time_step / self.spacing;
+        if lat_force.is_nan() || lat_force > 0.1 {
+            return Err(ParamError::new(
+                "body_force",
+                self.body_force,
+                format!(
+                    "a force below 0.1 Δx/Δt² = {:.4e} m/s² for this spacing and time step",
+                    0.1 * self.spacing / (self.time_step * self.time_step)
+                ),
+            ));
+        }
+        let swe = matches!(self.model, LbmModel::ShallowWater(_));
+        if swe {
+            check_range("initial_value", self.initial_value, 1e-4, 1e3)?;
+        } else {
+            check_range("initial_value", self.initial_value, 0.1, 10.0)?;
+        }
         check_range("max_number", self.max_number, 0.0, 10.0)?;
         if let Collision::Trt { magic } = self.collision {
             check_min("collision.magic", magic, 0.0, false)?;
@@ -251,9 +283,40 @@ impl LbmParams {
             return Err(ParamError::new(
                 "initial_velocity",
                 self.initial_velocity,
-                format!("a speed below 0.4 Δx/Δt = {} m/s", 0.4 * e),
+                format!("a speed below 0.4 Δx/Δt = {:.4e} m/s", 0.4 * e),
             ));
         }
+        if let LbmModel::ShallowWater(s) = self.model {
+            let froude = self.initial_velocity.length() / (s.gravity * self.initial_value).sqrt();
+            if froude.is_nan() || froude > 10.0 {
+                return Err(ParamError::new(
+                    "initial_velocity",
+                    self.initial_velocity,
+                    format!(
+                        "a Froude number |u|/√(g h) ≤ 10 at the initial depth {} m (got {froude:.3e})",
+                        self.initial_value
+                    ),
+                ));
+            }
+        }
+        // An edge's density (NS, lattice units) or depth (SWE, m) stays near the
+        // initial one: the step from one to the other is a shock the lattice carries.
+        let edge_value = |field: String, v: f32| -> Result<(), ParamError> {
+            let r = v / self.initial_value;
+            if v.is_finite() && v > 0.0 && (0.5..=2.0).contains(&r) {
+                Ok(())
+            } else {
+                Err(ParamError::new(
+                    field,
+                    v,
+                    format!(
+                        "0.5 to 2 × initial_value ({} {})",
+                        self.initial_value,
+                        if swe { "m" } else { "lattice density" }
+                    ),
+                ))
+            }
+        };
         const NAMES: [&str; 4] = ["edges.left", "edges.right", "edges.bottom", "edges.top"];
         for (k, edge) in self.edges.iter().enumerate() {
             let name = NAMES[k];
@@ -270,7 +333,7 @@ impl LbmParams {
                 }
                 LbmEdge::Velocity { speed, value, .. } => {
                     if let Some(v) = value {
-                        check_min(&format!("{name}.value"), v, 0.0, false)?;
+                        edge_value(format!("{name}.value"), v)?;
                     }
                     if k > 1 {
                         return Err(ParamError::new(name, edge, "Velocity only on left/right"));
@@ -279,7 +342,7 @@ impl LbmParams {
                         return Err(ParamError::new(
                             format!("{name}.speed"),
                             speed,
-                            format!("a finite speed below 0.4 Δx/Δt = {} m/s", 0.4 * e),
+                            format!("a finite speed below 0.4 Δx/Δt = {:.4e} m/s", 0.4 * e),
                         ));
                     }
                 }
@@ -287,7 +350,7 @@ impl LbmParams {
                     if k > 1 {
                         return Err(ParamError::new(name, edge, "Pressure only on left/right"));
                     }
-                    check_min(&format!("{name}.value"), value, 0.0, false)?;
+                    edge_value(format!("{name}.value"), value)?;
                 }
                 LbmEdge::ZeroGradient => {
                     if k > 1 {
@@ -304,7 +367,7 @@ impl LbmParams {
                         return Err(ParamError::new(
                             format!("{name}.velocity"),
                             velocity,
-                            format!("a speed below 0.4 Δx/Δt = {} m/s", 0.4 * e),
+                            format!("a speed below 0.4 Δx/Δt = {:.4e} m/s", 0.4 * e),
                         ));
                     }
                 }

@@ -10,7 +10,7 @@ impl LbmSolver {
     /// Statistics of the new lattice: the kernel's per-row sums (in row
     /// order), then the edge columns the fix-ups rewrote (in row order).
     pub(super) fn measure(&self, rows: &[NodeStats], fixed: [bool; 2]) -> LbmStats {
-        let (wp, w, h) = (self.wp, self.params.width, self.params.height);
+        let (wp, w, h) = (self.lat.wp, self.params.width, self.params.height);
         let swe = self.is_swe();
         let g_eq = self.collide_consts().g_eq;
         let mut acc = NodeStats::default();
@@ -27,8 +27,8 @@ impl LbmSolver {
             }
             for y in 1..=h {
                 let p = y * wp + x;
-                if self.solid[p] == 0 {
-                    acc.add(self.rho[p], self.ux[p], self.uy[p], swe, g_eq);
+                if self.solids.solid[p] == 0 {
+                    acc.add(self.lat.rho[p], self.lat.ux[p], self.lat.uy[p], swe, g_eq);
                 }
             }
         }
@@ -57,17 +57,17 @@ impl LbmSolver {
 
     /// Total mass of the current state (f64, fixed row order).
     pub fn mass(&self) -> f64 {
-        let (wp, w, h) = (self.wp, self.params.width, self.params.height);
+        let (wp, w, h) = (self.lat.wp, self.params.width, self.params.height);
         let r0 = self.params.initial_value as f64;
         let rows: Vec<f64> = (1..=h)
             .into_par_iter()
             .map(|y| {
                 let mut m = 0.0f64;
                 for x in 1..=w {
-                    if self.solid[y * wp + x] == 0 {
+                    if self.solids.solid[y * wp + x] == 0 {
                         m += r0;
                         for q in 0..9 {
-                            m += self.f[at(wp, y, q, x)] as f64;
+                            m += self.lat.f[at(wp, y, q, x)] as f64;
                         }
                     }
                 }
@@ -79,8 +79,8 @@ impl LbmSolver {
 
     /// Rebuilds ρ and u of the kept (pre-step) lattice after a rejected step.
     pub(super) fn restore_macroscopic(&mut self) {
-        let (wp, w, h) = (self.wp, self.params.width, self.params.height);
-        let src = &self.f;
+        let (wp, w, h) = (self.lat.wp, self.params.width, self.params.height);
+        let src = &self.lat.f;
         for y in 1..=h {
             for x in 1..=w {
                 let p = y * wp + x;
@@ -92,18 +92,18 @@ impl LbmSolver {
                     jx += cx * v;
                     jy += cy * v;
                 }
-                self.rho[p] = r;
-                self.ux[p] = if r != 0.0 { jx / r } else { 0.0 };
-                self.uy[p] = if r != 0.0 { jy / r } else { 0.0 };
+                self.lat.rho[p] = r;
+                self.lat.ux[p] = if r != 0.0 { jx / r } else { 0.0 };
+                self.lat.uy[p] = if r != 0.0 { jy / r } else { 0.0 };
             }
         }
     }
 
     /// Counts NaN/inf values in the populations and fields.
     pub fn nonfinite(&self) -> usize {
-        self.f.iter().filter(|v| !v.is_finite()).count()
-            + self.rho.iter().filter(|v| !v.is_finite()).count()
-            + self.ux.iter().filter(|v| !v.is_finite()).count()
-            + self.uy.iter().filter(|v| !v.is_finite()).count()
+        self.lat.f.iter().filter(|v| !v.is_finite()).count()
+            + self.lat.rho.iter().filter(|v| !v.is_finite()).count()
+            + self.lat.ux.iter().filter(|v| !v.is_finite()).count()
+            + self.lat.uy.iter().filter(|v| !v.is_finite()).count()
     }
 }

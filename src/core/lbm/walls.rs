@@ -9,10 +9,11 @@ use super::*;
 
 impl LbmSolver {
     pub(super) fn refresh_moving(&mut self) {
-        self.moving = self
+        self.solids.moving = self
+            .solids
             .wall_ux
             .iter()
-            .zip(&self.wall_uy)
+            .zip(&self.solids.wall_uy)
             .any(|(a, b)| *a != 0.0 || *b != 0.0);
     }
 
@@ -35,9 +36,9 @@ impl LbmSolver {
         for y in y0..=y1 {
             for x in x0..=x1 {
                 if Vec2::new(x as f32 - g.x, y as f32 - g.y).length() <= rr {
-                    let p = (y + 1) * self.wp + x + 1;
-                    changed |= self.painted[p] != solid as u8;
-                    self.painted[p] = solid as u8;
+                    let p = (y + 1) * self.lat.wp + x + 1;
+                    changed |= self.solids.painted[p] != solid as u8;
+                    self.solids.painted[p] = solid as u8;
                 }
             }
         }
@@ -48,12 +49,12 @@ impl LbmSolver {
 
     /// Number of painted solid nodes.
     pub fn painted_nodes(&self) -> usize {
-        self.painted.iter().filter(|&&p| p != 0).count()
+        self.solids.painted.iter().filter(|&&p| p != 0).count()
     }
 
     /// Clears every painted node.
     pub fn clear_paint(&mut self) {
-        self.painted.fill(0);
+        self.solids.painted.fill(0);
         self.apply_masks(None);
     }
 
@@ -65,45 +66,52 @@ impl LbmSolver {
         // poses, need no new pass over the lattice.
         let at_rest = colliders.iter().all(|c| c.prev == c.pose);
         let unchanged = at_rest
-            && self.shapes_at_rest
-            && colliders.len() == self.shapes.len()
-            && colliders.iter().zip(&self.shapes).all(|(c, (sh, pose))| {
-                std::ptr::addr_eq(
-                    std::sync::Arc::as_ptr(&c.shape.0),
-                    std::sync::Arc::as_ptr(&sh.0),
-                ) && c.pose == *pose
-            });
+            && self.solids.shapes_at_rest
+            && colliders.len() == self.solids.shapes.len()
+            && colliders
+                .iter()
+                .zip(&self.solids.shapes)
+                .all(|(c, (sh, pose))| {
+                    std::ptr::addr_eq(
+                        std::sync::Arc::as_ptr(&c.shape.0),
+                        std::sync::Arc::as_ptr(&sh.0),
+                    ) && c.pose == *pose
+                });
         if !unchanged {
             self.apply_masks(Some((colliders, dt)));
-            self.shapes_at_rest = at_rest;
+            self.solids.shapes_at_rest = at_rest;
         }
-        self.forces.resize(colliders.len(), Vec2::ZERO);
+        self.solids.forces.resize(colliders.len(), Vec2::ZERO);
         self.timers.add(LbmStage::Boundaries, t.elapsed());
     }
 
     /// Recomputes owners from edges, paint and colliders; refills uncovered nodes.
     pub(super) fn apply_masks(&mut self, colliders: Option<(&[Collider], f32)>) {
-        let (wp, w, h) = (self.wp, self.params.width, self.params.height);
+        let (wp, w, h) = (self.lat.wp, self.params.width, self.params.height);
         let e = self.params.lattice_speed();
         // The previous mask, in a buffer kept between updates (no allocation).
-        let mut old_solid = std::mem::take(&mut self.prev_solid);
+        let mut old_solid = std::mem::take(&mut self.solids.prev_solid);
         old_solid.clear();
-        old_solid.extend_from_slice(&self.solid);
+        old_solid.extend_from_slice(&self.solids.solid);
         let keep_colliders = colliders.is_none();
         for y in 1..=h {
             for x in 1..=w {
                 let p = y * wp + x;
-                let was_collider = self.owner[p] >= FIRST_COLLIDER;
+                let was_collider = self.solids.owner[p] >= FIRST_COLLIDER;
                 if keep_colliders && was_collider {
                     continue;
                 }
-                self.owner[p] = if self.painted[p] != 0 { PAINTED } else { FLUID };
-                self.wall_ux[p] = 0.0;
-                self.wall_uy[p] = 0.0;
+                self.solids.owner[p] = if self.solids.painted[p] != 0 {
+                    PAINTED
+                } else {
+                    FLUID
+                };
+                self.solids.wall_ux[p] = 0.0;
+                self.solids.wall_uy[p] = 0.0;
             }
         }
         if let Some((cs, dt)) = colliders {
-            self.shapes = cs.iter().map(|c| (c.shape.clone(), c.pose)).collect();
+            self.solids.shapes = cs.iter().map(|c| (c.shape.clone(), c.pose)).collect();
             let s = self.params.spacing;
             for (k, c) in cs.iter().enumerate() {
                 let bb = c.shape.compute_aabb(&c.pose);
@@ -122,7 +130,7 @@ impl LbmSolver {
                             continue;
                         }
                         let p = (y + 1) * wp + x + 1;
-                        self.owner[p] = FIRST_COLLIDER + k as u16;
+                        self.solids.owner[p] = FIRST_COLLIDER + k as u16;
                         let local = c.pose.inverse_transform_point(pt);
                         let v = if dt > 0.0 {
                             (pt - c.prev.transform_point(local)) / dt
@@ -135,10 +143,10 @@ impl LbmSolver {
                         let mut v = v / e;
                         if v.length() > MAX_WALL_SPEED {
                             v = v.clamp_length_max(MAX_WALL_SPEED);
-                            self.clamped_walls += 1;
+                            self.solids.clamped_walls += 1;
                         }
-                        self.wall_ux[p] = v.x;
-                        self.wall_uy[p] = v.y;
+                        self.solids.wall_ux[p] = v.x;
+                        self.solids.wall_uy[p] = v.y;
                     }
                 }
             }
@@ -146,7 +154,7 @@ impl LbmSolver {
         for y in 1..=h {
             for x in 1..=w {
                 let p = y * wp + x;
-                self.solid[p] = (self.owner[p] != FLUID) as u8;
+                self.solids.solid[p] = (self.solids.owner[p] != FLUID) as u8;
             }
         }
         // Refill nodes a wall uncovered from their fluid neighbours' equilibrium.
@@ -155,15 +163,15 @@ impl LbmSolver {
         for y in 1..=h {
             for x in 1..=w {
                 let p = y * wp + x;
-                if old_solid[p] == 0 || self.solid[p] != 0 {
+                if old_solid[p] == 0 || self.solids.solid[p] != 0 {
                     continue;
                 }
                 let (mut r, mut u, mut n) = (0.0f32, Vec2::ZERO, 0.0f32);
                 for &(cx, cy) in &C[1..] {
                     let np = (y as i32 + cy) as usize * wp + (x as i32 + cx) as usize;
-                    if old_solid[np] == 0 && self.solid[np] == 0 {
-                        r += self.rho[np];
-                        u += Vec2::new(self.ux[np], self.uy[np]);
+                    if old_solid[np] == 0 && self.solids.solid[np] == 0 {
+                        r += self.lat.rho[np];
+                        u += Vec2::new(self.lat.ux[np], self.lat.uy[np]);
                         n += 1.0;
                     }
                 }
@@ -175,37 +183,42 @@ impl LbmSolver {
                 self.set_node(p, r, u.x, u.y, g_eq, swe);
             }
         }
-        self.prev_solid = old_solid;
+        self.solids.prev_solid = old_solid;
         self.refresh_moving();
         self.sync_ghosts();
         self.rebuild_links();
     }
 
     pub(super) fn rebuild_links(&mut self) {
-        let (wp, w, h) = (self.wp, self.params.width, self.params.height);
-        self.links.clear();
+        let (wp, w, h) = (self.lat.wp, self.params.width, self.params.height);
+        self.solids.links.clear();
         for y in 1..=h {
             for x in 1..=w {
                 let p = y * wp + x;
-                if self.solid[p] != 0 {
+                if self.solids.solid[p] != 0 {
                     continue;
                 }
                 for (q, &(cx, cy)) in C.iter().enumerate().skip(1) {
                     // Pulled from p − c_q: a solid there reflects link q at p.
                     let src = (y as i32 - cy) as usize * wp + (x as i32 - cx) as usize;
-                    let o = self.owner[src];
+                    let o = self.solids.owner[src];
                     if o >= FIRST_COLLIDER {
                         let owner = o - FIRST_COLLIDER;
                         // Cast from the node towards the solid node (along −c_q).
-                        let qw = self.shapes.get(owner as usize).map_or(0.5, |(sh, pose)| {
-                            let at = self.node_pos(x - 1, y - 1);
-                            let dir = Vec2::new(-cx as f32, -cy as f32) * self.params.spacing;
-                            let ray = parry2d::query::Ray::new(at, dir);
-                            sh.cast_ray(pose, &ray, 1.0, true)
-                                .unwrap_or(0.5)
-                                .clamp(1e-3, 1.0)
-                        });
-                        self.links.push(Link {
+                        let qw =
+                            self.solids
+                                .shapes
+                                .get(owner as usize)
+                                .map_or(0.5, |(sh, pose)| {
+                                    let at = self.node_pos(x - 1, y - 1);
+                                    let dir =
+                                        Vec2::new(-cx as f32, -cy as f32) * self.params.spacing;
+                                    let ray = parry2d::query::Ray::new(at, dir);
+                                    sh.cast_ray(pose, &ray, 1.0, true)
+                                        .unwrap_or(0.5)
+                                        .clamp(1e-3, 1.0)
+                                });
+                        self.solids.links.push(Link {
                             node: p as u32,
                             q: q as u8,
                             owner,
@@ -215,12 +228,12 @@ impl LbmSolver {
                 }
             }
         }
-        for v in &mut self.link_node {
+        for v in &mut self.solids.link_node {
             *v &= !LINKED;
         }
         if self.params.interpolated_walls {
-            for l in &self.links {
-                self.link_node[l.node as usize] |= LINKED;
+            for l in &self.solids.links {
+                self.solids.link_node[l.node as usize] |= LINKED;
             }
         }
     }
@@ -235,35 +248,35 @@ impl LbmSolver {
         k: &Collide,
         fixed: [bool; 2],
     ) -> NodeStats {
-        let (wp, w) = (self.wp, self.params.width);
+        let (wp, w) = (self.lat.wp, self.params.width);
         let rest = self.rest();
         let scale = self.force_scale();
         // Taken out while the links are read (no allocation per step).
-        let mut forces = std::mem::take(&mut self.forces);
+        let mut forces = std::mem::take(&mut self.solids.forces);
         forces.fill(Vec2::ZERO);
         let mut st = NodeStats::default();
         let mut i = 0;
-        while i < self.links.len() {
-            let node = self.links[i].node;
+        while i < self.solids.links.len() {
+            let node = self.solids.links[i].node;
             let mut j = i;
-            while j < self.links.len() && self.links[j].node == node {
+            while j < self.solids.links.len() && self.solids.links[j].node == node {
                 j += 1;
             }
             let pn = node as usize;
             let (y, x) = (pn / wp, pn % wp);
             if (fixed[0] && x == 1)
                 || (fixed[1] && x == w)
-                || self.link_node[pn] & FINITE_VOLUME != 0
+                || self.solids.link_node[pn] & FINITE_VOLUME != 0
             {
                 // An inlet/outlet node keeps its edge condition; a front node
                 // is the finite volumes'.
                 i = j;
                 continue;
             }
-            let at_ = |yy: usize, q: usize, xx: usize| self.f[at(wp, yy, q, xx)];
+            let at_ = |yy: usize, q: usize, xx: usize| self.lat.f[at(wp, yy, q, xx)];
             let r_own = self.own_density(y, x);
             let mut fin = self.pull(y, x);
-            for l in &self.links[i..j] {
+            for l in &self.solids.links[i..j] {
                 let q = l.q as usize;
                 let o = OPP[q];
                 let (cx, cy) = C[q];
@@ -274,7 +287,7 @@ impl LbmSolver {
                 let value = if qw < 0.5 {
                     // Second point: the fluid neighbour away from the wall.
                     let (ny, nx) = ((y as i32 + C[q].1) as usize, (x as i32 + C[q].0) as usize);
-                    if self.solid[ny * wp + nx] != 0 {
+                    if self.solids.solid[ny * wp + nx] != 0 {
                         a + mv
                     } else {
                         2.0 * qw * a + (1.0 - 2.0 * qw) * at_(ny, o, nx) + mv
@@ -290,15 +303,15 @@ impl LbmSolver {
             }
             let n = collide::<SWE, TRT, SMAG>(fin, k);
             for q in 0..9 {
-                self.g[at(wp, y, q, x)] = n.f[q];
+                self.lat.g[at(wp, y, q, x)] = n.f[q];
             }
-            self.rho[pn] = n.rho;
-            self.ux[pn] = n.u[0];
-            self.uy[pn] = n.u[1];
+            self.lat.rho[pn] = n.rho;
+            self.lat.ux[pn] = n.u[0];
+            self.lat.uy[pn] = n.u[1];
             st.add(n.rho, n.u[0], n.u[1], SWE, k.g_eq);
             i = j;
         }
-        self.forces = forces;
+        self.solids.forces = forces;
         st
     }
 
@@ -306,36 +319,36 @@ impl LbmSolver {
     /// links, from the pre-step populations: per link the wall receives
     /// `c_q̄ (2 f*_q̄ + 6 w ρ c_q·u_w)` per step (lattice units).
     pub(super) fn momentum_exchange(&mut self) {
-        let wp = self.wp;
+        let wp = self.lat.wp;
         let scale = self.force_scale();
         let rest = self.rest();
         // Taken out while the links are read (no allocation per step).
-        let mut forces = std::mem::take(&mut self.forces);
+        let mut forces = std::mem::take(&mut self.solids.forces);
         forces.fill(Vec2::ZERO);
-        for l in &self.links {
+        for l in &self.solids.links {
             let node = l.node as usize;
             let (y, x) = (node / wp, node % wp);
             let q = l.q as usize;
             let o = OPP[q];
             let src = (y as i32 - C[q].1) as usize * wp + (x as i32 - C[q].0) as usize;
-            let fo = self.f[at(wp, y, o, x)] + rest[o];
+            let fo = self.lat.f[at(wp, y, o, x)] + rest[o];
             let m = 2.0 * fo + self.wall_term(q, src, self.own_density(y, x));
             // c_q̄ = −c_q.
             let (cx, cy) = cxy(q);
             forces[l.owner as usize] -= Vec2::new(cx, cy) * (m * scale);
         }
-        self.forces = forces;
+        self.solids.forces = forces;
     }
 
     /// Collider nodes whose surface speed exceeded `MAX_WALL_SPEED` lattice
     /// units and was clamped, since creation.
     pub fn clamped_wall_nodes(&self) -> u64 {
-        self.clamped_walls
+        self.solids.clamped_walls
     }
 
     /// Per-collider force (N; NS: per metre of depth, with ρ = 1000 kg/m³ at
     /// lattice density 1), in the order of the last [`Self::set_colliders`].
     pub fn collider_forces(&self) -> &[Vec2] {
-        &self.forces
+        &self.solids.forces
     }
 }

@@ -1,7 +1,8 @@
 //! Smoothed particle hydrodynamics.
 //!
 //! One neighbour search, one boundary model and one time-stepping loop serve
-//! two pressure solvers ([`PressureSolver`]):
+//! the pressure solvers ([`PressureSolver`]), one module each behind the small
+//! [`model::PressureModel`] trait (its own buffers, its substep, its step bound):
 //!
 //! * **Clavet** double-density relaxation (Clavet, Beaudoin & Poulin 2005), the
 //!   coursework's method done properly: SI units, a grid whose cells are ≥ h,
@@ -20,6 +21,7 @@
 
 mod clavet;
 mod iisph;
+mod model;
 pub mod params;
 mod update;
 
@@ -30,13 +32,14 @@ pub use params::{
 use crate::core::boundary::Boundaries;
 use crate::core::error::ParamError;
 use crate::core::grid::NeighbourGrid;
-use crate::core::kernel::{CubicSpline, WallTable, WallVolume};
+use crate::core::kernel::CubicSpline;
 use crate::core::par;
 use crate::core::particles::Particles;
 use crate::core::substep::{CapRule, Substeps};
 pub use crate::core::timing::Stage;
 use crate::core::timing::StageTimes;
 use glam::Vec2;
+use model::{Fluid, Model};
 
 crate::stages! {
     /// The SPH stages in run order; each is timed under `fluid/sph/<name>`.
@@ -91,7 +94,8 @@ pub struct SphStats {
     pub nonfinite_removed: u64,
 }
 
-/// The SPH solver: particles, neighbour grid, boundaries and scratch buffers.
+/// The SPH solver: particles, neighbour grid, boundaries, the shared per-particle
+/// buffers and the selected pressure model with its own.
 pub struct SphSolver {
     params: SphParams,
     /// Particle state.
@@ -100,44 +104,18 @@ pub struct SphSolver {
     pub boundaries: Boundaries,
     grid: NeighbourGrid,
     kernel: CubicSpline,
-    wall_volume: Option<WallVolume>,
-    /// Clavet walls: ghost-row `Σq³` (near density) and `Σq² cos` (near push).
-    clavet_walls: WallTable,
-    clavet_rest: f32,
     mass: f32,
-    clavet_weight: f32,
     wall_speed: f32,
-    /// Substep cap learnt from the pressure solve: halved when it fails to
-    /// converge within `max_iterations`, grown again while it converges easily.
-    solve_dt: f32,
-    /// Largest row sum `Σ_j c_ij` of the explicit viscosity operator at the last
-    /// substep (1/s): bounds its stable step (GMRES setting).
-    visc_rate: f32,
-    // Per-particle scratch, kept in particle order.
+    // Per-particle buffers every model fills, kept in particle order.
     prev: Vec<Vec2>,
     dens: Vec<f32>,
     press: Vec<f32>,
     nbrs: Vec<u16>,
-    // Clavet only.
-    near: Vec<f32>,
-    near_press: Vec<f32>,
-    dv: Vec<Vec2>,
-    /// Lane copies (structs of arrays, padded by a chunk of lanes) that the
-    /// neighbour kernels read eight at a time: x, y and two values
-    /// (velocity in the first pass, pressures in the second).
-    lanes: [Vec<f32>; 4],
-    // Incompressible only.
-    vadv: Vec<Vec2>,
-    aii: Vec<f32>,
-    src: Vec<f32>,
-    ap: Vec<f32>,
-    accp: Vec<Vec2>,
-    bgrad: Vec<Vec2>,
-    krylov: iisph::PressureKrylov,
-    // Permutation scratch.
+    // Permutation scratch (also the models' work buffers).
     sv: Vec<Vec2>,
     sf: Vec<f32>,
     su: Vec<u32>,
+    model: Model,
     /// Per-stage wall time of the last update.
     pub timers: StageTimes<SphStage>,
     /// Measurements of the last update.
@@ -156,43 +134,26 @@ impl SphSolver {
                 "finite corners with max > min on both axes (a non-empty box)",
             ));
         }
-        let mut s = Self {
+        let kernel = CubicSpline::new(params.smoothing_radius);
+        Ok(Self {
             params,
             particles: Particles::default(),
             boundaries,
             grid: NeighbourGrid::default(),
-            kernel: CubicSpline::new(params.smoothing_radius),
-            wall_volume: None,
-            clavet_walls: clavet_wall_table(&params),
-            clavet_rest: params.clavet_rest_density(),
+            kernel,
             mass: params.particle_mass(),
-            clavet_weight: params.clavet_lattice_weight(),
             wall_speed: 0.0,
-            solve_dt: f32::INFINITY,
-            visc_rate: 0.0,
             prev: Vec::new(),
             dens: Vec::new(),
             press: Vec::new(),
             nbrs: Vec::new(),
-            near: Vec::new(),
-            near_press: Vec::new(),
-            dv: Vec::new(),
-            vadv: Vec::new(),
-            aii: Vec::new(),
-            src: Vec::new(),
-            ap: Vec::new(),
-            accp: Vec::new(),
-            bgrad: Vec::new(),
-            krylov: Default::default(),
             sv: Vec::new(),
             sf: Vec::new(),
             su: Vec::new(),
-            lanes: Default::default(),
+            model: Model::new(&params, &kernel),
             timers: StageTimes::default(),
             stats: SphStats::default(),
-        };
-        s.set_params(params)?;
-        Ok(s)
+        })
     }
 
     /// Current parameters.
@@ -200,38 +161,14 @@ impl SphSolver {
         &self.params
     }
 
-    /// Changes parameters at runtime (solver switch included). Buffers of the
-    /// solver no longer in use are freed.
+    /// Changes parameters at runtime (solver switch included). The buffers of
+    /// a model no longer in use are freed.
     pub fn set_params(&mut self, params: SphParams) -> Result<(), ParamError> {
         params.validate()?;
         self.params = params;
         self.kernel = CubicSpline::new(params.smoothing_radius);
-        self.clavet_rest = params.clavet_rest_density();
         self.mass = params.particle_mass();
-        self.clavet_walls = clavet_wall_table(&params);
-        self.clavet_weight = params.clavet_lattice_weight();
-        match params.solver {
-            PressureSolver::Clavet => {
-                self.wall_volume = None;
-                self.krylov.clear();
-                for v in [&mut self.vadv, &mut self.accp, &mut self.bgrad] {
-                    *v = Vec::new();
-                }
-                for v in [&mut self.aii, &mut self.src, &mut self.ap] {
-                    *v = Vec::new();
-                }
-            }
-            PressureSolver::Incompressible => {
-                self.wall_volume = Some(WallVolume::new(&self.kernel, params.particle_spacing));
-                self.visc_rate = lattice_viscous_rate(&params, &self.kernel);
-                if params.incompressible.linear_solver == PressureLinearSolver::Jacobi {
-                    self.krylov.clear();
-                }
-                self.near = Vec::new();
-                self.near_press = Vec::new();
-                self.dv = Vec::new();
-            }
-        }
+        self.model.configure(&params, &self.kernel);
         Ok(())
     }
 
@@ -276,12 +213,9 @@ impl SphSolver {
     /// Density of each particle at the last substep (kg/m³ for the incompressible
     /// solver, ρ₀·ρ/ρ_rest for Clavet), in particle order.
     pub fn densities(&self) -> Vec<f32> {
-        match self.params.solver {
-            PressureSolver::Incompressible => self.dens.clone(),
-            PressureSolver::Clavet => {
-                let k = self.params.density / self.clavet_rest;
-                self.dens.iter().map(|d| d * k).collect()
-            }
+        match self.model.get().density_scale(&self.params) {
+            None => self.dens.clone(),
+            Some(k) => self.dens.iter().map(|d| d * k).collect(),
         }
     }
 
@@ -297,28 +231,13 @@ impl SphSolver {
 
     /// Bytes held by all solver buffers.
     pub fn memory_bytes(&self) -> usize {
-        let v2 = |v: &Vec<Vec2>| v.capacity() * 8;
-        let f = |v: &Vec<f32>| v.capacity() * 4;
         self.particles.memory_bytes()
             + self.grid.memory_bytes()
-            + v2(&self.prev)
-            + v2(&self.dv)
-            + v2(&self.vadv)
-            + v2(&self.accp)
-            + v2(&self.bgrad)
-            + v2(&self.sv)
-            + f(&self.dens)
-            + f(&self.press)
-            + f(&self.near)
-            + f(&self.near_press)
-            + f(&self.aii)
-            + f(&self.src)
-            + f(&self.ap)
-            + f(&self.sf)
-            + self.lanes.iter().map(f).sum::<usize>()
+            + (self.prev.capacity() + self.sv.capacity()) * 8
+            + (self.dens.capacity() + self.press.capacity() + self.sf.capacity()) * 4
             + self.nbrs.capacity() * 2
             + self.su.capacity() * 4
-            + self.krylov.memory_bytes()
+            + self.model.get().memory_bytes()
     }
 
     /// Largest particle speed.
@@ -327,46 +246,14 @@ impl SphSolver {
         par::max(vel.len(), |i| vel[i].length())
     }
 
-    /// Largest stable substep for particles no faster than `vmax`.
+    /// Largest stable substep for particles no faster than `vmax`: the CFL
+    /// bound, then the model's own.
     fn stable_dt(&self, vmax: f32) -> f32 {
         let p = &self.params;
-        let h = p.smoothing_radius;
         // Moving walls count: they must not cross more than cfl·h per substep either.
         let vmax = vmax.max(self.wall_speed);
-        let mut dt = p.cfl * h / vmax.max(1e-6);
-        match p.solver {
-            PressureSolver::Clavet => {
-                // Stiffness bound: a neighbour shift δ changes ρ by ~2Sδ/h and moves the
-                // particle back by dt²·k·S·(2Sδ/h); keep that gain below 1.
-                let k = p.clavet.stiffness + p.clavet.near_stiffness;
-                if k > 0.0 {
-                    let s = self.clavet_weight.max(1.0);
-                    dt = dt.min(p.cfl * (h / (2.0 * k)).sqrt() / s);
-                }
-            }
-            PressureSolver::Incompressible => {
-                let ip = &p.incompressible;
-                if ip.viscosity > 0.0 {
-                    dt = dt.min(if ip.linear_solver == PressureLinearSolver::Gmres {
-                        // Explicit viscosity is stable while Δt λ_max ≤ 2; Gershgorin bounds
-                        // λ_max by twice the largest row sum (`visc_rate`). The lattice rule
-                        // below lets surface zig-zag modes, which no pressure resists, grow.
-                        1.0 / self.visc_rate.max(1e-12)
-                    } else {
-                        // Jacobi keeps the lattice rule: its mean-compression stop loosens
-                        // as Δt shrinks, and the shorter steps above destabilise it.
-                        0.03 * h * h / ip.viscosity
-                    });
-                }
-                // Gravity alone must not carry a particle across cfl·h in one step.
-                let g = p.gravity.length();
-                if g > 0.0 {
-                    dt = dt.min((p.cfl * h / g).sqrt());
-                }
-                dt = dt.min(self.solve_dt);
-            }
-        }
-        dt
+        let dt = p.cfl * p.smoothing_radius / vmax.max(1e-6);
+        self.model.get().stable_dt(p, dt)
     }
 
     /// Advances the simulation by `dt`, in as many substeps as the CFL bound needs.
@@ -397,7 +284,7 @@ impl SphSolver {
                 f32::INFINITY
             };
             if !self.try_substep(sub.dt, sub.dt > steps.min_dt(), speed_cap) {
-                // Rejected before it moved anything: `solve_dt` now bounds the retry.
+                // Rejected before it moved anything: the model bounds the retry.
                 self.stats.rejected_substeps += 1;
                 continue;
             }
@@ -427,52 +314,43 @@ impl SphSolver {
         self.try_substep(dt, false, f32::INFINITY);
     }
 
-    /// One substep, unless `may_reject` and the solver finds `dt` too long
+    /// One substep, unless `may_reject` and the model finds `dt` too long
     /// (then nothing has moved and it returns false). `speed_cap` bounds the
-    /// speeds where `max_substeps` binds (`cfl h / Δt`; GMRES setting only).
+    /// speeds where `max_substeps` binds (`cfl h / Δt`).
     fn try_substep(&mut self, dt: f32, may_reject: bool, speed_cap: f32) -> bool {
-        match self.params.solver {
-            PressureSolver::Clavet => self.clavet_substep(dt),
-            PressureSolver::Incompressible => {
-                if !self.iisph_substep(dt, may_reject, speed_cap) {
-                    return false;
-                }
-            }
+        let (model, mut fluid) = self.split();
+        if !model
+            .get_mut()
+            .substep(&mut fluid, dt, may_reject, speed_cap)
+        {
+            return false;
         }
         self.remove_nonfinite();
         true
     }
 
-    /// Builds the grid, drops dead particles and reorders every live buffer.
-    fn sort(&mut self) {
-        let timers = &mut self.timers;
-        let grid = &mut self.grid;
-        let parts = &mut self.particles;
-        let b = &self.boundaries;
-        let d = b.domain;
-        let h = self.params.smoothing_radius;
-        let (sv, sf, su) = (&mut self.sv, &mut self.sf, &mut self.su);
-        let prev = &mut self.prev;
-        let press = &mut self.press;
-        timers.time(SphStage::Neighbours, || {
-            let pos = &parts.pos;
-            grid.build(d.min, d.max, h, pos, |i| b.is_dead(pos[i]));
-            grid.permute(&mut parts.pos, sv);
-            grid.permute(&mut parts.vel, sv);
-            grid.permute(&mut parts.id, su);
-            if prev.len() == grid.order_len() {
-                grid.permute(prev, sv);
-            }
-            if press.len() == grid.order_len() {
-                grid.permute(press, sf);
-            } else {
-                press.clear();
-                press.resize(parts.pos.len(), 0.0);
-            }
-        });
-        let n = self.particles.len();
-        self.prev.resize(n, Vec2::ZERO);
-        self.press.resize(n, 0.0);
+    /// The model and the shared state it works on, borrowed apart.
+    fn split(&mut self) -> (&mut Model, Fluid<'_>) {
+        (
+            &mut self.model,
+            Fluid {
+                params: &self.params,
+                particles: &mut self.particles,
+                boundaries: &self.boundaries,
+                grid: &mut self.grid,
+                kernel: self.kernel,
+                mass: self.mass,
+                prev: &mut self.prev,
+                dens: &mut self.dens,
+                press: &mut self.press,
+                nbrs: &mut self.nbrs,
+                sv: &mut self.sv,
+                sf: &mut self.sf,
+                su: &mut self.su,
+                timers: &mut self.timers,
+                stats: &mut self.stats,
+            },
+        )
     }
 
     /// Drops particles whose state went non-finite and counts them (never silent).
@@ -495,52 +373,4 @@ impl SphSolver {
         self.prev.clear();
         self.press.clear();
     }
-}
-
-/// Mean neighbour count and density error from the density pass's buffers.
-/// IISPH's viscous row sum `8ν Σ_j (m/ρ_j) (−W'(r)) r / (r² + ε)` on the
-/// square lattice at rest (the estimate before a substep has measured it).
-fn lattice_viscous_rate(p: &SphParams, kernel: &CubicSpline) -> f32 {
-    let (s, h) = (p.particle_spacing, p.smoothing_radius);
-    let eps = iisph::viscosity_eps(h);
-    let sum =
-        crate::core::kernel::lattice_sum(s, h, |r| (-kernel.dw(r) * r / (r * r + eps)) as f64);
-    8.0 * p.incompressible.viscosity * s * s * sum as f32
-}
-
-fn density_stats(stats: &mut SphStats, nb: &[u16], dens: &[f32], rest: f32) {
-    let n = dens.len();
-    if n == 0 {
-        stats.mean_neighbours = 0.0;
-        stats.density_error_mean = 0.0;
-        stats.density_error_max = 0.0;
-        return;
-    }
-    stats.mean_neighbours = (par::sum(n, |i| nb[i] as f64) / n as f64) as f32;
-    let err = |i: usize| (dens[i] / rest - 1.0).max(0.0);
-    stats.density_error_mean = (par::sum(n, |i| err(i) as f64) / n as f64) as f32;
-    stats.density_error_max = par::max(n, err);
-}
-
-fn clavet_wall_table(p: &SphParams) -> WallTable {
-    let h = p.smoothing_radius;
-    WallTable::new(p.particle_spacing, h, 2, |ch, r, cos| {
-        let q = 1.0 - r / h;
-        if ch == 0 { q * q * q } else { q * q * cos }
-    })
-}
-
-/// A deterministic unit direction for two coincident particles, opposite for
-/// the two members of the pair so they separate.
-#[inline]
-fn coincident_dir(id_i: u32, id_j: u32) -> Vec2 {
-    let (a, b) = if id_i < id_j {
-        (id_i, id_j)
-    } else {
-        (id_j, id_i)
-    };
-    let hsh = a.wrapping_mul(0x9E37_79B9) ^ b.wrapping_mul(0x85EB_CA6B);
-    let ang = (hsh >> 8) as f32 * (std::f32::consts::TAU / (1u32 << 24) as f32);
-    let d = Vec2::from_angle(ang);
-    if id_i < id_j { d } else { -d }
 }

@@ -2,8 +2,15 @@
 
 use crate::core::error::{ParamError, check_min, check_open, check_range};
 use crate::core::kernel::{CubicSpline, lattice_sum};
+use crate::core::limits::{MAX_ACCELERATION, check_length, check_magnitude};
 use glam::Vec2;
 use serde::{Deserialize, Serialize};
+
+/// Largest `smoothing_radius / particle_spacing`.
+pub const MAX_KERNEL_RATIO: f32 = 8.0;
+/// Largest Clavet stiffness (`stiffness`, `near_stiffness`): beyond it the
+/// stiffness bound asks for more substeps than `max_substeps` allows.
+pub const MAX_STIFFNESS: f32 = 1e6;
 
 /// Which pressure solver a scene uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -149,35 +156,43 @@ impl Default for SphParams {
 impl SphParams {
     /// Rejects NaN, negative sizes and out-of-range factors, naming the field.
     pub fn validate(&self) -> Result<(), ParamError> {
-        check_min("particle_spacing", self.particle_spacing, 0.0, false)?;
-        check_min("smoothing_radius", self.smoothing_radius, 0.0, false)?;
-        if self.smoothing_radius < self.particle_spacing {
+        check_length("particle_spacing", self.particle_spacing)?;
+        check_length("smoothing_radius", self.smoothing_radius)?;
+        // Beyond the ratio the neighbour lists (and the lattice sums behind the
+        // particle mass) grow as (h/s)² without adding accuracy.
+        let ratio = self.smoothing_radius / self.particle_spacing;
+        if !(1.0..=MAX_KERNEL_RATIO).contains(&ratio) {
             return Err(ParamError::new(
                 "smoothing_radius",
                 self.smoothing_radius,
                 format!(
-                    "≥ particle_spacing ({}), ideally 2–2.5 ×",
+                    "1 to {MAX_KERNEL_RATIO} × particle_spacing ({} m), ideally 2–2.5 ×",
                     self.particle_spacing
                 ),
             ));
         }
-        check_min("density", self.density, 0.0, false)?;
-        crate::core::error::check_finite_vec("gravity", self.gravity)?;
+        check_range("density", self.density, 1e-3, 1e5)?;
+        check_magnitude("gravity", self.gravity, MAX_ACCELERATION, "m/s²")?;
         let c = &self.clavet;
-        check_min("clavet.stiffness", c.stiffness, 0.0, true)?;
-        check_min("clavet.near_stiffness", c.near_stiffness, 0.0, true)?;
+        check_range("clavet.stiffness", c.stiffness, 0.0, MAX_STIFFNESS)?;
+        check_range(
+            "clavet.near_stiffness",
+            c.near_stiffness,
+            0.0,
+            MAX_STIFFNESS,
+        )?;
         if let Some(r) = c.rest_density {
-            check_min("clavet.rest_density", r, 0.0, false)?;
+            check_range("clavet.rest_density", r, 1e-3, 1e3)?;
         }
-        check_min("clavet.linear_viscosity", c.linear_viscosity, 0.0, true)?;
-        check_min(
+        check_range("clavet.linear_viscosity", c.linear_viscosity, 0.0, 1e6)?;
+        check_range(
             "clavet.quadratic_viscosity",
             c.quadratic_viscosity,
             0.0,
-            true,
+            1e6,
         )?;
         let i = &self.incompressible;
-        check_min("incompressible.viscosity", i.viscosity, 0.0, true)?;
+        check_range("incompressible.viscosity", i.viscosity, 0.0, 1e3)?;
         check_range("incompressible.tolerance", i.tolerance, 1e-7, 0.5)?;
         if i.max_iterations == 0 || i.max_iterations < i.min_iterations {
             return Err(ParamError::new(
@@ -208,6 +223,13 @@ impl SphParams {
         }
         if let Some(v) = self.max_speed {
             check_min("max_speed", v, 0.0, false)?;
+        }
+        if i.max_iterations > 100_000 {
+            return Err(ParamError::new(
+                "incompressible.max_iterations",
+                i.max_iterations,
+                "at most 100000",
+            ));
         }
         Ok(())
     }

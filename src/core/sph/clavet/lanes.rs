@@ -1,196 +1,10 @@
-//! Clavet et al. 2005 double-density relaxation, in gather form.
-//!
-//! Per substep: gravity and prediction `x += v dt`, neighbour sort, viscosity
-//! impulses (linear σ and quadratic β), densities `ρ = Σ q²`, `ρ_near = Σ q³`
-//! with `q = 1 − r/h`, pressures `P = k(ρ − ρ₀)`, `P_near = k_near ρ_near`, the
-//! relaxation displacement, `v = (x − x_prev)/dt`, then walls.
-//!
-//! Clavet's paper applies each pair's impulse and displacement to both particles
-//! in turn (a scatter, order-dependent). Here each particle gathers the symmetric
-//! half of every pair term, `Δx_i = −Σ_j dt² [½(P_i+P_j) q + ½(Pn_i+Pn_j) q²] r̂_ij`,
-//! which conserves momentum exactly and is independent of thread scheduling.
+//! Clavet's two neighbour passes, eight candidates at a time (structs of
+//! arrays, one accumulator per lane, summed in a fixed order).
 
-use super::{SphSolver, SphStage, coincident_dir, density_stats};
 use crate::core::grid::NeighbourGrid;
 use crate::core::par;
 use glam::Vec2;
 use std::ops::Range;
-
-impl SphSolver {
-    pub(super) fn clavet_substep(&mut self, dt: f32) {
-        let p = self.params;
-        let h = p.smoothing_radius;
-        let inv_h = 1.0 / h;
-        // Pairs closer than this are "coincident": no direction from their offset.
-        let eps2 = (1e-6 * h) * (1e-6 * h);
-        let g = p.gravity;
-        // Prediction.
-        {
-            let parts = &mut self.particles;
-            let prev = &mut self.prev;
-            prev.resize(parts.len(), Vec2::ZERO);
-            self.timers.time(SphStage::Predict, || {
-                prev.copy_from_slice(&parts.pos);
-                par::for_each2(&mut parts.pos, &mut parts.vel, |_, x, v| {
-                    *v += g * dt;
-                    *x += *v * dt;
-                });
-            });
-        }
-        self.sort();
-        let n = self.particles.len();
-        self.dens.resize(n, 0.0);
-        self.near.resize(n, 0.0);
-        self.near_press.resize(n, 0.0);
-        self.nbrs.resize(n, 0);
-        self.dv.resize(n, Vec2::ZERO);
-        {
-            let (parts, lanes) = (&self.particles, &mut self.lanes);
-            self.timers.time(SphStage::Neighbours, || {
-                fill_lanes(
-                    lanes,
-                    |i| {
-                        let (x, v) = (parts.pos[i], parts.vel[i]);
-                        [x.x, x.y, v.x, v.y]
-                    },
-                    n,
-                )
-            });
-        }
-        let grid = &self.grid;
-        let b = &self.boundaries;
-        let walls = &self.clavet_walls;
-        let pos = &self.particles.pos;
-        let vel = &self.particles.vel;
-        let ids = &self.particles.id;
-        let lanes = &mut self.lanes;
-        // One fused neighbour pass: viscosity impulses (σ, β) and both densities.
-        let (sigma, beta) = (p.clavet.linear_viscosity, p.clavet.quadratic_viscosity);
-        let viscous = sigma > 0.0 || beta > 0.0;
-        let rest = self.clavet_rest;
-        let (k, kn) = (p.clavet.stiffness, p.clavet.near_stiffness);
-        let c1 = Consts {
-            inv_h,
-            far: 2.0 * h,
-            eps2,
-            dt,
-            sigma,
-            beta,
-        };
-        {
-            use rayon::prelude::*;
-            let (dv, dens, near, nbrs) =
-                (&mut self.dv, &mut self.dens, &mut self.near, &mut self.nbrs);
-            let lanes = &*lanes;
-            self.timers.time(SphStage::Density, || {
-                dv.par_iter_mut()
-                    .zip(dens.par_iter_mut())
-                    .zip(near.par_iter_mut())
-                    .zip(nbrs.par_iter_mut())
-                    .with_min_len(par::MIN_LEN)
-                    .enumerate()
-                    .for_each(|(i, (((dvi, d), nr), nb))| {
-                        let xi = pos[i];
-                        let vi = vel[i];
-                        let l = Pass1::gather(grid, lanes, xi, vi, viscous, &c1);
-                        let (mut acc, mut rho, mut rho_n, c, coinc) = l.sum();
-                        rho -= 1.0;
-                        rho_n -= 1.0;
-                        if viscous && coinc > 1 {
-                            // Rare: coincident pairs get a deterministic direction.
-                            grid.for_each_near(xi, |j| {
-                                if j != i && (pos[j] - xi).length_squared() <= eps2 {
-                                    let rhat = coincident_dir(ids[i], ids[j]);
-                                    let u = (vi - vel[j]).dot(rhat).max(0.0);
-                                    let imp = (dt * (sigma * u + beta * u * u)).min(u);
-                                    acc -= rhat * (0.5 * imp);
-                                }
-                            });
-                        }
-                        let c = c.saturating_sub(1).min(u16::MAX as u32) as u16;
-                        // Walls add near density from ghost rows behind their surface:
-                        // a short-range, purely repulsive cushion (no adhesion).
-                        b.for_each_wall(xi, h, |dist, _| rho_n += walls.at(0, dist));
-                        *dvi = acc;
-                        *d = rho;
-                        *nr = rho_n;
-                        *nb = c;
-                    });
-            });
-        }
-        {
-            let dens = &self.dens;
-            let near = &self.near;
-            let press = &mut self.press;
-            let near_press = &mut self.near_press;
-            self.timers.time(SphStage::Density, || {
-                par::gather(press, |i| k * (dens[i] - rest));
-                par::gather(near_press, |i| kn * near[i]);
-                // The pressures into the value lanes (positions stay).
-                let [_, _, a, b] = lanes;
-                par::gather(&mut a[..n], |i| press[i]);
-                par::gather(&mut b[..n], |i| near_press[i]);
-            });
-        }
-        density_stats(&mut self.stats, &self.nbrs, &self.dens, rest);
-        // Relaxation displacement (into sv as the new positions).
-        {
-            let press = &self.press;
-            let near_press = &self.near_press;
-            let dv = &self.dv;
-            let lanes = &self.lanes;
-            let out = &mut self.sv;
-            out.resize(n, Vec2::ZERO);
-            let dt2 = dt * dt;
-            let c2 = Consts { dt: dt2, ..c1 };
-            self.timers.time(SphStage::Pressure, || {
-                par::gather(out, |i| {
-                    let xi = pos[i];
-                    let (pi, pni) = (press[i], near_press[i]);
-                    let l = Pass2::gather(grid, lanes, xi, pi, pni, &c2);
-                    let (mut dx, coinc) = l.sum();
-                    if coinc > 1 {
-                        grid.for_each_near(xi, |j| {
-                            if j != i && (pos[j] - xi).length_squared() <= eps2 {
-                                let mag = 0.5 * (pi + press[j]) + 0.5 * (pni + near_press[j]);
-                                dx -= coincident_dir(ids[i], ids[j]) * (dt2 * mag);
-                            }
-                        });
-                    }
-                    b.for_each_wall(xi, h, |dist, nrm| {
-                        dx += nrm * (dt2 * pni * walls.at(1, dist))
-                    });
-                    xi + dx + dv[i] * dt
-                });
-            });
-        }
-        std::mem::swap(&mut self.particles.pos, &mut self.sv);
-        // Velocities from the displacement, then walls.
-        let vmax = p.max_speed;
-        {
-            let parts = &mut self.particles;
-            let prev = &self.prev;
-            self.timers.time(SphStage::Integrate, || {
-                par::for_each2(&mut parts.pos, &mut parts.vel, |i, x, v| {
-                    *v = (*x - prev[i]) / dt;
-                });
-            });
-            if b.has_walls() || vmax.is_some() {
-                self.timers.time(SphStage::Walls, || {
-                    par::for_each2(&mut parts.pos, &mut parts.vel, |i, x, v| {
-                        let (nx, mut nv) = b.resolve(prev[i], *x, *v, dt);
-                        if let Some(m) = vmax {
-                            nv = nv.clamp_length_max(m);
-                        }
-                        *x = nx;
-                        *v = nv;
-                    });
-                });
-            }
-        }
-        self.stats.pressure_iterations = 1;
-    }
-}
 
 /// Lanes per chunk: candidates are processed eight at a time with one
 /// accumulator per lane (summed in a fixed order at the end), so the compiler
@@ -199,7 +13,11 @@ impl SphSolver {
 const L: usize = 8;
 
 /// `lanes[..][i] = f(i)` for the `n` particles, and a chunk of padding.
-fn fill_lanes(lanes: &mut [Vec<f32>; 4], f: impl Fn(usize) -> [f32; 4] + Sync, n: usize) {
+pub(super) fn fill_lanes(
+    lanes: &mut [Vec<f32>; 4],
+    f: impl Fn(usize) -> [f32; 4] + Sync,
+    n: usize,
+) {
     use rayon::prelude::*;
     for l in lanes.iter_mut() {
         l.resize(n + L, 0.0);
@@ -270,20 +88,20 @@ fn lane_offsets(
 
 /// Per-pass constants of the lane kernels.
 #[derive(Clone, Copy)]
-struct Consts {
-    inv_h: f32,
+pub(super) struct Consts {
+    pub(super) inv_h: f32,
     /// Offset given to padding lanes: beyond `h`, so they contribute zero.
-    far: f32,
-    eps2: f32,
+    pub(super) far: f32,
+    pub(super) eps2: f32,
     /// `dt` in pass 1, `dt²` in pass 2.
-    dt: f32,
-    sigma: f32,
-    beta: f32,
+    pub(super) dt: f32,
+    pub(super) sigma: f32,
+    pub(super) beta: f32,
 }
 
 /// Lane accumulators of the fused density + viscosity pass.
 #[derive(Default)]
-struct Pass1 {
+pub(super) struct Pass1 {
     rho: [f32; L],
     rho_n: [f32; L],
     count: [f32; L],
@@ -294,7 +112,7 @@ struct Pass1 {
 
 impl Pass1 {
     /// All candidates of particle `xi`.
-    fn gather(
+    pub(super) fn gather(
         grid: &NeighbourGrid,
         lanes: &[Vec<f32>; 4],
         xi: Vec2,
@@ -387,7 +205,7 @@ impl Pass1 {
     }
 
     /// `(Δv, ρ, ρ_near, neighbours, coincident pairs)`, the self pair included.
-    fn sum(&self) -> (Vec2, f32, f32, u32, u32) {
+    pub(super) fn sum(&self) -> (Vec2, f32, f32, u32, u32) {
         let s = |a: &[f32; L]| a.iter().fold(0.0f32, |t, &x| t + x);
         (
             Vec2::new(s(&self.ax), s(&self.ay)),
@@ -401,7 +219,7 @@ impl Pass1 {
 
 /// Lane accumulators of the relaxation pass.
 #[derive(Default)]
-struct Pass2 {
+pub(super) struct Pass2 {
     dx: [f32; L],
     dy: [f32; L],
     coinc: [f32; L],
@@ -409,7 +227,7 @@ struct Pass2 {
 
 impl Pass2 {
     /// All candidates of particle `xi`.
-    fn gather(
+    pub(super) fn gather(
         grid: &NeighbourGrid,
         lanes: &[Vec<f32>; 4],
         xi: Vec2,
@@ -486,7 +304,7 @@ impl Pass2 {
     }
 
     /// `(Δx, coincident pairs)`, the self pair included.
-    fn sum(&self) -> (Vec2, u32) {
+    pub(super) fn sum(&self) -> (Vec2, u32) {
         let s = |a: &[f32; L]| a.iter().fold(0.0f32, |t, &x| t + x);
         (Vec2::new(s(&self.dx), s(&self.dy)), s(&self.coinc) as u32)
     }

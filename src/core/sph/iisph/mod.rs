@@ -25,12 +25,15 @@
 //!
 //! [`PressureLinearSolver`]: super::PressureLinearSolver
 
-use super::{PressureLinearSolver, SphSolver, SphStage, density_stats};
+mod gmres;
+
+use super::model::{Fluid, PressureModel, density_stats};
+use super::{PressureLinearSolver, SphParams, SphStage};
 use crate::core::grid::NeighbourGrid;
-use crate::core::kernel::CubicSpline;
-use crate::core::krylov::Gmres;
+use crate::core::kernel::{CubicSpline, WallVolume};
 use crate::core::par;
 use glam::Vec2;
+use gmres::PressureKrylov;
 use rayon::prelude::*;
 
 /// Wall pressure mirroring: the wall's ghosts carry the particle's own pressure,
@@ -43,55 +46,131 @@ pub(super) fn viscosity_eps(h: f32) -> f32 {
     0.01 * (0.5 * h) * (0.5 * h)
 }
 
-/// GMRES restart length (basis vectors kept).
-const RESTART: usize = 30;
-/// GMRES active-set passes per substep (solve, project, re-solve on the new set).
-const PASSES: usize = 3;
+/// IISPH's own state: the wall volume table, its step controls and the
+/// buffers of its pressure solve.
+pub(super) struct Iisph {
+    wall_volume: WallVolume,
+    /// Substep cap learnt from the pressure solve: halved when it fails to
+    /// converge within `max_iterations`, grown again while it converges easily.
+    solve_dt: f32,
+    /// Largest row sum `Σ_j c_ij` of the explicit viscosity operator at the last
+    /// substep (1/s): bounds its stable step (GMRES setting).
+    visc_rate: f32,
+    /// Velocity after the non-pressure forces.
+    vadv: Vec<Vec2>,
+    /// Diagonal, source and operator image of the pressure equation.
+    aii: Vec<f32>,
+    src: Vec<f32>,
+    ap: Vec<f32>,
+    /// Pressure acceleration.
+    accp: Vec<Vec2>,
+    /// Wall-volume gradient.
+    bgrad: Vec<Vec2>,
+    krylov: PressureKrylov,
+}
 
-impl SphSolver {
+impl Iisph {
+    pub(super) fn new(p: &SphParams, kernel: &CubicSpline) -> Self {
+        let mut m = Self {
+            wall_volume: WallVolume::new(kernel, p.particle_spacing),
+            solve_dt: f32::INFINITY,
+            visc_rate: 0.0,
+            vadv: Vec::new(),
+            aii: Vec::new(),
+            src: Vec::new(),
+            ap: Vec::new(),
+            accp: Vec::new(),
+            bgrad: Vec::new(),
+            krylov: PressureKrylov::default(),
+        };
+        m.configure(p, kernel);
+        m
+    }
+}
+
+impl PressureModel for Iisph {
+    fn configure(&mut self, p: &SphParams, kernel: &CubicSpline) {
+        self.wall_volume = WallVolume::new(kernel, p.particle_spacing);
+        self.visc_rate = lattice_viscous_rate(p, kernel);
+        if p.incompressible.linear_solver == PressureLinearSolver::Jacobi {
+            self.krylov.clear();
+        }
+    }
+
+    fn stable_dt(&self, p: &SphParams, cfl_dt: f32) -> f32 {
+        let h = p.smoothing_radius;
+        let ip = &p.incompressible;
+        let mut dt = cfl_dt;
+        if ip.viscosity > 0.0 {
+            dt = dt.min(if ip.linear_solver == PressureLinearSolver::Gmres {
+                // Explicit viscosity is stable while Δt λ_max ≤ 2; Gershgorin bounds
+                // λ_max by twice the largest row sum (`visc_rate`). The lattice rule
+                // below lets surface zig-zag modes, which no pressure resists, grow.
+                1.0 / self.visc_rate.max(1e-12)
+            } else {
+                // Jacobi keeps the lattice rule: its mean-compression stop loosens
+                // as Δt shrinks, and the shorter steps above destabilise it.
+                0.03 * h * h / ip.viscosity
+            });
+        }
+        // Gravity alone must not carry a particle across cfl·h in one step.
+        let g = p.gravity.length();
+        if g > 0.0 {
+            dt = dt.min((p.cfl * h / g).sqrt());
+        }
+        dt.min(self.solve_dt)
+    }
+
+    fn density_scale(&self, _p: &SphParams) -> Option<f32> {
+        None
+    }
+
+    fn memory_bytes(&self) -> usize {
+        (self.vadv.capacity() + self.accp.capacity() + self.bgrad.capacity()) * 8
+            + (self.aii.capacity() + self.src.capacity() + self.ap.capacity()) * 4
+            + self.krylov.memory_bytes()
+    }
+
     /// One IISPH substep; in GMRES mode, when `may_reject` and the moved
     /// particles would be compressed beyond `step_error`, returns false having
     /// moved nothing (and `solve_dt` bounds the retry); `speed_cap` bounds the
     /// speeds (GMRES only).
-    pub(super) fn iisph_substep(&mut self, dt: f32, may_reject: bool, speed_cap: f32) -> bool {
-        let p = self.params;
+    fn substep(&mut self, f: &mut Fluid<'_>, dt: f32, may_reject: bool, speed_cap: f32) -> bool {
+        let p = *f.params;
         let ip = p.incompressible;
         let h = p.smoothing_radius;
         let h2 = h * h;
         let rho0 = p.density;
-        let m = self.mass;
+        let m = f.mass;
         let g = p.gravity;
-        self.sort();
-        let n = self.particles.len();
+        f.sort();
+        let n = f.particles.len();
         for v in [&mut self.vadv, &mut self.accp, &mut self.bgrad] {
             v.resize(n, Vec2::ZERO);
         }
-        for v in [&mut self.dens, &mut self.aii, &mut self.src, &mut self.ap] {
+        for v in [&mut *f.dens, &mut self.aii, &mut self.src, &mut self.ap] {
             v.resize(n, 0.0);
         }
-        self.nbrs.resize(n, 0);
-        let kernel = self.kernel;
+        f.nbrs.resize(n, 0);
+        let kernel = f.kernel;
         let gmres = ip.linear_solver == PressureLinearSolver::Gmres;
         // The wall's weight in the divergence (see the module doc).
         let wd = if gmres { MIRROR } else { 1.0 };
 
         let w0 = kernel.w(0.0);
-        let grid = &self.grid;
-        let b = &self.boundaries;
-        let table = self
-            .wall_volume
-            .as_ref()
-            .expect("wall volume exists for IISPH");
-        let pos = &self.particles.pos;
-        let vel = &self.particles.vel;
+        let grid = &*f.grid;
+        let b = f.boundaries;
+        let table = &self.wall_volume;
+        let pos = &f.particles.pos;
+        let vel = &f.particles.vel;
         // Density (fluid + walls) and the wall-volume gradient.
         {
-            let dens = &mut self.dens;
+            let dens = &mut *f.dens;
             let bgrad = &mut self.bgrad;
-            let nbrs = &mut self.nbrs;
+            let nbrs = &mut *f.nbrs;
             let flux = &mut self.src;
             let support = &mut self.vadv;
-            self.timers.time(SphStage::Density, || {
+            f.timers.time(SphStage::Density, || {
                 dens.par_iter_mut()
                     .zip(bgrad.par_iter_mut())
                     .zip(nbrs.par_iter_mut())
@@ -119,8 +198,8 @@ impl SphSolver {
                     });
             });
         }
-        density_stats(&mut self.stats, &self.nbrs, &self.dens, rho0);
-        let dens = &self.dens;
+        density_stats(&mut *f.stats, &*f.nbrs, &*f.dens, rho0);
+        let dens = &*f.dens;
         let bgrad = &self.bgrad;
         // Non-pressure accelerations: gravity and laminar viscosity.
         {
@@ -129,7 +208,7 @@ impl SphSolver {
             if nu > 0.0 {
                 let eps = viscosity_eps(h);
                 let rate = &mut self.ap;
-                self.timers.time(SphStage::Viscosity, || {
+                f.timers.time(SphStage::Viscosity, || {
                     vadv.par_iter_mut()
                         .zip(rate.par_iter_mut())
                         .with_min_len(par::MIN_LEN)
@@ -167,9 +246,9 @@ impl SphSolver {
         {
             let src = &mut self.src;
             let aii = &mut self.aii;
-            let press = &mut self.press;
+            let press = &mut *f.press;
             let dt2 = dt * dt;
-            self.timers.time(SphStage::Pressure, || {
+            f.timers.time(SphStage::Pressure, || {
                 src.par_iter_mut()
                     .zip(aii.par_iter_mut())
                     .zip(press.par_iter_mut())
@@ -218,9 +297,9 @@ impl SphSolver {
         }
         let mut iters = 0;
         if gmres {
-            iters = self.gmres_solve(dt);
+            iters = self.gmres_solve(f, dt);
             // The solve's density is first order in Δt; measure the moved state.
-            let err = self.moved_compression(dt);
+            let err = self.moved_compression(f, dt);
             // The missed terms grow like Δt²: the retry's step follows from that.
             let fit = if err > 0.0 {
                 0.9 * (ip.step_error / err).sqrt()
@@ -239,10 +318,10 @@ impl SphSolver {
             // Relaxed Jacobi iterations.
             let src = &self.src;
             let aii = &self.aii;
-            let press = &mut self.press;
+            let press = &mut *f.press;
             let accp = &mut self.accp;
             let ap = &mut self.ap;
-            let sf = &mut self.sf;
+            let sf = &mut *f.sf;
             let dt2 = dt * dt;
             let omega = ip.relaxation;
             let op = Operator {
@@ -256,7 +335,7 @@ impl SphSolver {
                 h2,
                 dt2,
             };
-            self.timers.time(SphStage::Pressure, || {
+            f.timers.time(SphStage::Pressure, || {
                 loop {
                     pressure_acceleration(
                         accp, press, pos, dens, bgrad, grid, &kernel, m, rho0, h2,
@@ -287,19 +366,19 @@ impl SphSolver {
             });
         }
         // Integrate and resolve walls.
-        let b = &self.boundaries;
+        let b = f.boundaries;
         let vadv = &self.vadv;
         let vmax = p.max_speed;
         {
             let accp = &self.accp;
-            let prev = &mut self.prev;
-            let parts = &mut self.particles;
+            let prev = &mut *f.prev;
+            let parts = &mut *f.particles;
             // GMRES: at the substep cap an incompressible solve still asks for the
             // speeds the flow needs (a 50 m/s blade threw fluid into a corner at
             // 140 m/s, i.e. h per capped substep, and it diverged); Jacobi's loose
             // solve never does, and keeps its bits.
             let cap = if gmres { speed_cap } else { f32::INFINITY };
-            self.timers.time(SphStage::Integrate, || {
+            f.timers.time(SphStage::Integrate, || {
                 prev.copy_from_slice(&parts.pos);
                 par::for_each2(&mut parts.pos, &mut parts.vel, |i, x, v| {
                     *v = vadv[i] + accp[i] * dt;
@@ -309,9 +388,9 @@ impl SphSolver {
                     *x += *v * dt;
                 });
             });
-            let prev = &self.prev;
+            let prev = &*f.prev;
             if b.has_walls() || vmax.is_some() {
-                self.timers.time(SphStage::Walls, || {
+                f.timers.time(SphStage::Walls, || {
                     par::for_each2(&mut parts.pos, &mut parts.vel, |i, x, v| {
                         let (nx, mut nv) = b.resolve(prev[i], *x, *v, dt);
                         if let Some(mv) = vmax {
@@ -323,7 +402,7 @@ impl SphSolver {
                 });
             }
         }
-        self.stats.pressure_iterations = iters;
+        f.stats.pressure_iterations = iters;
         // Jacobi's convergence-driven step control: an unconverged solve leaves
         // compression that the next step would amplify, so the next substeps are
         // shorter. GMRES's step is set by the moved-compression check above (its
@@ -340,21 +419,23 @@ impl SphSolver {
         }
         true
     }
+}
 
+impl Iisph {
     /// Largest compression `max_i (ρ'_i/ρ₀ − 1)` after moving every particle by
     /// `(v* + a_p Δt) Δt`: the fluid sum over the current neighbour pairs at the
     /// moved positions, the wall volume to first order (before the wall resolve,
     /// a particle bound for a wall may sit inside it). Uses `prev` as scratch.
-    fn moved_compression(&mut self, dt: f32) -> f32 {
-        let p = &self.params;
-        let (h, rho0, m) = (p.smoothing_radius, p.density, self.mass);
+    fn moved_compression(&mut self, f: &mut Fluid<'_>, dt: f32) -> f32 {
+        let p = f.params;
+        let (h, rho0, m) = (p.smoothing_radius, p.density, f.mass);
         let h2 = h * h;
-        let kernel = self.kernel;
-        let (pos, vadv, accp) = (&self.particles.pos, &self.vadv, &self.accp);
-        let moved = &mut self.prev;
+        let kernel = f.kernel;
+        let (pos, vadv, accp) = (&f.particles.pos, &self.vadv, &self.accp);
+        let moved = &mut *f.prev;
         par::gather(moved, |i| pos[i] + (vadv[i] + accp[i] * dt) * dt);
         let moved = &*moved;
-        let (grid, dens, bgrad) = (&self.grid, &self.dens, &self.bgrad);
+        let (grid, dens, bgrad) = (&*f.grid, &*f.dens, &self.bgrad);
         par::max(pos.len(), |i| {
             let xi = moved[i];
             let mut change = 0.0f32;
@@ -365,6 +446,16 @@ impl SphSolver {
             (dens[i] + m * change + wall) / rho0 - 1.0
         })
     }
+}
+
+/// IISPH's viscous row sum `8ν Σ_j (m/ρ_j) (−W'(r)) r / (r² + ε)` on the
+/// square lattice at rest (the estimate before a substep has measured it).
+fn lattice_viscous_rate(p: &SphParams, kernel: &CubicSpline) -> f32 {
+    let (s, h) = (p.particle_spacing, p.smoothing_radius);
+    let eps = viscosity_eps(h);
+    let sum =
+        crate::core::kernel::lattice_sum(s, h, |r| (-kernel.dw(r) * r / (r * r + eps)) as f64);
+    8.0 * p.incompressible.viscosity * s * s * sum as f32
 }
 
 /// `a_i = −Σ_j m (p_i/ρ_i² + p_j/ρ_j²) ∇W_ij − 2 (p_i/ρ_i²) ρ₀ ∇V_b,i`.
@@ -391,60 +482,8 @@ fn pressure_acceleration(
     });
 }
 
-/// Buffers of the GMRES pressure solve.
-#[derive(Debug, Clone, Default)]
-pub(super) struct PressureKrylov {
-    gmres: Gmres,
-    /// Pressure, right-hand side (also the compression check after a pass) and
-    /// inverse diagonal, in f64 (the Krylov vectors' precision).
-    x: Vec<f64>,
-    b: Vec<f64>,
-    minv: Vec<f64>,
-    /// Particles whose pressure is solved for; the rest hold `p = 0`.
-    active: Vec<bool>,
-    next: Vec<bool>,
-}
-
-impl PressureKrylov {
-    pub(super) fn memory_bytes(&self) -> usize {
-        self.gmres.memory_bytes()
-            + (self.x.capacity() + self.b.capacity() + self.minv.capacity()) * 8
-            + self.active.capacity()
-            + self.next.capacity()
-    }
-
-    /// Frees the buffers (a Clavet scene holds none).
-    pub(super) fn clear(&mut self) {
-        *self = Self::default();
-    }
-}
-
-/// The pressure operator `y = Δt² (m Σ_j (a_i − a_j)·∇W_ij + 2 ρ₀ a_i·∇V_b)`
-/// with `a` the pressure acceleration of `x`, in the rows where `rows` holds
-/// (0 elsewhere). `scratch` and `acc` are work buffers.
-fn apply_pressure(
-    x: &[f64],
-    y: &mut [f64],
-    rows: Option<&[bool]>,
-    scratch: &mut [f32],
-    acc: &mut [Vec2],
-    op: &Operator,
-) {
-    par::gather(scratch, |i| x[i] as f32);
-    pressure_acceleration(
-        acc, scratch, op.pos, op.dens, op.bgrad, op.grid, op.kernel, op.m, op.rho0, op.h2,
-    );
-    let acc = &*acc;
-    par::gather(y, |i| {
-        if rows.is_some_and(|r| !r[i]) {
-            return 0.0;
-        }
-        op.divergence(acc, i, MIRROR) as f64
-    });
-}
-
 /// What the pressure operator reads.
-struct Operator<'a> {
+pub(super) struct Operator<'a> {
     pos: &'a [Vec2],
     dens: &'a [f32],
     bgrad: &'a [Vec2],
@@ -461,7 +500,7 @@ impl Operator<'_> {
     /// the step, `Δt² (m Σ_j (a_i − a_j)·∇W_ij + wd ρ₀ a_i·∇V_b)`; `wd` weights
     /// the wall (1 for Jacobi, [`MIRROR`] for GMRES; see the module doc).
     #[inline]
-    fn divergence(&self, acc: &[Vec2], i: usize, wd: f32) -> f32 {
+    pub(super) fn divergence(&self, acc: &[Vec2], i: usize, wd: f32) -> f32 {
         let ai = acc[i];
         let mut s = 0.0f32;
         self.grid
@@ -469,103 +508,5 @@ impl Operator<'_> {
                 s += (ai - acc[j]).dot(self.kernel.grad(d, r2.sqrt()));
             });
         self.dt2 * (self.m * s + ai.dot(self.bgrad[i] * self.rho0) * wd)
-    }
-}
-
-impl SphSolver {
-    /// GMRES on the active set (particles compressed or under pressure), then a
-    /// projection: particles solved to a negative pressure leave the set and
-    /// hold `p = 0`, free particles left compressed join it, and the set is
-    /// solved again (at most [`PASSES`] times). Leaves the pressure acceleration
-    /// in `accp`; returns the operator applications.
-    fn gmres_solve(&mut self, dt: f32) -> u32 {
-        let p = self.params;
-        let ip = p.incompressible;
-        let rho0 = p.density;
-        let n = self.particles.len();
-        let op = Operator {
-            pos: &self.particles.pos,
-            dens: &self.dens,
-            bgrad: &self.bgrad,
-            grid: &self.grid,
-            kernel: &self.kernel,
-            m: self.mass,
-            rho0,
-            h2: p.smoothing_radius * p.smoothing_radius,
-            dt2: dt * dt,
-        };
-        let src = &self.src;
-        let aii = &self.aii;
-        let press = &mut self.press;
-        let accp = &mut self.accp;
-        let sf = &mut self.sf;
-        sf.resize(n, 0.0);
-        let k = &mut self.krylov;
-        for v in [&mut k.x, &mut k.b, &mut k.minv] {
-            v.resize(n, 0.0);
-        }
-        k.active.resize(n, false);
-        k.next.resize(n, false);
-        let mut apps = 0u32;
-        self.timers.time(SphStage::Pressure, || {
-            par::gather(&mut k.active, |i| src[i] < 0.0 || press[i] > 0.0);
-            for _ in 0..PASSES {
-                let active = &k.active;
-                par::gather(&mut k.minv, |i| {
-                    if active[i] && aii[i].abs() > 1e-20 {
-                        1.0 / aii[i] as f64
-                    } else {
-                        0.0
-                    }
-                });
-                par::gather(&mut k.b, |i| if active[i] { src[i] as f64 } else { 0.0 });
-                let pr = &*press;
-                par::gather(&mut k.x, |i| if active[i] { pr[i] as f64 } else { 0.0 });
-                let b = &k.b;
-                let bn = par::sum(n, |i| b[i] * b[i]).sqrt();
-                let na = par::count(n, |i| active[i]).max(1) as f64;
-                // Relative residual, and the mean-compression tolerance in 2-norm form
-                // (mean |r| ≤ ‖r‖₂/√n).
-                let stop =
-                    (ip.residual as f64 * bn).min(ip.tolerance as f64 * rho0 as f64 * na.sqrt());
-                let budget = ip.max_iterations.saturating_sub(apps).max(1);
-                let rep = k
-                    .gmres
-                    .solve(&mut k.x, &k.b, &k.minv, RESTART, stop, budget, |x, y| {
-                        apply_pressure(x, y, Some(active), sf, accp, &op)
-                    });
-                apps += rep.applications;
-                k.x.par_iter_mut()
-                    .with_min_len(par::MIN_LEN)
-                    .for_each(|v| *v = v.max(0.0));
-                let x = &k.x;
-                par::gather(press, |i| x[i] as f32);
-                if apps >= ip.max_iterations {
-                    break;
-                }
-                // Compression left with the projected pressure, in every row.
-                apply_pressure(&k.x, &mut k.b, None, sf, accp, &op);
-                apps += 1;
-                let (x, c) = (&k.x, &k.b);
-                let tol = 1e-6 * rho0 as f64;
-                par::gather(&mut k.next, |i| {
-                    if active[i] {
-                        x[i] > 0.0
-                    } else {
-                        c[i] - src[i] as f64 > tol
-                    }
-                });
-                let next = &k.next;
-                let changed = par::count(n, |i| next[i] != active[i]);
-                std::mem::swap(&mut k.active, &mut k.next);
-                if changed == 0 {
-                    break;
-                }
-            }
-            pressure_acceleration(
-                accp, press, op.pos, op.dens, op.bgrad, op.grid, op.kernel, op.m, rho0, op.h2,
-            );
-        });
-        apps
     }
 }

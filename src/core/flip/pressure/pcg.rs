@@ -1,0 +1,165 @@
+//! The accurate setting: conjugate gradient preconditioned by MIC(0), a
+//! serial sweep in a fixed order (bit-identical for any thread count).
+
+use super::*;
+
+impl Op<'_> {
+    /// Modified incomplete Cholesky, level 0 (Bridson, *Fluid Simulation for
+    /// Computer Graphics*, §5.2), τ = 0.97, safety σ = 0.25. `A_{c,c+x} = −1`
+    /// exactly when both cells are fluid (flag bit 1 of `c`).
+    fn build_mic0(&self, precon: &mut Vec<f64>) {
+        const TAU: f64 = 0.97;
+        const SIGMA: f64 = 0.25;
+        let (nx, flags) = (self.nx, self.flags);
+        precon.clear();
+        precon.resize(flags.len(), 0.0);
+        for c in self.fluid_cells() {
+            let f = flags[c];
+            let a = diag(f);
+            if f & SELF == 0 || a == 0.0 {
+                continue;
+            }
+            let mut e = a;
+            if f & 1 != 0 {
+                // Left neighbour: A_{l,c} = −1; A_{l,l+y} = −1 when its up neighbour is fluid.
+                let p = precon[c - 1];
+                let up = if flags[c - 1] & 8 != 0 { 1.0 } else { 0.0 };
+                e -= p * p + TAU * up * p * p;
+            }
+            if f & 4 != 0 {
+                let p = precon[c - nx];
+                let right = if flags[c - nx] & 2 != 0 { 1.0 } else { 0.0 };
+                e -= p * p + TAU * right * p * p;
+            }
+            if e < SIGMA * a {
+                e = a;
+            }
+            precon[c] = 1.0 / e.sqrt();
+        }
+    }
+
+    /// `z = M⁻¹ r` with the MIC(0) factor (two triangular sweeps).
+    fn apply_mic0(&self, precon: &[f64], r: &[f64], q: &mut [f64], z: &mut [f64]) {
+        let (nx, flags) = (self.nx, self.flags);
+        // Over the fluid spans only: outside them `z` stays 0 (zeroed by
+        // `pcg`) and nothing reads `q`.
+        for c in self.fluid_cells() {
+            let f = flags[c];
+            if f & SELF == 0 || precon[c] == 0.0 {
+                q[c] = 0.0;
+                continue;
+            }
+            let mut t = r[c];
+            if f & 1 != 0 {
+                t += precon[c - 1] * q[c - 1];
+            }
+            if f & 4 != 0 {
+                t += precon[c - nx] * q[c - nx];
+            }
+            q[c] = t * precon[c];
+        }
+        for c in self.fluid_cells().rev() {
+            let f = flags[c];
+            if f & SELF == 0 || precon[c] == 0.0 {
+                z[c] = 0.0;
+                continue;
+            }
+            let mut t = q[c];
+            if f & 2 != 0 {
+                t += precon[c] * z[c + 1];
+            }
+            if f & 8 != 0 {
+                t += precon[c] * z[c + nx];
+            }
+            z[c] = t * precon[c];
+        }
+    }
+
+    /// Preconditioned conjugate gradient on `Aφ = b` from the given `φ`
+    /// until `‖r‖/‖b‖ ≤ tol` or `max_iter` iterations.
+    pub fn pcg(
+        &self,
+        b: &[f64],
+        phi: &mut [f64],
+        tol: f64,
+        max_iter: u32,
+        scratch: &mut PoissonScratch,
+    ) -> SolveReport {
+        let n = self.flags.len();
+        let flags = self.flags;
+        let bb = self.dot(b, b);
+        if bb == 0.0 {
+            phi.iter_mut().for_each(|p| *p = 0.0);
+            return SolveReport::default();
+        }
+        let bnorm = bb.sqrt();
+        let PoissonScratch {
+            r, z, s, q, precon, ..
+        } = scratch;
+        for v in [&mut *r, &mut *z, &mut *s, &mut *q] {
+            v.resize(n, 0.0);
+        }
+        // The preconditioner writes `z` on the fluid spans only.
+        z.fill(0.0);
+        // Unknowns off the fluid are 0 (warm starts may carry stale values).
+        phi.par_iter_mut()
+            .zip(flags.par_iter())
+            .with_min_len(ROWS_MIN)
+            .for_each(|(p, &f)| {
+                if f & SELF == 0 {
+                    *p = 0.0;
+                }
+            });
+        self.apply(phi, s);
+        r.par_iter_mut()
+            .zip(b.par_iter().zip(s.par_iter()))
+            .with_min_len(ROWS_MIN)
+            .for_each(|(r, (b, a))| *r = b - a);
+        let mut rel = self.dot(r, r).sqrt() / bnorm;
+        if rel <= tol {
+            return SolveReport {
+                iterations: 0,
+                residual: rel,
+            };
+        }
+        self.build_mic0(precon);
+        self.apply_mic0(precon, r, q, z);
+        s.copy_from_slice(z);
+        let mut sigma = self.dot(z, r);
+        let mut it = 0;
+        while it < max_iter {
+            it += 1;
+            self.apply(s, q);
+            let sq = self.dot(s, q);
+            if sq <= 0.0 || !sq.is_finite() {
+                break;
+            }
+            let alpha = sigma / sq;
+            phi.par_iter_mut()
+                .zip(s.par_iter())
+                .with_min_len(ROWS_MIN)
+                .for_each(|(p, s)| *p += alpha * s);
+            r.par_iter_mut()
+                .zip(q.par_iter())
+                .with_min_len(ROWS_MIN)
+                .for_each(|(r, q)| *r -= alpha * q);
+            rel = self.dot(r, r).sqrt() / bnorm;
+            if rel <= tol {
+                break;
+            }
+            // q is free again: it holds the forward sweep.
+            self.apply_mic0(precon, r, q, z);
+            let sigma_new = self.dot(z, r);
+            let beta = sigma_new / sigma;
+            sigma = sigma_new;
+            s.par_iter_mut()
+                .zip(z.par_iter())
+                .with_min_len(ROWS_MIN)
+                .for_each(|(s, z)| *s = z + beta * *s);
+        }
+        SolveReport {
+            iterations: it,
+            residual: rel,
+        }
+    }
+}

@@ -1,0 +1,150 @@
+//! The pressure-model seam: what every SPH pressure solver provides
+//! ([`PressureModel`]), the shared state it works on ([`Fluid`]) and the
+//! selected model ([`Model`]). Adding a solver is one module, one variant.
+
+use super::clavet::Clavet;
+use super::iisph::Iisph;
+use super::{PressureSolver, SphParams, SphStage, SphStats};
+use crate::core::boundary::Boundaries;
+use crate::core::grid::NeighbourGrid;
+use crate::core::kernel::CubicSpline;
+use crate::core::par;
+use crate::core::particles::Particles;
+use crate::core::timing::StageTimes;
+use glam::Vec2;
+
+/// One SPH pressure solver: its own buffers, its substep and its step bound.
+pub(super) trait PressureModel {
+    /// Rebuilds what depends on the parameters (tables, constants); called
+    /// after every parameter change that keeps this model.
+    fn configure(&mut self, p: &SphParams, kernel: &CubicSpline);
+    /// The model's bound on a substep whose CFL bound is `cfl_dt`.
+    fn stable_dt(&self, p: &SphParams, cfl_dt: f32) -> f32;
+    /// One substep of `dt`. Returns false, having moved nothing, when
+    /// `may_reject` and the model finds `dt` too long; `speed_cap` bounds the
+    /// speeds where `max_substeps` binds.
+    fn substep(&mut self, f: &mut Fluid<'_>, dt: f32, may_reject: bool, speed_cap: f32) -> bool;
+    /// Factor from the density buffer to kg/m³ (`None`: it is in kg/m³).
+    fn density_scale(&self, p: &SphParams) -> Option<f32>;
+    /// Bytes held by the model's own buffers.
+    fn memory_bytes(&self) -> usize;
+}
+
+/// The selected pressure model.
+pub(super) enum Model {
+    // Boxed: the models' states differ widely in size.
+    Clavet(Box<Clavet>),
+    Incompressible(Box<Iisph>),
+}
+
+impl Model {
+    pub(super) fn new(p: &SphParams, kernel: &CubicSpline) -> Self {
+        match p.solver {
+            PressureSolver::Clavet => Self::Clavet(Box::new(Clavet::new(p))),
+            PressureSolver::Incompressible => Self::Incompressible(Box::new(Iisph::new(p, kernel))),
+        }
+    }
+
+    /// Keeps the model (and its warm state) when the solver is unchanged,
+    /// else replaces it, freeing the old one's buffers.
+    pub(super) fn configure(&mut self, p: &SphParams, kernel: &CubicSpline) {
+        let same = matches!(
+            (&*self, p.solver),
+            (Self::Clavet(_), PressureSolver::Clavet)
+                | (Self::Incompressible(_), PressureSolver::Incompressible)
+        );
+        if same {
+            self.get_mut().configure(p, kernel);
+        } else {
+            *self = Self::new(p, kernel);
+        }
+    }
+
+    pub(super) fn get(&self) -> &dyn PressureModel {
+        match self {
+            Self::Clavet(m) => m.as_ref(),
+            Self::Incompressible(m) => m.as_ref(),
+        }
+    }
+
+    pub(super) fn get_mut(&mut self) -> &mut dyn PressureModel {
+        match self {
+            Self::Clavet(m) => m.as_mut(),
+            Self::Incompressible(m) => m.as_mut(),
+        }
+    }
+}
+
+/// The shared solver state a model's substep reads and writes, borrowed
+/// field by field from [`super::SphSolver`].
+pub(super) struct Fluid<'a> {
+    pub params: &'a SphParams,
+    pub particles: &'a mut Particles,
+    pub boundaries: &'a Boundaries,
+    pub grid: &'a mut NeighbourGrid,
+    pub kernel: CubicSpline,
+    /// Particle mass (kg).
+    pub mass: f32,
+    /// Positions at the start of the substep.
+    pub prev: &'a mut Vec<Vec2>,
+    /// Density (model units, see [`PressureModel::density_scale`]).
+    pub dens: &'a mut Vec<f32>,
+    pub press: &'a mut Vec<f32>,
+    /// Neighbour count per particle (self excluded).
+    pub nbrs: &'a mut Vec<u16>,
+    // Permutation scratch, free for the models between sorts.
+    pub sv: &'a mut Vec<Vec2>,
+    pub sf: &'a mut Vec<f32>,
+    pub su: &'a mut Vec<u32>,
+    pub timers: &'a mut StageTimes<SphStage>,
+    pub stats: &'a mut SphStats,
+}
+
+impl Fluid<'_> {
+    /// Builds the grid, drops dead particles and reorders every live buffer.
+    pub fn sort(&mut self) {
+        let grid = &mut *self.grid;
+        let parts = &mut *self.particles;
+        let b = self.boundaries;
+        let d = b.domain;
+        let h = self.params.smoothing_radius;
+        let (sv, sf, su) = (&mut *self.sv, &mut *self.sf, &mut *self.su);
+        let prev = &mut *self.prev;
+        let press = &mut *self.press;
+        self.timers.time(SphStage::Neighbours, || {
+            let pos = &parts.pos;
+            grid.build(d.min, d.max, h, pos, |i| b.is_dead(pos[i]));
+            grid.permute(&mut parts.pos, sv);
+            grid.permute(&mut parts.vel, sv);
+            grid.permute(&mut parts.id, su);
+            if prev.len() == grid.order_len() {
+                grid.permute(prev, sv);
+            }
+            if press.len() == grid.order_len() {
+                grid.permute(press, sf);
+            } else {
+                press.clear();
+                press.resize(parts.pos.len(), 0.0);
+            }
+        });
+        let n = self.particles.len();
+        self.prev.resize(n, Vec2::ZERO);
+        self.press.resize(n, 0.0);
+    }
+}
+
+/// Mean neighbour count and density error from the density pass's buffers
+/// (`rest`: the rest density in the buffer's units).
+pub(super) fn density_stats(stats: &mut SphStats, nb: &[u16], dens: &[f32], rest: f32) {
+    let n = dens.len();
+    if n == 0 {
+        stats.mean_neighbours = 0.0;
+        stats.density_error_mean = 0.0;
+        stats.density_error_max = 0.0;
+        return;
+    }
+    stats.mean_neighbours = (par::sum(n, |i| nb[i] as f64) / n as f64) as f32;
+    let err = |i: usize| (dens[i] / rest - 1.0).max(0.0);
+    stats.density_error_mean = (par::sum(n, |i| err(i) as f64) / n as f64) as f32;
+    stats.density_error_max = par::max(n, err);
+}

@@ -200,7 +200,8 @@ fn malformed_scene_files_give_place_and_problem() {
     }
     let tau = good.replacen("smoothing_radius: 0.075", "smoothing_radius: -0.075", 1);
     let e = FluidScene::from_ron(&tau, "h.ron").unwrap_err();
-    assert!(e.to_string().contains("domain.sph.smoothing_radius"), "{e}");
+    // Named as in the file: `solver:` is a top-level field of a scene.
+    assert!(e.to_string().contains("`solver.smoothing_radius`"), "{e}");
     assert!(matches!(
         FluidScene::load("no/such/file.ron"),
         Err(SceneError::Io { .. })
@@ -287,7 +288,8 @@ fn invalid_lbm_domain_is_rejected_with_the_field() {
         ..Default::default()
     };
     let e = FluidDomain::lbm(Vec2::ZERO, p).validate().unwrap_err();
-    assert_eq!(e.field, "lbm.tau");
+    // The field of `FluidDomain` that holds the parameters is `solver`.
+    assert_eq!(e.field, "solver.tau");
     let mut app = app();
     app.insert_resource(TimeUpdateStrategy::FixedTimesteps(1));
     app.world_mut().spawn(FluidDomain::lbm(Vec2::ZERO, p));

@@ -167,3 +167,15 @@ fn hostile_text_is_refused_quickly() {
         other => panic!("{other:?}"),
     }
 }
+
+#[test]
+fn a_thin_wall_on_the_floor_holds_the_fluid_back() {
+    // A 0.2 mm wall (particles 20 mm) spanning the box; the block hits it at 3 m/s.
+    let scene = FluidScene::load(path("tunnel_sph_thin_wall.ron")).unwrap();
+    let run = HeadlessRun::new(&scene).run(20).unwrap();
+    let p = run.particles().unwrap();
+    assert_eq!(p.len(), 594);
+    let through = p.pos.iter().filter(|x| x.x > 0.5001).count();
+    assert_eq!(through, 0, "{through} particles beyond the wall");
+    assert_eq!(run.report.exit_code(), 0);
+}

@@ -610,8 +610,8 @@ fn cylinder_drag(n: usize) -> f32 {
     s.set_colliders(&[c], dt);
     // The inflow ramps up over 2 s (sin²) to keep the start-up pressure pulse
     // small; the drag is averaged over the last 3 s, two periods of the
-    // channel's quarter-wave acoustic mode (4L/c_s ≈ 1.5 s) that the
-    // reflecting inlet and outlet keep ringing.
+    // channel's quarter-wave acoustic mode (4L/c_s ≈ 1.5 s), which the
+    // reflecting inlet still excites.
     let (ramp, total, avg) = (2.0f32, 8.0f32, 3.0f32);
     let steps = (total / dt) as usize;
     let (mut sum, mut count) = (0.0f64, 0usize);
@@ -639,8 +639,9 @@ fn cylinder_drag(n: usize) -> f32 {
     2.0 * (sum / count as f64) as f32 / (1000.0 * umean * umean * 0.1)
 }
 
-/// With interpolated bounce-back on the collider: C_D = 5.700 / 5.646 /
-/// 5.645 at D = 8 / 16 / 32 nodes (differences 0.054 then 0.0008). Plain
+/// With interpolated bounce-back on the collider and the held open outlet:
+/// C_D = 5.724 / 5.661 / 5.670 at D = 8 / 16 / 32 nodes (differences 0.063
+/// then 0.009; with the reflecting Zou–He outlet 5.700 / 5.646 / 5.645). Plain
 /// half-way bounce-back on the rasterised staircase gave 5.80 / 5.76 / 5.70,
 /// whose differences (0.036, then 0.061) did not shrink.
 #[test]
@@ -893,4 +894,122 @@ fn invalid_parameters_are_rejected() {
         },
         "model.front_depth",
     );
+}
+
+/// Drag on the Schäfer–Turek cylinder (D = 8 nodes, Re 20: a steady flow)
+/// behind a ramped parabolic inlet, with the given outlet and absorbing layer:
+/// `(drag samples over the last 4 s at 10 Hz, mean density drift)`.
+fn open_channel(outlet: LbmEdge, hold: f32) -> (Vec<f32>, f64) {
+    use bevy_fluid::core::boundary::{Collider, Contact};
+    use bevy_fluid::core::lbm::Profile;
+    use parry2d::math::Pose;
+    use parry2d::shape::SharedShape;
+    let dx = 0.1 / 8.0;
+    let (umax, nu) = (0.3f32, 1e-3f32);
+    let dt = 0.06 * dx / umax;
+    let mut p = LbmParams {
+        width: (1.1 / dx).round() as usize,
+        height: (0.41 / dx).round() as usize,
+        spacing: dx,
+        time_step: dt,
+        collision: Collision::TRT,
+        edges: [
+            LbmEdge::Velocity {
+                speed: 0.0,
+                profile: Profile::Parabolic,
+                value: None,
+            },
+            outlet,
+            LbmEdge::WALL,
+            LbmEdge::WALL,
+        ],
+        outlet_hold: hold,
+        ..Default::default()
+    };
+    p.tau = p.tau_for_viscosity(nu);
+    let mut s = LbmSolver::new(p, Vec2::ZERO).unwrap();
+    let c = Collider::new(
+        SharedShape::ball(0.05),
+        Pose::new(Vec2::new(0.2, 0.2), 0.0),
+        Contact::default(),
+    );
+    s.set_colliders(&[c], dt);
+    let m0 = s.mass();
+    let (ramp, total, window) = (1.0f32, 10.0f32, 4.0f32);
+    let steps = (total / dt) as usize;
+    let every = (0.1 / dt) as usize;
+    let mut drag = Vec::new();
+    for i in 0..steps {
+        let t = (i + 1) as f32 * dt;
+        if t <= ramp + dt {
+            let r = (std::f32::consts::FRAC_PI_2 * (t / ramp).min(1.0))
+                .sin()
+                .powi(2);
+            let mut q = *s.params();
+            q.edges[0] = LbmEdge::Velocity {
+                speed: umax * r,
+                profile: Profile::Parabolic,
+                value: None,
+            };
+            s.set_params(q).unwrap();
+        }
+        s.step().unwrap();
+        if t > total - window && i % every == 0 {
+            drag.push(s.collider_forces()[0].x);
+        }
+    }
+    (drag, s.mass() / m0 - 1.0)
+}
+
+/// Relative swing (max − min over mean) and drift (second half's mean over
+/// the first half's, minus one) of a series.
+fn swing_and_drift(x: &[f32]) -> (f32, f32) {
+    let mean = |v: &[f32]| v.iter().sum::<f32>() / v.len() as f32;
+    let m = mean(x);
+    let (lo, hi) = x
+        .iter()
+        .fold((f32::MAX, f32::MIN), |(a, b), &v| (a.min(v), b.max(v)));
+    let (a, b) = x.split_at(x.len() / 2);
+    ((hi - lo) / m, mean(b) / mean(a) - 1.0)
+}
+
+/// Both open outlets reach a steady drag behind a reflecting inlet with the
+/// default `outlet_hold`, and the zero-gradient outlet no longer fills the
+/// channel; without the hold the `Pressure` edge rings and `ZeroGradient` fills.
+/// (Scan of the hold on this channel, drag swing over the last 4 s: 0.016 %
+/// at 0.01, 0.087 % at 0.02, 6.3 % at 0.05, 22 % at 0.1.)
+#[test]
+fn open_outlets_reach_a_steady_drag_and_hold_their_mass() {
+    let hold = LbmParams::default().outlet_hold;
+    for (name, outlet) in [
+        ("Pressure", LbmEdge::Pressure { value: 1.0 }),
+        ("ZeroGradient", LbmEdge::ZeroGradient),
+    ] {
+        let (drag, mass) = open_channel(outlet, hold);
+        let (swing, drift) = swing_and_drift(&drag);
+        let (plain, plain_mass) = open_channel(outlet, 0.0);
+        let (plain_swing, plain_drift) = swing_and_drift(&plain);
+        let mean = drag.iter().sum::<f32>() / drag.len() as f32;
+        let cd = 2.0 * mean / (1000.0 * 0.2 * 0.2 * 0.1);
+        println!(
+            "{name}: held {hold}: drag swing {:.3} %, drift {:.3} %, mass {:+.3} %, C_D {cd:.3}; \
+             plain: swing {:.3} %, drift {:.3} %, mass {:+.3} %",
+            swing * 100.0,
+            drift * 100.0,
+            mass * 100.0,
+            plain_swing * 100.0,
+            plain_drift * 100.0,
+            plain_mass * 100.0
+        );
+        // Steady: the drag moves by less than 0.5 % over 4 s, its halves agree to 0.1 %.
+        assert!(swing < 5e-3 && drift.abs() < 1e-3, "{name}: not steady");
+        // The mean density stays within 1 % of the held one (no filling up).
+        assert!(mass.abs() < 0.01, "{name}: mass {mass}");
+        // Schäfer–Turek 2D-1: C_D = 5.58 (this coarse, short channel within 10 %).
+        assert!((cd - 5.58).abs() < 0.1 * 5.58, "{name}: C_D {cd}");
+        match outlet {
+            LbmEdge::Pressure { .. } => assert!(plain_swing > 10.0 * swing),
+            _ => assert!(plain_mass > 4.0 * mass.abs()),
+        }
+    }
 }

@@ -257,7 +257,14 @@ impl Boundaries {
             if hi.x < amin.x || hi.y < amin.y || lo.x > amax.x || lo.y > amax.y {
                 continue;
             }
-            if let Some((nx, n)) = self.sweep(c, x0, x) {
+            // A path leaving the box can pass under a wall that stands on the
+            // box's edge; the box then puts it back on the far side. The path
+            // to where the box puts it is swept too.
+            let hit = self.sweep(c, x0, x).or_else(|| {
+                let (xc, _) = self.clamp_domain(x, v);
+                if xc != x { self.sweep(c, x0, xc) } else { None }
+            });
+            if let Some((nx, n)) = hit {
                 // Wall velocity at the contact point over this substep.
                 let local = c.p1.inverse_transform_point(nx);
                 let vw = (nx - c.p0.transform_point(local)) / dt;
@@ -485,6 +492,27 @@ mod tests {
         );
         assert!(x.x < 0.0, "tunnelled to {x}");
         assert!(v.x <= 0.0);
+    }
+
+    #[test]
+    fn path_under_a_wall_standing_on_the_floor_is_stopped() {
+        // The wall stands on the box's floor; the path dips below the floor,
+        // under the wall, and the floor would put the particle back beyond it.
+        let mut b = Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::splat(1.0)));
+        b.colliders.push(Collider::new(
+            SharedShape::cuboid(1e-4, 0.3),
+            Pose::from_translation(Vec2::new(0.5, 0.3)),
+            Contact::default(),
+        ));
+        b.set_substep(0.0, 1.0, 0.01);
+        let (x, _) = b.resolve(
+            Vec2::new(0.49, 1e-5),
+            Vec2::new(0.51, -1e-3),
+            Vec2::new(2.0, -0.1),
+            0.01,
+        );
+        assert!(x.x < 0.5, "tunnelled to {x}");
+        assert!(x.y >= 0.0);
     }
 
     #[test]

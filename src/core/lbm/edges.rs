@@ -119,16 +119,32 @@ impl LbmSolver {
 
     /// Zou–He velocity/pressure edges and zero-gradient edges, on the left and
     /// right columns, after the main kernel (they overwrite those nodes).
+    /// Returns the nodes it left non-finite: the kernel's checks saw those
+    /// nodes before they were overwritten.
     pub(super) fn edge_fixups<const SWE: bool, const TRT: bool, const SMAG: bool>(
         &mut self,
         k: &Collide,
-    ) {
+    ) -> usize {
+        let mut bad = 0;
         let (wp, w, h) = (self.lat.wp, self.params.width, self.params.height);
         let rest = self.rest();
         let walls_y = self.params.edges[2] != LbmEdge::Periodic;
         for side in 0..2 {
-            let edge = self.params.edges[side];
+            let mut edge = self.params.edges[side];
             let x = if side == 0 { 1 } else { w };
+            // Open Navier–Stokes edges as characteristic outlets (see the parameter).
+            let characteristic = !SWE
+                && self.params.outlet_hold > 0.0
+                && matches!(edge, LbmEdge::Pressure { .. } | LbmEdge::ZeroGradient);
+            // The density an open outlet holds on average.
+            let held = match edge {
+                LbmEdge::Pressure { value } if characteristic => Some(value),
+                LbmEdge::ZeroGradient if characteristic => Some(self.params.initial_value),
+                _ => None,
+            };
+            if characteristic {
+                edge = LbmEdge::ZeroGradient;
+            }
             match edge {
                 LbmEdge::ZeroGradient => {
                     let xi = if side == 0 {
@@ -147,6 +163,11 @@ impl LbmSolver {
                         self.lat.rho[p] = self.lat.rho[pi];
                         self.lat.ux[p] = self.lat.ux[pi];
                         self.lat.uy[p] = self.lat.uy[pi];
+                        if let Some(r_ref) = held {
+                            self.hold_outlet_density(y, x, r_ref, k);
+                            let finite = (0..9).all(|q| self.lat.g[at(wp, y, q, x)].is_finite());
+                            bad += usize::from(!finite);
+                        }
                     }
                 }
                 LbmEdge::Velocity { .. } | LbmEdge::Pressure { .. } => {
@@ -219,10 +240,41 @@ impl LbmSolver {
                         self.lat.rho[p] = n.rho;
                         self.lat.ux[p] = n.u[0];
                         self.lat.uy[p] = n.u[1];
+                        let finite = n.f.iter().all(|v| v.is_finite())
+                            && n.rho.is_finite()
+                            && n.u.iter().all(|v| v.is_finite());
+                        bad += usize::from(!finite);
                     }
                 }
                 _ => {}
             }
         }
+        bad
+    }
+
+    /// An open outlet node `(y, x)`, just copied from its interior neighbour
+    /// (zero gradient, which lets sound out), moved by `outlet_hold` of the
+    /// way to the held density `r_ref`: the equilibrium of the difference at
+    /// the node's velocity is added, so the velocity is kept.
+    pub(super) fn hold_outlet_density(&mut self, y: usize, x: usize, r_ref: f32, k: &Collide) {
+        let wp = self.lat.wp;
+        let p = y * wp + x;
+        let (mut r, mut jx, mut jy) = (self.params.initial_value, 0.0f32, 0.0f32);
+        for q in 0..9 {
+            let v = self.lat.g[at(wp, y, q, x)];
+            let (cx, cy) = cxy(q);
+            r += v;
+            jx += cx * v;
+            jy += cy * v;
+        }
+        let d = self.params.outlet_hold * (r_ref - r);
+        if !(r > 0.0 && d.is_finite()) {
+            return;
+        }
+        let eq = equilibrium::<false>(d, jx / r, jy / r, k.g_eq);
+        for (q, e) in eq.iter().enumerate() {
+            self.lat.g[at(wp, y, q, x)] += e;
+        }
+        self.lat.rho[p] = r + d;
     }
 }

@@ -432,7 +432,7 @@ impl LbmSolver {
                     // Before the edge fix-ups, which may copy these nodes.
                     rows.push(self.timed(LbmStage::Front, |s| s.front_finish(&k)));
                 }
-                self.timed(LbmStage::CollideStream, |s| {
+                let edge_bad = self.timed(LbmStage::CollideStream, |s| {
                     s.edge_fixups::<$swe, $trt, $smag>(&k)
                 });
                 // The interpolated wall links (and their forces) count as `forces`.
@@ -443,10 +443,10 @@ impl LbmSolver {
                 } else {
                     NodeStats::default()
                 };
-                (rows, walls)
+                (rows, walls, edge_bad)
             }};
         }
-        let (mut rows, walls) = match (swe, trt, smag) {
+        let (mut rows, walls, edge_bad) = match (swe, trt, smag) {
             (false, false, false) => run!(false, false, false),
             (false, false, true) => run!(false, false, true),
             (false, true, false) => run!(false, true, false),
@@ -462,7 +462,8 @@ impl LbmSolver {
             self.timed(LbmStage::Forces, Self::momentum_exchange);
         }
         let t = std::time::Instant::now();
-        let st = self.measure(&rows, fixed);
+        let mut st = self.measure(&rows, fixed);
+        st.nonfinite += edge_bad;
         self.timers.add(LbmStage::Macroscopic, t.elapsed());
         let steps = self.stats.steps + 1;
         // A dry node (h = 0) is a valid state of the front, not of the lattice.

@@ -171,6 +171,15 @@ pub struct LbmParams {
     /// sits where the shape cuts each link, not half-way), so a cylinder is
     /// round rather than a staircase; painted and edge walls stay half-way.
     pub interpolated_walls: bool,
+    /// Open Navier–Stokes edges (`Pressure`, `ZeroGradient`) let sound out:
+    /// each outlet node is copied from its interior neighbour (zero gradient,
+    /// which reflects little) and then gives up this fraction per step of its
+    /// departure from the held density (`Pressure`'s value, the initial density
+    /// for `ZeroGradient`). Without it (0) a `Pressure` edge is a reflecting
+    /// Zou–He edge, on which a channel rings in its acoustic mode behind a
+    /// velocity inlet, and a `ZeroGradient` edge, with no density anchor, lets
+    /// the channel fill up. Larger values hold the density tighter and reflect more.
+    pub outlet_hold: f32,
 }
 
 impl Default for LbmParams {
@@ -191,6 +200,7 @@ impl Default for LbmParams {
             max_number: 0.7,
             limiter: None,
             interpolated_walls: true,
+            outlet_hold: 0.01,
         }
     }
 }
@@ -233,6 +243,7 @@ impl LbmParams {
             return Err(ParamError::new("tau", self.tau, "a number > 0.5 (ν > 0)"));
         }
         check_range("smagorinsky", self.smagorinsky, 0.0, 1.0)?;
+        check_range("outlet_hold", self.outlet_hold, 0.0, 1.0)?;
         check_finite_vec("body_force", self.body_force)?;
         check_finite_vec("initial_velocity", self.initial_velocity)?;
         // The Guo force adds F Δt²/Δx of lattice velocity per step: past a

@@ -1,4 +1,5 @@
-//! Bit-for-bit agreement of the kernel levels and of batched steps.
+//! Bit-for-bit agreement of the kernel levels and of batched steps; a
+//! rejected step keeps a finite state.
 use super::rows::*;
 use super::*;
 use crate::core::par::{SimdLevel, simd};
@@ -167,4 +168,34 @@ fn simd_levels_agree_bit_for_bit() {
             _ => levels_agree::<true, false, true>(&s),
         }
     }
+}
+
+#[test]
+fn a_step_left_non_finite_by_an_edge_is_rejected_and_the_state_kept_finite() {
+    // Validation refuses such an outlet; set behind its back, the edge fix-up
+    // writes non-finite populations that the row kernel never saw.
+    let p = LbmParams {
+        width: 40,
+        height: 20,
+        tau: 0.56,
+        // The Zou–He pressure edge (not the held zero-gradient outlet).
+        outlet_hold: 0.0,
+        edges: [
+            LbmEdge::Velocity {
+                speed: 0.01,
+                profile: Profile::Uniform,
+                value: None,
+            },
+            LbmEdge::Pressure { value: 1.0 },
+            LbmEdge::WALL,
+            LbmEdge::WALL,
+        ],
+        ..Default::default()
+    };
+    let mut s = LbmSolver::new(p, Vec2::ZERO).unwrap();
+    s.step().unwrap();
+    s.params.edges[1] = LbmEdge::Pressure { value: 3.4e38 };
+    let err = s.step().unwrap_err();
+    assert!(err.nonfinite > 0, "{err}");
+    assert_eq!(s.nonfinite(), 0, "the kept state holds non-finite values");
 }

@@ -571,9 +571,18 @@ fn dry_bed_collapse_in_2d_conserves_mass_and_symmetry() {
     assert_eq!(s.nonfinite(), 0);
 }
 
-/// Schäfer–Turek 2D-1 (Re = 20) in a shortened 1.1 m channel: drag
-/// coefficient of a D = 0.1 m cylinder resolved by `n` nodes per diameter.
-fn cylinder_drag(n: usize) -> f32 {
+/// Schäfer–Turek 2D-1 (Re = 20) in a shortened 1.1 m channel around a
+/// D = 0.1 m cylinder resolved by `n` nodes per diameter, with the given
+/// outlet and `outlet_hold`. The parabolic inflow ramps up over `ramp` s
+/// (sin², to keep the start-up pressure pulse small); `sample(t, solver)`
+/// sees every step up to `total` s. Returns the mean inlet speed.
+fn schafer_turek(
+    n: usize,
+    outlet: LbmEdge,
+    hold: f32,
+    (ramp, total): (f32, f32),
+    mut sample: impl FnMut(f32, &LbmSolver),
+) -> f32 {
     use bevy_fluid::core::boundary::{Collider, Contact};
     use bevy_fluid::core::lbm::Profile;
     use parry2d::math::Pose;
@@ -582,22 +591,19 @@ fn cylinder_drag(n: usize) -> f32 {
     let (umax, nu) = (0.3f32, 1e-3f32);
     let u_lat = 0.06;
     let dt = u_lat * dx / umax;
+    let inlet = |speed| LbmEdge::Velocity {
+        speed,
+        profile: Profile::Parabolic,
+        value: None,
+    };
     let mut p = LbmParams {
         width: (1.1 / dx).round() as usize,
         height: (0.41 / dx).round() as usize,
         spacing: dx,
         time_step: dt,
         collision: Collision::TRT,
-        edges: [
-            LbmEdge::Velocity {
-                speed: umax,
-                profile: Profile::Parabolic,
-                value: None,
-            },
-            LbmEdge::Pressure { value: 1.0 },
-            LbmEdge::WALL,
-            LbmEdge::WALL,
-        ],
+        edges: [inlet(umax), outlet, LbmEdge::WALL, LbmEdge::WALL],
+        outlet_hold: hold,
         ..Default::default()
     };
     p.tau = p.tau_for_viscosity(nu);
@@ -608,13 +614,7 @@ fn cylinder_drag(n: usize) -> f32 {
         Contact::default(),
     );
     s.set_colliders(&[c], dt);
-    // The inflow ramps up over 2 s (sin²) to keep the start-up pressure pulse
-    // small; the drag is averaged over the last 3 s, two periods of the
-    // channel's quarter-wave acoustic mode (4L/c_s ≈ 1.5 s), which the
-    // reflecting inlet still excites.
-    let (ramp, total, avg) = (2.0f32, 8.0f32, 3.0f32);
     let steps = (total / dt) as usize;
-    let (mut sum, mut count) = (0.0f64, 0usize);
     for i in 0..steps {
         let t = (i + 1) as f32 * dt;
         if t <= ramp + dt {
@@ -622,20 +622,29 @@ fn cylinder_drag(n: usize) -> f32 {
                 .sin()
                 .powi(2);
             let mut q = *s.params();
-            q.edges[0] = LbmEdge::Velocity {
-                speed: umax * r,
-                profile: Profile::Parabolic,
-                value: None,
-            };
+            q.edges[0] = inlet(umax * r);
             s.set_params(q).unwrap();
         }
         s.step().unwrap();
+        sample(t, &s);
+    }
+    2.0 / 3.0 * umax
+}
+
+/// Drag coefficient of the Schäfer–Turek cylinder at `n` nodes per diameter,
+/// averaged over the last 3 s of 8 (two periods of the channel's quarter-wave
+/// acoustic mode, 4L/c_s ≈ 1.5 s, which the reflecting inlet still excites).
+fn cylinder_drag(n: usize) -> f32 {
+    let (total, avg) = (8.0f32, 3.0f32);
+    let (mut sum, mut count) = (0.0f64, 0usize);
+    let hold = LbmParams::default().outlet_hold;
+    let outlet = LbmEdge::Pressure { value: 1.0 };
+    let umean = schafer_turek(n, outlet, hold, (2.0, total), |t, s| {
         if t > total - avg {
             sum += s.collider_forces()[0].x as f64;
             count += 1;
         }
-    }
-    let umean = 2.0 / 3.0 * umax;
+    });
     2.0 * (sum / count as f64) as f32 / (1000.0 * umean * umean * 0.1)
 }
 
@@ -897,68 +906,21 @@ fn invalid_parameters_are_rejected() {
 }
 
 /// Drag on the Schäfer–Turek cylinder (D = 8 nodes, Re 20: a steady flow)
-/// behind a ramped parabolic inlet, with the given outlet and absorbing layer:
-/// `(drag samples over the last 4 s at 10 Hz, mean density drift)`.
+/// with the given outlet and hold: `(drag samples over the last 4 of 10 s at
+/// 10 Hz, mean density drift)`.
 fn open_channel(outlet: LbmEdge, hold: f32) -> (Vec<f32>, f64) {
-    use bevy_fluid::core::boundary::{Collider, Contact};
-    use bevy_fluid::core::lbm::Profile;
-    use parry2d::math::Pose;
-    use parry2d::shape::SharedShape;
-    let dx = 0.1 / 8.0;
-    let (umax, nu) = (0.3f32, 1e-3f32);
-    let dt = 0.06 * dx / umax;
-    let mut p = LbmParams {
-        width: (1.1 / dx).round() as usize,
-        height: (0.41 / dx).round() as usize,
-        spacing: dx,
-        time_step: dt,
-        collision: Collision::TRT,
-        edges: [
-            LbmEdge::Velocity {
-                speed: 0.0,
-                profile: Profile::Parabolic,
-                value: None,
-            },
-            outlet,
-            LbmEdge::WALL,
-            LbmEdge::WALL,
-        ],
-        outlet_hold: hold,
-        ..Default::default()
-    };
-    p.tau = p.tau_for_viscosity(nu);
-    let mut s = LbmSolver::new(p, Vec2::ZERO).unwrap();
-    let c = Collider::new(
-        SharedShape::ball(0.05),
-        Pose::new(Vec2::new(0.2, 0.2), 0.0),
-        Contact::default(),
-    );
-    s.set_colliders(&[c], dt);
-    let m0 = s.mass();
-    let (ramp, total, window) = (1.0f32, 10.0f32, 4.0f32);
-    let steps = (total / dt) as usize;
-    let every = (0.1 / dt) as usize;
+    let (total, window) = (10.0f32, 4.0f32);
     let mut drag = Vec::new();
-    for i in 0..steps {
-        let t = (i + 1) as f32 * dt;
-        if t <= ramp + dt {
-            let r = (std::f32::consts::FRAC_PI_2 * (t / ramp).min(1.0))
-                .sin()
-                .powi(2);
-            let mut q = *s.params();
-            q.edges[0] = LbmEdge::Velocity {
-                speed: umax * r,
-                profile: Profile::Parabolic,
-                value: None,
-            };
-            s.set_params(q).unwrap();
-        }
-        s.step().unwrap();
-        if t > total - window && i % every == 0 {
+    let (mut m0, mut m1, mut next) = (None, 0.0, total - window);
+    schafer_turek(8, outlet, hold, (1.0, total), |t, s| {
+        m0.get_or_insert_with(|| s.mass());
+        if t >= next {
             drag.push(s.collider_forces()[0].x);
+            next += 0.1;
         }
-    }
-    (drag, s.mass() / m0 - 1.0)
+        m1 = s.mass();
+    });
+    (drag, m1 / m0.unwrap() - 1.0)
 }
 
 /// Relative swing (max − min over mean) and drift (second half's mean over

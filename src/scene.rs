@@ -202,6 +202,38 @@ pub enum SceneError {
     },
 }
 
+/// RON's message, with what it means where RON's own words mislead: a
+/// fraction in a field that counts ("Expected comma" at the decimal point),
+/// a number where a name was expected ("try the raw identifier `r#0.05`").
+fn explain(code: &ron::Error, text: &str, line: usize, column: usize) -> String {
+    let msg = code.to_string();
+    let row: Vec<char> = text
+        .lines()
+        .nth(line.saturating_sub(1))
+        .unwrap_or("")
+        .chars()
+        .collect();
+    let i = column.saturating_sub(1);
+    let prev = i.checked_sub(1).and_then(|j| row.get(j)).copied();
+    let here = row.get(i).copied();
+    match code {
+        ron::Error::ExpectedComma
+            if prev.is_some_and(|c| c.is_ascii_digit())
+                && matches!(here, Some('.' | 'e' | 'E')) =>
+        {
+            format!("{msg}: this field holds a whole number (a count), not a fraction")
+        }
+        ron::Error::SuggestRawIdentifier(id)
+            if id
+                .trim_start_matches('-')
+                .starts_with(|c: char| c.is_ascii_digit()) =>
+        {
+            format!("expected a name here, found the number `{id}`")
+        }
+        _ => msg,
+    }
+}
+
 impl FluidScene {
     /// Parses and validates RON text; `file` names the source in errors.
     pub fn from_ron(text: &str, file: &str) -> Result<Self, SceneError> {
@@ -223,7 +255,7 @@ impl FluidScene {
             file: file.to_string(),
             line: e.position.line,
             column: e.position.col,
-            message: e.code.to_string(),
+            message: explain(&e.code, text, e.position.line, e.position.col),
         })?;
         scene.validate().map_err(|error| SceneError::Invalid {
             file: file.to_string(),

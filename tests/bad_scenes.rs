@@ -179,3 +179,15 @@ fn a_thin_wall_on_the_floor_holds_the_fluid_back() {
     assert_eq!(through, 0, "{through} particles beyond the wall");
     assert_eq!(run.report.exit_code(), 0);
 }
+
+#[test]
+fn a_fraction_in_a_counting_field_says_so() {
+    let text = "(\n    domain: (min: (0.0, 0.0)),\n    solver: Lbm((width: 0.05, height: 32)),\n)";
+    match FluidScene::from_ron(text, "w.ron") {
+        Err(SceneError::Parse { line, message, .. }) => {
+            assert_eq!(line, 3);
+            assert!(message.contains("whole number"), "{message}");
+        }
+        other => panic!("{other:?}"),
+    }
+}

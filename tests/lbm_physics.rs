@@ -975,3 +975,56 @@ fn open_outlets_reach_a_steady_drag_and_hold_their_mass() {
         }
     }
 }
+
+/// On an open channel the mass changes by what streams in and out: the
+/// mass drift is the net inflow through the edge faces plus what the
+/// lattice itself does not conserve (here, without colliders, nothing).
+#[test]
+fn open_channel_mass_is_accounted_by_its_edge_fluxes() {
+    use bevy_fluid::core::lbm::Profile;
+    for outlet in [LbmEdge::Pressure { value: 1.0 }, LbmEdge::ZeroGradient] {
+        for hold in [0.0, LbmParams::default().outlet_hold] {
+            let p = LbmParams {
+                width: 80,
+                height: 30,
+                spacing: 0.01,
+                time_step: 1e-3,
+                tau: 0.8,
+                outlet_hold: hold,
+                edges: [
+                    LbmEdge::Velocity {
+                        speed: 0.5,
+                        profile: Profile::Parabolic,
+                        value: None,
+                    },
+                    outlet,
+                    LbmEdge::WALL,
+                    LbmEdge::WALL,
+                ],
+                ..Default::default()
+            };
+            let mut s = LbmSolver::new(p, Vec2::ZERO).unwrap();
+            for _ in 0..3000 {
+                s.step().unwrap();
+            }
+            let st = *s.stats();
+            println!(
+                "{outlet:?}, hold {hold}: drift {:+.4} %, net inflow {:+.4} %, unaccounted {:+.2e}",
+                st.mass_drift * 100.0,
+                st.net_inflow / (st.mass / (1.0 + st.mass_drift)) * 100.0,
+                st.mass_unaccounted
+            );
+            assert!(
+                st.mass_drift.abs() > 1e-3,
+                "the channel did not fill or drain"
+            );
+            // The balance closes to f32 rounding over 3,000 steps.
+            assert!(
+                st.mass_unaccounted.abs() < 2e-5,
+                "{outlet:?}: unaccounted {} of a drift {}",
+                st.mass_unaccounted,
+                st.mass_drift
+            );
+        }
+    }
+}

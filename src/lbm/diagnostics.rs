@@ -20,6 +20,10 @@ crate::solver_paths! {
     MLUPS = "mlups",
     /// Mass drift since creation (%).
     MASS_DRIFT = "mass_drift",
+    /// Mass that entered through open edges since creation (% of the initial mass).
+    NET_INFLOW = "net_inflow",
+    /// Mass drift the open edges do not explain (%).
+    MASS_UNACCOUNTED = "mass_unaccounted",
     /// Largest Mach (NS) or Froude (shallow water) number.
     MAX_NUMBER = "max_number",
     /// Largest speed (m/s).
@@ -35,10 +39,12 @@ crate::solver_paths! {
     FORCE_Y = "force_y",
 }
 
-static COUNTERS: [(DiagnosticPath, &str); 7] = [
+static COUNTERS: [(DiagnosticPath, &str); 9] = [
     (NODES, ""),
     (MLUPS, ""),
     (MASS_DRIFT, "%"),
+    (NET_INFLOW, "%"),
+    (MASS_UNACCOUNTED, "%"),
     (MAX_NUMBER, ""),
     (MAX_SPEED, " m/s"),
     (FORCE_X, " N"),
@@ -74,6 +80,15 @@ pub fn write_counters(fluid: &Fluid<LbmSolver>, d: &mut Diagnostics) {
         d.add_measurement(&MLUPS, || nodes * steps as f64 / (kernel * 1e3));
     }
     d.add_measurement(&MASS_DRIFT, || stats.mass_drift * 100.0);
+    let m0 = stats.mass / (1.0 + stats.mass_drift);
+    d.add_measurement(&NET_INFLOW, || {
+        if m0 > 0.0 {
+            stats.net_inflow / m0 * 100.0
+        } else {
+            0.0
+        }
+    });
+    d.add_measurement(&MASS_UNACCOUNTED, || stats.mass_unaccounted * 100.0);
     d.add_measurement(&MAX_NUMBER, || stats.max_number as f64);
     d.add_measurement(&MAX_SPEED, || stats.max_speed as f64);
     let f = s.collider_forces().first().copied().unwrap_or(Vec2::ZERO);

@@ -19,9 +19,26 @@ pub(super) fn stats(
         value(&paths::MLUPS),
         value(&paths::MEMORY) / 1e6
     ));
+    let p = l.solver.params();
+    let open = p.edges[..2]
+        .iter()
+        .any(|e| !matches!(e, LbmEdge::Wall { .. } | LbmEdge::Periodic));
+    if open {
+        // On an open channel the mass changes by what flows in and out.
+        ui.label(format!(
+            "mass {:+.3}% = net inflow {:+.3}% + unaccounted {:+.4}%",
+            value(&paths::MASS_DRIFT),
+            value(&paths::NET_INFLOW),
+            value(&paths::MASS_UNACCOUNTED),
+        ));
+    }
     ui.label(format!(
-        "mass drift {:+.4}%   max {} {:.3}   v_max {:.3} m/s",
-        value(&paths::MASS_DRIFT),
+        "{}max {} {:.3}   v_max {:.3} m/s",
+        if open {
+            String::new()
+        } else {
+            format!("mass drift {:+.4}%   ", value(&paths::MASS_DRIFT))
+        },
         if solver.contains("shallow") {
             "Froude"
         } else {

@@ -95,6 +95,15 @@ pub struct LbmStats {
     pub over_limit: bool,
     /// Steps taken since creation.
     pub steps: u64,
+    /// Mass that streamed in through the faces next to the open left/right
+    /// edges in the last step (same units as `mass`).
+    pub inflow: f64,
+    /// `inflow` summed since the mass reference was set.
+    pub net_inflow: f64,
+    /// `(mass − initial mass − net_inflow − change of the open edge columns'
+    /// own mass) / initial mass`: the drift the open edges do not explain (on
+    /// a closed lattice, the mass drift).
+    pub mass_unaccounted: f64,
 }
 
 /// A rejected step: the state before it is kept.
@@ -208,6 +217,8 @@ pub struct LbmSolver {
     /// The shallow-water wet/dry front (see [`front`]).
     front: Front,
     initial_mass: f64,
+    /// Mass in the open edge columns when the mass reference was set.
+    initial_edge_mass: f64,
     stats: LbmStats,
     timers: StageTimes<LbmStage>,
     /// Walls handed over by [`FluidSolver::colliders_mut`], rasterised by the next update.
@@ -260,6 +271,7 @@ impl LbmSolver {
             solids: Solids::new(n),
             front: Front::default(),
             initial_mass: 0.0,
+            initial_edge_mass: 0.0,
             stats: LbmStats::default(),
             timers: StageTimes::default(),
             walls: Vec::new(),
@@ -294,6 +306,8 @@ impl LbmSolver {
         self.sync_ghosts();
         self.initial_mass = self.mass();
         self.stats.mass = self.initial_mass;
+        self.stats.net_inflow = 0.0;
+        self.initial_edge_mass = self.edge_mass(&self.lat.f, self.open_edges());
     }
 
     fn set_node(&mut self, p: usize, r: f32, ux: f32, uy: f32, g_eq: f32, swe: bool) {
@@ -334,6 +348,16 @@ impl LbmSolver {
             self.mark_edges();
         }
         Ok(())
+    }
+
+    /// Left and right edges that let fluid in or out.
+    fn open_edges(&self) -> [bool; 2] {
+        [0, 1].map(|i| {
+            matches!(
+                self.params.edges[i],
+                LbmEdge::Velocity { .. } | LbmEdge::Pressure { .. } | LbmEdge::ZeroGradient
+            )
+        })
     }
 
     fn is_swe(&self) -> bool {
@@ -393,12 +417,12 @@ impl LbmSolver {
 
     fn step_inner(&mut self, fields: bool) -> Result<(), LbmUnstable> {
         let k = self.collide_consts();
-        let fixed = [0, 1].map(|i| {
-            matches!(
-                self.params.edges[i],
-                LbmEdge::Velocity { .. } | LbmEdge::Pressure { .. } | LbmEdge::ZeroGradient
-            )
-        });
+        let fixed = self.open_edges();
+        let inflow = if fixed[0] || fixed[1] {
+            self.edge_inflow(fixed)
+        } else {
+            0.0
+        };
         // The wet/dry front reads every node's fields each step.
         let hybrid = self.front_depth() > 0.0;
         let fields = fields || hybrid;
@@ -481,7 +505,21 @@ impl LbmSolver {
             });
         }
         std::mem::swap(&mut self.lat.f, &mut self.lat.g);
-        self.stats = LbmStats { steps, ..st };
+        st.inflow = inflow;
+        let net_inflow = self.stats.net_inflow + inflow;
+        // The open edge columns' own content changes too (the inlet's density rises).
+        let edges = self.edge_mass(&self.lat.g, fixed) - self.initial_edge_mass;
+        let unaccounted = if self.initial_mass > 0.0 {
+            (st.mass - self.initial_mass - net_inflow - edges) / self.initial_mass
+        } else {
+            0.0
+        };
+        self.stats = LbmStats {
+            steps,
+            net_inflow,
+            mass_unaccounted: unaccounted,
+            ..st
+        };
         Ok(())
     }
 

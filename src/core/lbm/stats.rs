@@ -55,6 +55,64 @@ impl LbmSolver {
         st
     }
 
+    /// Mass the coming step streams into the lattice's inner columns through
+    /// the faces next to the open left/right edges: the populations of the
+    /// pre-step lattice that cross the face between columns 1 and 2 (and
+    /// between `w − 1` and `w`), in minus out; a population bound for a solid
+    /// node is bounced back, not counted.
+    pub(super) fn edge_inflow(&self, fixed: [bool; 2]) -> f64 {
+        let (wp, w, h) = (self.lat.wp, self.params.width, self.params.height);
+        if w < 3 {
+            return 0.0;
+        }
+        let f = &self.lat.f;
+        let mut net = 0.0f64;
+        for (side, &on) in fixed.iter().enumerate() {
+            if !on {
+                continue;
+            }
+            // The face between `outer` (edge column) and `inner`; inward is ±x.
+            let (outer, inner, inward) = if side == 0 { (1, 2, 1) } else { (w, w - 1, -1) };
+            for y in 1..=h {
+                if self.solids.solid[y * wp + outer] != 0 || self.solids.solid[y * wp + inner] != 0
+                {
+                    continue;
+                }
+                for q in 1..9 {
+                    let (cx, cy) = C[q];
+                    // A population bound for a solid node bounces back: it does not cross.
+                    let ty = (y as i32 + cy) as usize;
+                    if cx == inward && self.solids.solid[ty * wp + inner] == 0 {
+                        net += f[at(wp, y, q, outer)] as f64;
+                    } else if cx == -inward && self.solids.solid[ty * wp + outer] == 0 {
+                        net -= f[at(wp, y, q, inner)] as f64;
+                    }
+                }
+            }
+        }
+        net
+    }
+
+    /// Mass held in the open edge columns of lattice `buf` (A or B): the
+    /// edges' own content, outside the face fluxes of [`Self::edge_inflow`].
+    pub(super) fn edge_mass(&self, buf: &[f32], fixed: [bool; 2]) -> f64 {
+        let (wp, w, h) = (self.lat.wp, self.params.width, self.params.height);
+        let r0 = self.params.initial_value as f64;
+        let mut m = 0.0f64;
+        for (side, &on) in fixed.iter().enumerate() {
+            let x = if side == 0 { 1 } else { w };
+            if !on || (side == 1 && w == 1 && fixed[0]) {
+                continue;
+            }
+            for y in 1..=h {
+                if self.solids.solid[y * wp + x] == 0 {
+                    m += r0 + (0..9).map(|q| buf[at(wp, y, q, x)] as f64).sum::<f64>();
+                }
+            }
+        }
+        m
+    }
+
     /// Total mass of the current state (f64, fixed row order).
     pub fn mass(&self) -> f64 {
         let (wp, w, h) = (self.lat.wp, self.params.width, self.params.height);

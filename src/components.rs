@@ -449,6 +449,28 @@ pub struct FluidBlock {
     pub velocity: Vec2,
 }
 
+impl FluidBlock {
+    /// Finite corners and a finite speed of at most [`MAX_SPEED`].
+    pub fn validate(&self) -> Result<(), ParamError> {
+        crate::core::error::check_finite_vec("min", self.min)?;
+        crate::core::error::check_finite_vec("max", self.max)?;
+        crate::core::limits::check_magnitude("velocity", self.velocity, MAX_SPEED, "m/s")
+    }
+
+    /// The block clipped to the domain box `[min, max]` (blocks fill only
+    /// inside it) and the particles it holds at `spacing`.
+    pub fn clipped(&self, min: Vec2, max: Vec2, spacing: f32) -> (Vec2, Vec2, f64) {
+        let (lo, hi) = (self.min.max(min), self.max.min(max));
+        let size = (hi - lo).max(Vec2::ZERO);
+        let s = spacing as f64;
+        (
+            lo,
+            hi,
+            (size.x as f64 / s).floor() * (size.y as f64 / s).floor(),
+        )
+    }
+}
+
 /// Most vertices of a polygon shape.
 pub const MAX_POLYGON_POINTS: usize = 1024;
 

@@ -20,7 +20,7 @@ use crate::components::{
 use crate::core::boundary::{Collider, Contact, Sink};
 use crate::core::emitter::EmitterSpec;
 use crate::core::error::ParamError;
-use crate::core::limits::{MAX_ITERATIONS, MAX_PARTICLES, MAX_SPEED, check_magnitude};
+use crate::core::limits::{MAX_ITERATIONS, MAX_PARTICLES};
 use crate::core::solver::{FluidSolver, SolverError, SolverNotice};
 use crate::core::timing::Stage;
 use crate::diagnostics::{FluidProfile, HISTORY, StageReport};
@@ -408,17 +408,13 @@ fn fill_blocks<S: SolverIntegration>(
     list.sort_by_key(|(e, _)| *e);
     let domain = domains.get(fluid.domain).ok();
     let (dmin, dmax) = domain.map_or((Vec2::MIN, Vec2::MAX), |d| (d.min, d.max));
-    let spacing = fluid.solver.particle_spacing().unwrap_or(1.0) as f64;
+    let spacing = fluid.solver.particle_spacing().unwrap_or(1.0);
     for (e, b) in list {
         commands.entity(e).despawn();
         // Filled inside the domain only, and never past the particle limit.
-        let (min, max) = (b.min.max(dmin), b.max.min(dmax));
-        let size = (max - min).max(Vec2::ZERO);
-        let count = (size.x as f64 / spacing).floor() * (size.y as f64 / spacing).floor();
+        let (min, max, count) = b.clipped(dmin, dmax, spacing);
         let room = MAX_PARTICLES.saturating_sub(fluid.solver.elements()) as f64;
-        let problem = if !(b.min.is_finite() && b.max.is_finite()) {
-            Some(ParamError::new("block", (b.min, b.max), "finite corners"))
-        } else if let Err(err) = check_magnitude("velocity", b.velocity, MAX_SPEED, "m/s") {
+        let problem = if let Err(err) = b.validate() {
             Some(err.within("block"))
         } else if count.is_nan() || count > room {
             Some(ParamError::new(
@@ -431,7 +427,7 @@ fn fill_blocks<S: SolverIntegration>(
         };
         match problem {
             Some(error) => fluid.report(e, FluidProblem::Rejected(error), &mut events),
-            None if size.x > 0.0 && size.y > 0.0 => {
+            None if max.x > min.x && max.y > min.y => {
                 fluid.solver.fill_rect(min, max, b.velocity);
             }
             None => {}

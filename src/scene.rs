@@ -23,7 +23,7 @@ use crate::components::{
 };
 use crate::core::boundary::EdgeKind;
 use crate::core::error::ParamError;
-use crate::core::limits::{MAX_PARTICLES, MAX_SPEED};
+use crate::core::limits::MAX_PARTICLES;
 
 /// Largest scene file (bytes).
 pub const MAX_SCENE_BYTES: usize = 1 << 20;
@@ -333,13 +333,10 @@ impl FluidScene {
                     format!("finite and greater than min {} on both axes", b.min),
                 ));
             }
-            crate::core::limits::check_magnitude("velocity", b.velocity, MAX_SPEED, "m/s")
-                .map_err(|e| e.within(&at))?;
-            // Blocks are filled only inside the domain.
+            let block = block_component(b);
+            block.validate().map_err(|e| e.within(&at))?;
             if let Some(s) = domain.particle_spacing() {
-                let size = (b.max.min(domain.max) - b.min.max(domain.min)).max(Vec2::ZERO);
-                particles +=
-                    (size.x as f64 / s as f64).floor() * (size.y as f64 / s as f64).floor();
+                particles += block.clipped(domain.min, domain.max, s).2;
             }
         }
         if particles > MAX_PARTICLES as f64 {
@@ -410,15 +407,16 @@ impl FluidScene {
             ));
         }
         for b in &self.blocks {
-            commands.spawn((
-                SceneMember,
-                FluidBlock {
-                    min: b.min,
-                    max: b.max,
-                    velocity: b.velocity,
-                },
-            ));
+            commands.spawn((SceneMember, block_component(b)));
         }
+    }
+}
+
+fn block_component(b: &BlockDesc) -> FluidBlock {
+    FluidBlock {
+        min: b.min,
+        max: b.max,
+        velocity: b.velocity,
     }
 }
 

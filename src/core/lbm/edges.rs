@@ -132,17 +132,15 @@ impl LbmSolver {
         for side in 0..2 {
             let mut edge = self.params.edges[side];
             let x = if side == 0 { 1 } else { w };
-            // Open Navier–Stokes edges as characteristic outlets (see the parameter).
-            let characteristic = !SWE
-                && self.params.outlet_hold > 0.0
-                && matches!(edge, LbmEdge::Pressure { .. } | LbmEdge::ZeroGradient);
-            // The density an open outlet holds on average.
+            // An open Navier–Stokes edge with `outlet_hold` is a held
+            // zero-gradient outlet, holding this density on average.
             let held = match edge {
-                LbmEdge::Pressure { value } if characteristic => Some(value),
-                LbmEdge::ZeroGradient if characteristic => Some(self.params.initial_value),
+                _ if SWE || self.params.outlet_hold <= 0.0 => None,
+                LbmEdge::Pressure { value } => Some(value),
+                LbmEdge::ZeroGradient => Some(self.params.initial_value),
                 _ => None,
             };
-            if characteristic {
+            if held.is_some() {
                 edge = LbmEdge::ZeroGradient;
             }
             match edge {

@@ -1,6 +1,6 @@
 //! LBM parameters, in SI units, and their validation.
 
-use crate::core::error::{ParamError, check_finite_vec, check_min, check_range};
+use crate::core::error::{ParamError, check_finite_vec, check_min, check_open, check_range};
 use crate::core::limits::{check_length, check_memory};
 
 /// Memory per lattice node (bytes): two population sets, the fields and the masks.
@@ -238,10 +238,7 @@ impl LbmParams {
         )?;
         check_length("spacing", self.spacing)?;
         check_range("time_step", self.time_step, 1e-9, 10.0)?;
-        check_range("tau", self.tau, 0.5, 1e3)?;
-        if self.tau <= 0.5 {
-            return Err(ParamError::new("tau", self.tau, "a number > 0.5 (ν > 0)"));
-        }
+        check_open("tau", self.tau, 0.5, 1e3)?;
         check_range("smagorinsky", self.smagorinsky, 0.0, 1.0)?;
         check_range("outlet_hold", self.outlet_hold, 0.0, 1.0)?;
         check_finite_vec("body_force", self.body_force)?;

@@ -30,7 +30,7 @@ fn main() {
         .add_plugins(default_plugins("bevy_fluid: FLIP slosh"))
         .add_plugins(FluidPlugins::default())
         .add_plugins(ExamplePlugin {
-            scenes: &["flip_slosh", "flip_dam_break"],
+            scenes: &["flip_slosh", "flip_dam_break", "flip_dam_break_tmp"],
             first: scene_arg(),
         })
         .insert_resource(coloring)

@@ -102,9 +102,14 @@ fn main() {
             }
         }
     }
-    let ms_per_update = r.update_ms / updates as f64;
+    let ms_per_update = r.ms_per_update();
     let ms_per_step = r.update_ms / r.substeps.max(1) as f64;
-    println!("ms/update {ms_per_update:.3}  ms/step {ms_per_step:.4}");
+    println!(
+        "ms/update {ms_per_update:.3}  updates/s {:.1}  substeps/update {:.2}  ms/substep {ms_per_step:.4}  real-time factor {:.2}",
+        1e3 / ms_per_update.max(1e-12),
+        r.substeps_per_update(),
+        r.real_time_factor()
+    );
     for (k, v) in &r.diagnostics {
         println!("  {k} = {v}");
     }
@@ -147,6 +152,9 @@ fn main() {
             "ms_per_step": ms_per_step,
             "substeps": r.substeps,
             "ms_per_update": ms_per_update,
+            "updates_per_second": 1e3 / ms_per_update.max(1e-12),
+            "substeps_per_update": r.substeps_per_update(),
+            "real_time_factor": r.real_time_factor(),
             "stages": stages,
             "skipped": r.stages.iter().filter(|(_, v)| !v.1).map(|(k, _)| k.clone()).collect::<Vec<_>>(),
             "nonfinite": r.nonfinite,

@@ -55,6 +55,8 @@ pub struct RunReport {
     pub substeps: u64,
     /// Wall time of all updates (ms).
     pub update_ms: f64,
+    /// Length of one update (s of simulated time).
+    pub time_step: f64,
     /// Per stage: total ms and whether it ran at all.
     pub stages: BTreeMap<String, (f64, bool)>,
     /// The solver's stage names, in run order.
@@ -75,6 +77,27 @@ pub struct RunReport {
     pub problems: Vec<ReportedProblem>,
     /// The last update failed: the fluid was frozen when the run ended.
     pub frozen: bool,
+}
+
+impl RunReport {
+    /// Wall time per update (ms): what a game running one update per frame feels.
+    pub fn ms_per_update(&self) -> f64 {
+        self.update_ms / self.updates.max(1) as f64
+    }
+
+    /// Substeps (or lattice steps) per update.
+    pub fn substeps_per_update(&self) -> f64 {
+        self.substeps as f64 / self.updates.max(1) as f64
+    }
+
+    /// Simulated seconds per wall-clock second.
+    pub fn real_time_factor(&self) -> f64 {
+        if self.update_ms > 0.0 {
+            self.updates as f64 * self.time_step / (self.update_ms * 1e-3)
+        } else {
+            0.0
+        }
+    }
 }
 
 impl RunReport {
@@ -122,6 +145,7 @@ impl HeadlessRun {
             app,
             report: RunReport {
                 scene: scene.name.clone(),
+                time_step: scene.time_step as f64,
                 ..Default::default()
             },
             cursor,

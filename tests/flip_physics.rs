@@ -358,13 +358,26 @@ fn run_threads(
     kernel: TransferKernel,
     pressure: FlipPressure,
 ) -> Vec<(u32, Vec2, Vec2)> {
+    run_threads_at(threads, 0.025, 0.0, 90, transfer, kernel, pressure)
+}
+
+fn run_threads_at(
+    threads: usize,
+    cell_size: f32,
+    separation: f32,
+    updates: usize,
+    transfer: Transfer,
+    kernel: TransferKernel,
+    pressure: FlipPressure,
+) -> Vec<(u32, Vec2, Vec2)> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .unwrap();
     pool.install(|| {
         let p = FlipParams {
-            cell_size: 0.025,
+            cell_size,
+            separation,
             transfer,
             kernel,
             pressure,
@@ -377,7 +390,7 @@ fn run_threads(
             Pose::from_translation(Vec2::new(-0.2, -0.2)),
             Contact::default(),
         ));
-        for step in 0..90 {
+        for step in 0..updates {
             s.boundaries.colliders[0].move_to(Pose::from_translation(Vec2::new(
                 -0.2 + 0.005 * step as f32,
                 -0.2,
@@ -396,9 +409,47 @@ fn run_threads(
     })
 }
 
+fn assert_same(a: &[(u32, Vec2, Vec2)], b: &[(u32, Vec2, Vec2)]) {
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(b) {
+        assert_eq!(x.0, y.0);
+        assert_eq!(
+            x.1.to_array().map(f32::to_bits),
+            y.1.to_array().map(f32::to_bits)
+        );
+        assert_eq!(
+            x.2.to_array().map(f32::to_bits),
+            y.2.to_array().map(f32::to_bits)
+        );
+    }
+}
+
+#[test]
+fn multigrid_and_separation_are_bit_identical_on_one_and_two_threads() {
+    // 105 × 105 cells: the fine level's red-black sweeps, residuals and
+    // transfers run in parallel bands; the separation push on ~23k particles.
+    let run = |threads| {
+        run_threads_at(
+            threads,
+            0.0095,
+            1.0,
+            20,
+            Transfer::PicFlip,
+            TransferKernel::Linear,
+            FlipPressure::Multigrid,
+        )
+    };
+    assert_same(&run(1), &run(2));
+}
+
 #[test]
 fn bit_identical_for_one_and_two_threads() {
     for (t, k, pr) in [
+        (
+            Transfer::PicFlip,
+            TransferKernel::Linear,
+            FlipPressure::Multigrid,
+        ),
         (Transfer::PicFlip, TransferKernel::Linear, FlipPressure::Pcg),
         (Transfer::Apic, TransferKernel::Quadratic, FlipPressure::Pcg),
         (Transfer::PicFlip, TransferKernel::Linear, FlipPressure::Sor),
@@ -408,20 +459,7 @@ fn bit_identical_for_one_and_two_threads() {
             FlipPressure::Jacobi,
         ),
     ] {
-        let a = run_threads(1, t, k, pr);
-        let b = run_threads(2, t, k, pr);
-        assert_eq!(a.len(), b.len());
-        for (x, y) in a.iter().zip(&b) {
-            assert_eq!(x.0, y.0);
-            assert_eq!(
-                x.1.to_array().map(f32::to_bits),
-                y.1.to_array().map(f32::to_bits)
-            );
-            assert_eq!(
-                x.2.to_array().map(f32::to_bits),
-                y.2.to_array().map(f32::to_bits)
-            );
-        }
+        assert_same(&run_threads(1, t, k, pr), &run_threads(2, t, k, pr));
     }
 }
 
@@ -527,8 +565,70 @@ fn huge_time_step_is_substepped() {
     s.fill_rect(Vec2::ZERO, Vec2::new(0.3, 0.7), Vec2::ZERO);
     for _ in 0..10 {
         s.step(0.25).unwrap();
-        assert!(s.stats.max_cfl <= 1.0 + 1e-3 || s.stats.substeps_capped);
+        // The CFL bound the parameters ask for is honoured.
+        let cfl = s.params().cfl;
+        assert!(s.stats.max_cfl <= cfl + 1e-3 || s.stats.substeps_capped);
     }
     assert_eq!(s.particles.nonfinite(), 0);
     assert!(s.stats.substeps > 1, "{}", s.stats.substeps);
+}
+
+/// The first projection of a dam break (a block 0.5 × 0.8 of a 1 m box) on
+/// an `n × n` grid: iterations to a relative residual of 1e-6, and the residual.
+fn dam_break_first_solve(n: usize, pressure: FlipPressure) -> (u32, f64) {
+    let p = FlipParams {
+        cell_size: 1.0 / n as f32,
+        pressure,
+        tolerance: 1e-6,
+        max_iterations: 5000,
+        ..Default::default()
+    };
+    let mut s = solver(Vec2::ZERO, Vec2::ONE, p);
+    s.fill_rect(Vec2::ZERO, Vec2::new(0.5, 0.8), Vec2::ZERO);
+    // One substep from rest: the solve starts cold.
+    s.step(0.004).unwrap();
+    assert_eq!(s.stats.substeps, 1);
+    (s.stats.pressure_iterations, s.stats.residual)
+}
+
+#[test]
+fn multigrid_iterations_hardly_grow_with_the_grid() {
+    let (m64, r64) = dam_break_first_solve(64, FlipPressure::Multigrid);
+    let (m256, r256) = dam_break_first_solve(256, FlipPressure::Multigrid);
+    let (c64, _) = dam_break_first_solve(64, FlipPressure::Pcg);
+    let (c256, _) = dam_break_first_solve(256, FlipPressure::Pcg);
+    println!(
+        "dam break, cold solve to 1e-6: multigrid-PCG {m64} (64²) → {m256} (256²) iterations, MIC(0)-PCG {c64} → {c256}"
+    );
+    assert!(r64 <= 1e-6 && r256 <= 1e-6, "residuals {r64:e} {r256:e}");
+    assert!(m256 < 2 * m64, "multigrid {m64} → {m256}");
+    assert!(m256 <= 40, "{m256} iterations at 256²");
+}
+
+#[test]
+fn cheapest_setting_holds_the_volume_over_10_s() {
+    // The fast setting of the shipped scenes: two multigrid-PCG iterations
+    // per projection, one correction V-cycle, separation; 10 s of sloshing.
+    let p = FlipParams {
+        cell_size: 0.02,
+        pressure: FlipPressure::Multigrid,
+        max_iterations: 2,
+        flipness: 0.96,
+        separation: 1.0,
+        ..Default::default()
+    };
+    let mut s = slosh(p, 0.5);
+    let mut worst: f64 = 0.0;
+    for _ in 0..600 {
+        s.step(1.0 / 60.0).unwrap();
+        worst = worst.max(s.stats.volume_drift.abs());
+    }
+    println!(
+        "fast setting, {} particles, 10 s: |volume drift| max {:.2}% (end {:.2}%)",
+        s.particles.len(),
+        worst * 100.0,
+        s.stats.volume_drift * 100.0
+    );
+    assert_eq!(s.particles.nonfinite(), 0);
+    assert!(worst <= 0.02, "volume drift {worst}");
 }

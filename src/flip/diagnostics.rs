@@ -5,7 +5,7 @@ use crate::plugin::{Fluid, SolverPaths};
 use bevy::diagnostic::{DiagnosticPath, Diagnostics};
 
 /// Stage timers (ms per update, summed over substeps), in [`FlipStage`](crate::core::flip::FlipStage) order.
-pub static STAGES: [DiagnosticPath; 11] = crate::stage_paths!("flip"; "sort", "classify", "correction", "p2g", "forces", "viscosity", "projection", "g2p", "advection", "measure", "reseed");
+pub static STAGES: [DiagnosticPath; 12] = crate::stage_paths!("flip"; "sort", "classify", "correction", "p2g", "forces", "viscosity", "projection", "g2p", "advection", "measure", "separation", "reseed");
 crate::solver_paths! {
     "flip";
     /// The emitters (ms per update).

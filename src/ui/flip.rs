@@ -36,6 +36,7 @@ pub(super) fn controls(ui: &mut egui::Ui, p: &mut FlipParams) {
         ui.radio_value(&mut p.pressure, FlipPressure::Jacobi, "Jacobi");
         ui.radio_value(&mut p.pressure, FlipPressure::Sor, "SOR");
         ui.radio_value(&mut p.pressure, FlipPressure::Pcg, "PCG (MIC(0))");
+        ui.radio_value(&mut p.pressure, FlipPressure::Multigrid, "multigrid PCG");
     });
     match p.pressure {
         FlipPressure::Jacobi => {
@@ -53,7 +54,7 @@ pub(super) fn controls(ui: &mut egui::Ui, p: &mut FlipParams) {
             );
             ui.add(egui::Slider::new(&mut p.sor_omega, 0.5..=1.99).text("ω"));
         }
-        FlipPressure::Pcg => {
+        FlipPressure::Pcg | FlipPressure::Multigrid => {
             ui.add(
                 egui::Slider::new(&mut p.tolerance, 1e-8..=1e-1)
                     .logarithmic(true)
@@ -64,6 +65,9 @@ pub(super) fn controls(ui: &mut egui::Ui, p: &mut FlipParams) {
                     .logarithmic(true)
                     .text("max iterations"),
             );
+            if p.pressure == FlipPressure::Multigrid {
+                ui.add(egui::Slider::new(&mut p.multigrid_sweeps, 1..=8).text("smoothing sweeps"));
+            }
         }
     }
     ui.horizontal(|ui| {

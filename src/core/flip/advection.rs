@@ -7,6 +7,9 @@ use super::params::{Advection, Container};
 use glam::Vec2;
 use rayon::prelude::*;
 
+/// Most parts an advection is split into (beyond, the substep was far too long).
+const MAX_PARTS: u32 = 8;
+
 impl FlipSolver {
     /// Moves the particles through the grid velocity, plus the correction's
     /// displacement (at most half a cell) when it is on.
@@ -19,12 +22,37 @@ impl FlipSolver {
     }
 
     fn advect_k<const SHIFT: bool>(&mut self, dt: f32) {
+        // Where an impact sped the fluid up beyond what the substep was
+        // chosen for, the path through the (frozen) grid velocity is taken
+        // in parts of at most `cfl` cells each.
+        let v = &self.particles.vel;
+        let vmax = crate::core::par::max(v.len(), |i| v[i].length());
+        let reach = self.params.cfl * self.grid.h;
+        let parts = ((vmax * dt / reach).ceil() as u32).clamp(1, MAX_PARTS);
+        self.stats.advection_cfl = vmax * dt / parts as f32 / self.grid.h;
+        if parts > 1 {
+            self.stats.split_advections += 1;
+        }
+        let h = dt / parts as f32;
+        for part in 0..parts {
+            if part == 0 {
+                self.advect_part::<SHIFT>(h, dt);
+            } else {
+                self.transfer.k1_ready = false;
+                self.advect_part::<false>(h, dt);
+            }
+        }
+    }
+
+    /// One part of length `h` of a substep of length `dt`.
+    fn advect_part<const SHIFT: bool>(&mut self, h: f32, dt: f32) {
         let scheme = self.params.advection;
         // `g2p` left the first stage in the index's scratch (hat kernel only).
         let ready = self.transfer.k1_ready;
         self.transfer.k1_ready = false;
         let (grid, k1s, sd) = (&self.grid, &self.cells.sv, &self.volume.sd);
         let target = |i: usize, x0: Vec2| {
+            let dt = h;
             let k1 = if ready { k1s[i] } else { grid.velocity_at(x0) };
             let x = match scheme {
                 Advection::Euler => x0 + k1 * dt,
@@ -59,7 +87,7 @@ impl FlipSolver {
 
 /// Keeps `x` inside the round container (minus `skin`), removing outward velocity.
 #[inline]
-fn contain(container: Container, skin: f32, x: Vec2, v: Vec2) -> (Vec2, Vec2) {
+pub(super) fn contain(container: Container, skin: f32, x: Vec2, v: Vec2) -> (Vec2, Vec2) {
     if let Container::Circle { centre, radius } = container {
         let d = x - centre;
         let r = radius - skin;

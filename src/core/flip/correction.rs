@@ -6,6 +6,7 @@
 use super::grid::MacGrid;
 use super::grid::{kind_at, rows_mut, zero_outside};
 use super::p2g::{bands, split_lens};
+use super::params::FlipPressure;
 use super::pressure::Op;
 use super::transfer::floor_i;
 use super::{AIR, FLUID, FlipSolver, SOLID};
@@ -199,7 +200,7 @@ impl FlipSolver {
         });
         // The operator of this substep's cells, reused by the projection.
         let pr = &mut self.pressure;
-        pr.build(&self.grid);
+        pr.build(&self.grid, &self.params);
         pr.ready = true;
         let op = Op {
             flags: &pr.flags,
@@ -209,14 +210,20 @@ impl FlipSolver {
         // Warm start from the last correction: a broad compression persists
         // over many steps, and a few cold sweeps would only ever fix its edges.
         op.cold_if_worse_than_zero(&pr.rhs, &mut self.volume.psi, &mut pr.scratch);
-        // Jacobi for either pressure solver: the correction only removes the
-        // drift the projection leaves, and the warm start carries it over steps.
-        op.jacobi_sweeps(
-            &pr.rhs,
-            &mut self.volume.psi,
-            self.params.correction_iterations,
-            &mut pr.scratch,
-        );
+        // A cheap solve: the correction only removes the drift the projection
+        // leaves, and the warm start carries it over steps. One V-cycle when
+        // the hierarchy is built (it reaches the broad compressions that a
+        // few Jacobi sweeps spread too slowly), else Jacobi sweeps.
+        if self.params.pressure == FlipPressure::Multigrid {
+            op.vcycle(&pr.rhs, &mut self.volume.psi, &mut pr.scratch);
+        } else {
+            op.jacobi_sweeps(
+                &pr.rhs,
+                &mut self.volume.psi,
+                self.params.correction_iterations,
+                &mut pr.scratch,
+            );
+        }
         self.volume.du.resize(self.grid.u.len(), 0.0);
         self.volume.dv.resize(self.grid.v.len(), 0.0);
         self.grid.gradient_into(

@@ -15,6 +15,7 @@
 //! | `g2p` | PIC/FLIP blend or APIC (velocity + affine matrix) |
 //! | `advection` | RK1/2/3 through the grid velocity plus the correction's displacement, then continuous collision with the walls and the container |
 //! | `measure` | once per update: fluid volume, kinetic energy, speeds |
+//! | `separation` | once per update: particles closer than the seeding spacing pushed apart (half the overlap each), walls and container respected |
 //! | `reseed` | once per update: particles move from crowded cells into empty interior ones (count conserved) |
 //!
 //! Every parallel loop writes only its own elements: rows of faces or cells,
@@ -35,6 +36,7 @@ mod p2g;
 pub mod params;
 mod pressure;
 mod projection;
+mod separation;
 mod sort;
 mod transfer;
 mod update;
@@ -79,6 +81,8 @@ crate::stages! {
         Advection = "advection",
         /// Volume, energy and speeds, once per update.
         Measure = "measure",
+        /// Overlapping particles pushed apart, once per update.
+        Separation = "separation",
         /// Particles moved from crowded into empty cells, once per update.
         Reseed = "reseed",
     }
@@ -114,8 +118,14 @@ pub struct FlipStats {
     pub total_substeps: u64,
     /// Length of the last substep (s).
     pub last_dt: f32,
-    /// Largest `|v| dt / h` of the last update.
+    /// Largest `|v| dt / h` of an advection step in the last update (a
+    /// substep's advection is split where it would exceed `cfl`).
     pub max_cfl: f32,
+    /// `|v| dt / h` of the last advection step.
+    pub advection_cfl: f32,
+    /// Substeps since creation whose advection was split into parts (an
+    /// impact sped the fluid up beyond the substep's prediction).
+    pub split_advections: u64,
     /// Largest particle speed (m/s).
     pub max_speed: f32,
     /// Pressure iterations of the last substep.
@@ -402,13 +412,18 @@ impl FlipSolver {
         self.stats.reseeded = 0;
         let mut steps = Substeps::new(dt, 1, p.max_substeps, CapRule::AfterSplit);
         let mut vmax = self.max_particle_speed().max(wall);
+        // The fastest particle's acceleration over the last substep: where a
+        // collapse or an impact builds pressure, more than gravity's.
+        let mut accel = 0.0f32;
         while steps.remaining() {
-            let sub = steps.next(self.stable_dt(vmax));
+            let sub = steps.next(self.stable_dt(vmax, accel));
             self.boundaries.set_substep(sub.from, sub.to, sub.dt);
             self.substep(sub.dt);
             steps.take(&sub);
+            let before = vmax;
             vmax = self.max_particle_speed().max(wall);
-            max_cfl = max_cfl.max(vmax * sub.dt / self.grid.h);
+            accel = ((vmax - before) / sub.dt).max(0.0);
+            max_cfl = max_cfl.max(self.stats.advection_cfl);
             iters += self.stats.pressure_iterations;
             n += 1;
             self.stats.last_dt = sub.dt;
@@ -419,6 +434,10 @@ impl FlipSolver {
         }
         self.boundaries.set_substep(0.0, 1.0, 0.0);
         self.timed(FlipStage::Measure, Self::measure);
+        // On the measurement's fresh sort.
+        if p.separation > 0.0 {
+            self.timed(FlipStage::Separation, Self::separation);
+        }
         // Once per update, on the measurement's fresh sort.
         if p.reseed {
             self.timed(FlipStage::Reseed, Self::reseed);
@@ -450,10 +469,12 @@ impl FlipSolver {
         self.timed(FlipStage::Advection, |s| s.advection(dt));
     }
 
-    /// Largest substep with `(v + |g| dt) dt ≤ cfl h`: gravity accelerates the
-    /// fluid within the substep (from rest, `v` alone would allow any dt).
-    fn stable_dt(&self, vmax: f32) -> f32 {
-        let g = self.params.gravity.length();
+    /// Largest substep with `(v + a dt) dt ≤ cfl h`, `a` the larger of twice
+    /// gravity (gravity and the pressure it builds where a column
+    /// collapses) and the acceleration `accel` last measured: the fluid
+    /// speeds up within the substep (from rest, `v` alone would allow any dt).
+    fn stable_dt(&self, vmax: f32, accel: f32) -> f32 {
+        let g = (2.0 * self.params.gravity.length()).max(accel);
         let reach = self.params.cfl * self.grid.h;
         if g > 0.0 {
             (2.0 * reach) / (vmax + (vmax * vmax + 4.0 * g * reach).sqrt())

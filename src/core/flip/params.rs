@@ -47,9 +47,14 @@ pub enum FlipPressure {
     /// coursework's): cheap, never fully divergence-free.
     Jacobi,
     /// Conjugate gradient with a modified incomplete Cholesky (MIC(0))
-    /// preconditioner, to a relative residual `tolerance`.
-    #[default]
+    /// preconditioner, to a relative residual `tolerance`: a serial sweep
+    /// whose iterations grow with the grid's side.
     Pcg,
+    /// Conjugate gradient preconditioned by a multigrid V-cycle (McAdams et
+    /// al. 2010), to a relative residual `tolerance`: parallel, and its
+    /// iterations hardly grow with the resolution.
+    #[default]
+    Multigrid,
     /// Red-black successive over-relaxation: a fixed number of sweeps
     /// (warm-started) that converge far faster than Jacobi's at about twice
     /// the cost per sweep; the middle ground between the two.
@@ -101,10 +106,13 @@ pub struct FlipParams {
     pub sor_iterations: u32,
     /// SOR over-relaxation factor ω in (0, 2).
     pub sor_omega: f32,
-    /// PCG relative residual target (L2 of the divergence).
+    /// PCG / multigrid relative residual target (L2 of the divergence).
     pub tolerance: f32,
-    /// PCG iteration cap.
+    /// PCG / multigrid iteration cap.
     pub max_iterations: u32,
+    /// Red-black Gauss–Seidel sweeps before and after each coarse
+    /// correction of the multigrid V-cycle.
+    pub multigrid_sweeps: u32,
     /// Kinematic viscosity ν (m²/s); 0 skips the stage.
     pub viscosity: f32,
     /// Jacobi sweeps of the implicit viscosity solve.
@@ -112,11 +120,23 @@ pub struct FlipParams {
     /// Volume preservation: particles are pushed out of over-dense cells
     /// (and into under-dense ones) each step.
     pub density_correction: bool,
-    /// Jacobi sweeps of the correction solve (warm-started).
+    /// Jacobi sweeps of the correction solve (warm-started; with the
+    /// multigrid pressure solver the correction takes one V-cycle instead).
     pub correction_iterations: u32,
+    /// With `density_correction`: the share of a cell's compression that the
+    /// projection's divergence target pushes out per substep (0 = off, up
+    /// to 1 = all of it).
+    pub drift_compensation: f32,
     /// Moves particles from crowded cells into sparse interior cells (the
     /// particle count is conserved).
     pub reseed: bool,
+    /// Once per update, particles closer than this fraction of the seeding
+    /// spacing are pushed apart (0 = off, the default: the push moves mass
+    /// without doing work, so energy budgets no longer close; 1 holds the
+    /// volume of long sloshing runs).
+    pub separation: f32,
+    /// Rounds of the separation push per update.
+    pub separation_iterations: u32,
     /// CFL number: a particle moves at most `cfl · h` per substep.
     pub cfl: f32,
     /// Most substeps per update; reaching it is reported.
@@ -140,18 +160,22 @@ impl Default for FlipParams {
             flipness: 0.95,
             kernel: TransferKernel::Linear,
             advection: Advection::Rk2,
-            pressure: FlipPressure::Pcg,
+            pressure: FlipPressure::Multigrid,
             jacobi_iterations: 15,
             sor_iterations: 40,
             sor_omega: 1.8,
             tolerance: 1e-4,
             max_iterations: 500,
+            multigrid_sweeps: 2,
             viscosity: 0.0,
             viscosity_iterations: 15,
             density_correction: true,
             correction_iterations: 30,
+            drift_compensation: 0.0,
             reseed: true,
-            cfl: 1.0,
+            separation: 0.0,
+            separation_iterations: 1,
+            cfl: 5.0,
             max_substeps: 16,
             container: Container::Box,
             pointer_strength: 8.0,
@@ -170,6 +194,8 @@ impl FlipParams {
             flipness: 0.96,
             advection: Advection::Euler,
             correction_iterations: 30,
+            // Its fixed sweeps hold the volume only with small substeps.
+            cfl: 1.0,
             ..Self::default()
         }
     }
@@ -216,6 +242,7 @@ impl FlipParams {
                 "1 ..= 100000",
             ));
         }
+        check_count("multigrid_sweeps", self.multigrid_sweeps, 1, 64)?;
         check_range("viscosity", self.viscosity, 0.0, 1e6)?;
         if self.viscosity > 0.0 && self.viscosity_iterations == 0 {
             return Err(ParamError::new(
@@ -237,12 +264,15 @@ impl FlipParams {
                 "≥ 1 when density_correction is on",
             ));
         }
+        check_range("drift_compensation", self.drift_compensation, 0.0, 1.0)?;
         check_count(
             "correction_iterations",
             self.correction_iterations,
             0,
             MAX_ITERATIONS,
         )?;
+        check_range("separation", self.separation, 0.0, 1.5)?;
+        check_count("separation_iterations", self.separation_iterations, 1, 64)?;
         check_range("cfl", self.cfl, 1e-3, 5.0)?;
         if self.max_substeps == 0 || self.max_substeps > 10_000 {
             return Err(ParamError::new(

@@ -11,9 +11,12 @@
 //! results are bit-identical for any thread count; the MIC(0) preconditioner
 //! is a serial sweep (the same order every time).
 
+mod multigrid;
 mod pcg;
 
-use super::{FLUID, SOLID};
+use multigrid::Multigrid;
+
+use super::{AIR, FLUID, SOLID};
 use crate::core::par;
 use rayon::prelude::*;
 
@@ -47,6 +50,7 @@ pub(crate) struct PoissonScratch {
     x32: Vec<f32>,
     z32: Vec<f32>,
     b32: Vec<f32>,
+    mg: Multigrid,
 }
 
 impl PoissonScratch {
@@ -58,6 +62,14 @@ impl PoissonScratch {
             + self.precon.capacity())
             * 8
             + (self.x32.capacity() + self.z32.capacity() + self.b32.capacity()) * 4
+            + self.mg.memory_bytes()
+    }
+
+    /// The multigrid hierarchy for `fine` (whose operator flags are
+    /// `flags`), smoothing with `sweeps` red-black sweeps a side.
+    pub fn build_multigrid(&mut self, fine: &Poisson<'_>, flags: &[u8], sweeps: u32) {
+        self.mg.sweeps = sweeps;
+        self.mg.build(fine, flags);
     }
 }
 

@@ -1,9 +1,10 @@
 //! The `projection` stage: the pressure Poisson solve with a free surface
 //! (`p = 0` in air; solid faces keep the solid's velocity) by Jacobi,
-//! red-black SOR or MIC(0)-PCG, the velocity update and the divergence left.
+//! red-black SOR, MIC(0)-PCG or multigrid-PCG, the velocity update and the
+//! divergence left.
 
 use super::grid::MacGrid;
-use super::params::FlipPressure;
+use super::params::{FlipParams, FlipPressure};
 use super::pressure::{Coefs, Op, Poisson, PoissonScratch};
 use super::{FLUID, FlipSolver};
 use crate::core::par;
@@ -43,9 +44,30 @@ impl FlipSolver {
         let grid = &mut self.grid;
         let pr = &mut self.pressure;
         grid.divergence_into(&mut pr.rhs);
+        // Drift compensation: compressed cells get an outflow target
+        // `k e h / dt` for their excess `e` (the correction's weights of this
+        // substep), so the solve itself pushes the lost volume back.
+        let p = &self.params;
+        let k = if p.density_correction {
+            (p.drift_compensation * grid.h / dt) as f64
+        } else {
+            0.0
+        };
+        let (weight, rest) = (&self.volume.weight, self.volume.rest_weight);
+        let target = |kind: &[u8], c: usize| -> f64 {
+            if k > 0.0 && kind[c] == FLUID {
+                k * ((weight[c] / rest - 1.0).clamp(0.0, 0.5) as f64)
+            } else {
+                0.0
+            }
+        };
         let rhs = &mut pr.rhs;
-        let before = par::sum(rhs.len(), |i| rhs[i] * rhs[i]).sqrt();
-        rhs.par_iter_mut().with_min_len(4096).for_each(|b| *b = -*b);
+        let kind = &grid.kind;
+        let before = par::sum(rhs.len(), |i| (rhs[i] - target(kind, i)).powi(2)).sqrt();
+        rhs.par_iter_mut()
+            .with_min_len(4096)
+            .enumerate()
+            .for_each(|(c, b)| *b = target(kind, c) - *b);
         // Warm start: φ scales with the substep length for the same pressure.
         let scale = if pr.phi_dt > 0.0 {
             (dt / pr.phi_dt) as f64
@@ -58,7 +80,7 @@ impl FlipSolver {
             .with_min_len(4096)
             .for_each(|(p, &k)| *p = if k == FLUID { *p * scale } else { 0.0 });
         if !pr.ready {
-            pr.build(grid);
+            pr.build(grid, &self.params);
         }
         pr.ready = false;
         let op = Op {
@@ -69,7 +91,6 @@ impl FlipSolver {
         // A warm start worse than zero (the flow changed a lot since the last
         // step) would make a few Jacobi sweeps add divergence: start cold then.
         op.cold_if_worse_than_zero(&pr.rhs, &mut pr.phi, &mut pr.scratch);
-        let p = &self.params;
         let report = match p.pressure {
             FlipPressure::Jacobi => {
                 op.jacobi(&pr.rhs, &mut pr.phi, p.jacobi_iterations, &mut pr.scratch)
@@ -81,11 +102,12 @@ impl FlipSolver {
                 p.sor_omega as f64,
                 &mut pr.scratch,
             ),
-            FlipPressure::Pcg => op.pcg(
+            FlipPressure::Pcg | FlipPressure::Multigrid => op.pcg(
                 &pr.rhs,
                 &mut pr.phi,
                 p.tolerance as f64,
                 p.max_iterations,
+                p.pressure == FlipPressure::Multigrid,
                 &mut pr.scratch,
             ),
         };
@@ -95,7 +117,8 @@ impl FlipSolver {
         grid.subtract_gradient(&pr.phi);
         grid.divergence_into(&mut pr.rhs);
         let rhs = &pr.rhs;
-        let after = par::sum(rhs.len(), |i| rhs[i] * rhs[i]).sqrt();
+        let kind = &grid.kind;
+        let after = par::sum(rhs.len(), |i| (rhs[i] - target(kind, i)).powi(2)).sqrt();
         self.stats.divergence = if before > 0.0 { after / before } else { 0.0 };
         grid.mark_valid_after_projection();
         grid.extrapolate(p.kernel);
@@ -111,17 +134,22 @@ impl Projection {
             + self.coefs.memory_bytes()
     }
 
-    /// Rebuilds the Poisson operator's flags and coefficients from the
-    /// grid's current cell kinds.
-    pub(super) fn build(&mut self, grid: &MacGrid) {
-        Poisson {
+    /// Rebuilds the Poisson operator's flags and coefficients (and the
+    /// multigrid hierarchy when it is the solver) from the grid's current
+    /// cell kinds.
+    pub(super) fn build(&mut self, grid: &MacGrid, params: &FlipParams) {
+        let fine = Poisson {
             kind: &grid.kind,
             nx: grid.nx,
             ny: grid.ny,
             outside: grid.outside,
             rows: grid.rows,
-        }
-        .flags(&mut self.flags);
+        };
+        fine.flags(&mut self.flags);
         self.coefs.build(&self.flags, grid.nx);
+        if params.pressure == FlipPressure::Multigrid {
+            self.scratch
+                .build_multigrid(&fine, &self.flags, params.multigrid_sweeps);
+        }
     }
 }

@@ -1,5 +1,5 @@
-//! The accurate setting: conjugate gradient preconditioned by MIC(0), a
-//! serial sweep in a fixed order (bit-identical for any thread count).
+//! Preconditioned conjugate gradient, by MIC(0) (a serial sweep in a fixed
+//! order) or by a multigrid V-cycle: bit-identical for any thread count.
 
 use super::*;
 
@@ -75,14 +75,36 @@ impl Op<'_> {
         }
     }
 
+    /// One multigrid V-cycle on `Aφ = b` from the given `φ` (built by
+    /// [`PoissonScratch::build_multigrid`]): `φ += M⁻¹(b − Aφ)`.
+    pub fn vcycle(&self, b: &[f64], phi: &mut [f64], scratch: &mut PoissonScratch) {
+        let n = self.flags.len();
+        let PoissonScratch { r, z, mg, .. } = scratch;
+        r.resize(n, 0.0);
+        z.resize(n, 0.0);
+        self.apply(phi, r);
+        r.par_iter_mut()
+            .zip(b.par_iter())
+            .with_min_len(ROWS_MIN)
+            .for_each(|(r, b)| *r = b - *r);
+        z.fill(0.0);
+        mg.apply(r, z);
+        phi.par_iter_mut()
+            .zip(z.par_iter())
+            .with_min_len(ROWS_MIN)
+            .for_each(|(p, z)| *p += z);
+    }
+
     /// Preconditioned conjugate gradient on `Aφ = b` from the given `φ`
-    /// until `‖r‖/‖b‖ ≤ tol` or `max_iter` iterations.
+    /// until `‖r‖/‖b‖ ≤ tol` or `max_iter` iterations; `multigrid` selects
+    /// the V-cycle (built by [`PoissonScratch::build_multigrid`]) over MIC(0).
     pub fn pcg(
         &self,
         b: &[f64],
         phi: &mut [f64],
         tol: f64,
         max_iter: u32,
+        multigrid: bool,
         scratch: &mut PoissonScratch,
     ) -> SolveReport {
         let n = self.flags.len();
@@ -94,7 +116,13 @@ impl Op<'_> {
         }
         let bnorm = bb.sqrt();
         let PoissonScratch {
-            r, z, s, q, precon, ..
+            r,
+            z,
+            s,
+            q,
+            precon,
+            mg,
+            ..
         } = scratch;
         for v in [&mut *r, &mut *z, &mut *s, &mut *q] {
             v.resize(n, 0.0);
@@ -122,8 +150,18 @@ impl Op<'_> {
                 residual: rel,
             };
         }
-        self.build_mic0(precon);
-        self.apply_mic0(precon, r, q, z);
+        if !multigrid {
+            self.build_mic0(precon);
+        }
+        // `q` is free whenever the preconditioner runs (MIC's forward sweep).
+        let mut precondition = |r: &[f64], q: &mut [f64], z: &mut [f64]| {
+            if multigrid {
+                mg.apply(r, z);
+            } else {
+                self.apply_mic0(precon, r, q, z);
+            }
+        };
+        precondition(r, q, z);
         s.copy_from_slice(z);
         let mut sigma = self.dot(z, r);
         let mut it = 0;
@@ -147,8 +185,7 @@ impl Op<'_> {
             if rel <= tol {
                 break;
             }
-            // q is free again: it holds the forward sweep.
-            self.apply_mic0(precon, r, q, z);
+            precondition(r, q, z);
             let sigma_new = self.dot(z, r);
             let beta = sigma_new / sigma;
             sigma = sigma_new;

@@ -1,0 +1,419 @@
+//! The multigrid preconditioner of the accurate setting (McAdams, Sifakis &
+//! Teran 2010): one geometric V-cycle per CG iteration, so the iterations to
+//! a tolerance hardly grow with the resolution.
+//!
+//! A coarse cell is air (Dirichlet) when any of its 2 × 2 children is air,
+//! else fluid when any child is fluid, else solid (Neumann); every level has
+//! the fine level's 5-point operator over its own kinds. Restriction is the
+//! transpose of the cell-centred bilinear prolongation (weights ¼ ¾ ¾ ¼ a
+//! side, summing to 4 in 2D: the unit-stencil coarse operator then needs no
+//! scaling). Red-black Gauss–Seidel smooths, red first before the coarse
+//! correction and black first after, and the coarsest level takes symmetric
+//! sweep pairs: the cycle is a fixed symmetric linear map, as CG needs. Each
+//! colour's cells read only the other colour, so the sweeps are
+//! bit-identical for any thread count.
+
+use super::*;
+
+/// Cells of a level below which its passes run on one thread (forking costs
+/// more than the work).
+const SERIAL_CELLS: usize = 8192;
+/// Rows per task of a parallel pass.
+const ROWS_PER_TASK: usize = 8;
+/// Coarsening stops once both sides are at most this many cells.
+const COARSEST_SIDE: usize = 8;
+/// Symmetric sweep pairs on the coarsest level.
+const COARSEST_PAIRS: u32 = 16;
+
+/// One level, stored with a ring of zero cells (one before, two after each
+/// axis: a restriction's taps past an odd edge land there), so every pass
+/// is branch-free: off the fluid the diagonal, its inverse, the mask and
+/// every vector are 0.
+#[derive(Debug, Clone, Default)]
+struct Level {
+    /// Interior size and the padded row stride `nx + 3`.
+    nx: usize,
+    ny: usize,
+    w: usize,
+    /// Unpadded kinds (what the next level coarsens).
+    kind: Vec<u8>,
+    /// Per interior row, the columns `[lo, hi)` holding fluid.
+    span: Vec<(u32, u32)>,
+    /// Interior rows `[lo, hi)` with any fluid.
+    rows: (usize, usize),
+    dg: Vec<f64>,
+    inv: Vec<f64>,
+    /// 1 on fluid cells with a neighbour that is not solid, else 0.
+    m: Vec<f64>,
+    b: Vec<f64>,
+    x: Vec<f64>,
+    r: Vec<f64>,
+}
+
+/// The hierarchy of the fine grid (level 0) and its coarsenings.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct Multigrid {
+    levels: Vec<Level>,
+    /// Red-black sweeps before and after each coarse correction.
+    pub sweeps: u32,
+}
+
+/// Runs `f(j)` for the interior rows `[lo, hi)`, in parallel bands when the
+/// level is large.
+fn for_rows(cells: usize, (lo, hi): (usize, usize), f: impl Fn(usize) + Sync + Send) {
+    if cells < SERIAL_CELLS {
+        (lo..hi).for_each(f);
+    } else {
+        (0..(hi - lo).div_ceil(ROWS_PER_TASK))
+            .into_par_iter()
+            .for_each(|t| {
+                let a = lo + t * ROWS_PER_TASK;
+                (a..(a + ROWS_PER_TASK).min(hi)).for_each(&f)
+            });
+    }
+}
+
+/// A raw pointer for passes whose tasks write disjoint elements.
+struct Shared(*mut f64);
+// SAFETY: every use writes each element from one task only and reads no
+// element another task writes (see the passes); the pointer outlives them.
+unsafe impl Sync for Shared {}
+unsafe impl Send for Shared {}
+
+impl Level {
+    fn memory_bytes(&self) -> usize {
+        self.kind.capacity()
+            + self.span.capacity() * 8
+            + (self.dg.capacity()
+                + self.inv.capacity()
+                + self.m.capacity()
+                + self.b.capacity()
+                + self.x.capacity()
+                + self.r.capacity())
+                * 8
+    }
+
+    /// Padded index of interior cell `(i, j)`.
+    #[inline(always)]
+    fn at(&self, i: usize, j: usize) -> usize {
+        (j + 1) * self.w + i + 1
+    }
+
+    /// The level's operator from its kinds (`flags`: its operator flags).
+    fn set_operator(&mut self, flags: &[u8]) {
+        let (nx, ny) = (self.nx, self.ny);
+        self.w = nx + 3;
+        let len = self.w * (ny + 3);
+        for v in [
+            &mut self.dg,
+            &mut self.inv,
+            &mut self.m,
+            &mut self.b,
+            &mut self.x,
+            &mut self.r,
+        ] {
+            v.clear();
+            v.resize(len, 0.0);
+        }
+        self.span.clear();
+        for j in 0..ny {
+            let row = &flags[j * nx..][..nx];
+            let (mut lo, mut hi) = (nx, 0);
+            for (i, &f) in row.iter().enumerate() {
+                let d = diag(f);
+                if f & SELF != 0 && d > 0.0 {
+                    let c = (j + 1) * self.w + i + 1;
+                    self.dg[c] = d;
+                    self.inv[c] = 1.0 / d;
+                    self.m[c] = 1.0;
+                    lo = lo.min(i);
+                    hi = i + 1;
+                }
+            }
+            self.span.push(if hi > lo {
+                (lo as u32, hi as u32)
+            } else {
+                (0, 0)
+            });
+        }
+        let first = self.span.iter().position(|s| s.1 > s.0).unwrap_or(0);
+        let last = self
+            .span
+            .iter()
+            .rposition(|s| s.1 > s.0)
+            .map_or(0, |j| j + 1);
+        self.rows = (first, last.max(first));
+    }
+
+    fn cells(&self) -> usize {
+        self.nx * self.ny
+    }
+
+    /// `r = b − A x` on the fluid cells (0 elsewhere stays 0).
+    fn residual(&self, b: &[f64], x: &[f64], r: &mut [f64]) {
+        let w = self.w;
+        let ptr = Shared(r.as_mut_ptr());
+        for_rows(self.cells(), self.rows, |j| {
+            let p = &ptr;
+            let (lo, hi) = self.span[j];
+            let base = self.at(0, j);
+            for c in base + lo as usize..base + hi as usize {
+                let s = x[c - 1] + x[c + 1] + x[c - w] + x[c + w];
+                // SAFETY: row `j`'s cells are written by this task only.
+                unsafe { *p.0.add(c) = self.m[c] * (b[c] - self.dg[c] * x[c] + s) };
+            }
+        });
+    }
+
+    /// One red-black half-sweep: cells with `(i + j) % 2 == colour` set to
+    /// `(b + Σ x_n) / d`, reading only the other colour (0 off the fluid).
+    fn half_sweep(&self, b: &[f64], x: &mut [f64], colour: usize) {
+        let w = self.w;
+        let ptr = Shared(x.as_mut_ptr());
+        for_rows(self.cells(), self.rows, |j| {
+            let p = &ptr;
+            let (lo, hi) = (self.span[j].0 as usize, self.span[j].1 as usize);
+            let base = self.at(0, j);
+            let mut c = base + lo + (lo + j + colour) % 2;
+            while c < base + hi {
+                // SAFETY: this half-sweep writes only cells of one colour, each
+                // in one task's row, and reads only the other colour.
+                unsafe {
+                    let x = p.0;
+                    let s = *x.add(c - 1) + *x.add(c + 1) + *x.add(c - w) + *x.add(c + w);
+                    *x.add(c) = (b[c] + s) * self.inv[c];
+                }
+                c += 2;
+            }
+        });
+    }
+}
+
+impl Multigrid {
+    pub fn memory_bytes(&self) -> usize {
+        self.levels.iter().map(Level::memory_bytes).sum()
+    }
+
+    /// The hierarchy for the fine grid's kinds and operator flags.
+    pub fn build(&mut self, fine: &Poisson<'_>, fine_flags: &[u8]) {
+        let mut levels = std::mem::take(&mut self.levels);
+        let mut flags = Vec::new();
+        let mut n = 0;
+        let (mut nx, mut ny) = (fine.nx, fine.ny);
+        loop {
+            if levels.len() <= n {
+                levels.push(Level::default());
+            }
+            let (done, rest) = levels.split_at_mut(n);
+            let l = &mut rest[0];
+            (l.nx, l.ny) = (nx, ny);
+            if n == 0 {
+                l.kind.clear();
+                l.kind.extend_from_slice(fine.kind);
+                l.set_operator(fine_flags);
+            } else {
+                let p = &done[n - 1];
+                coarsen(&p.kind, p.nx, p.ny, &mut l.kind, nx, ny);
+                Poisson {
+                    kind: &l.kind,
+                    nx,
+                    ny,
+                    outside: fine.outside,
+                    rows: (0, ny),
+                }
+                .flags(&mut flags);
+                l.set_operator(&flags);
+            }
+            n += 1;
+            if (nx <= COARSEST_SIDE && ny <= COARSEST_SIDE) || nx < 4 || ny < 4 {
+                break;
+            }
+            (nx, ny) = (nx.div_ceil(2), ny.div_ceil(2));
+        }
+        levels.truncate(n);
+        self.levels = levels;
+    }
+
+    /// `z = M⁻¹ r`: one V-cycle from zero. `r` and `z` are the fine grid's
+    /// (unpadded); `z` is written on the fluid spans only.
+    pub fn apply(&mut self, r: &[f64], z: &mut [f64]) {
+        let l0 = &mut self.levels[0];
+        let (nx, w) = (l0.nx, l0.w);
+        let (mut b, mut x) = (std::mem::take(&mut l0.b), std::mem::take(&mut l0.x));
+        for j in l0.rows.0..l0.rows.1 {
+            let (lo, hi) = (l0.span[j].0 as usize, l0.span[j].1 as usize);
+            b[(j + 1) * w + 1 + lo..][..hi - lo].copy_from_slice(&r[j * nx + lo..][..hi - lo]);
+        }
+        cycle(&mut self.levels, &b, &mut x, self.sweeps.max(1));
+        let l0 = &mut self.levels[0];
+        for j in l0.rows.0..l0.rows.1 {
+            let (lo, hi) = (l0.span[j].0 as usize, l0.span[j].1 as usize);
+            z[j * nx + lo..][..hi - lo].copy_from_slice(&x[(j + 1) * w + 1 + lo..][..hi - lo]);
+        }
+        (l0.b, l0.x) = (b, x);
+    }
+}
+
+/// A coarse cell is air if any child is, else fluid if any child is, else solid.
+fn coarsen(fine: &[u8], fx: usize, fy: usize, out: &mut Vec<u8>, nx: usize, ny: usize) {
+    out.clear();
+    out.resize(nx * ny, SOLID);
+    for (jj, row) in out.chunks_mut(nx).enumerate() {
+        for (ii, o) in row.iter_mut().enumerate() {
+            let (mut air, mut fluid) = (false, false);
+            for j in 2 * jj..(2 * jj + 2).min(fy) {
+                for i in 2 * ii..(2 * ii + 2).min(fx) {
+                    match fine[j * fx + i] {
+                        AIR => air = true,
+                        FLUID => fluid = true,
+                        _ => {}
+                    }
+                }
+            }
+            *o = if air {
+                AIR
+            } else if fluid {
+                FLUID
+            } else {
+                SOLID
+            };
+        }
+    }
+}
+
+/// `x` on `this` solved approximately for `b` by a V-cycle from zero.
+fn cycle(levels: &mut [Level], b: &[f64], x: &mut [f64], sweeps: u32) {
+    let (this, rest) = levels.split_first_mut().expect("at least one level");
+    x.fill(0.0);
+    if rest.is_empty() {
+        for _ in 0..COARSEST_PAIRS {
+            for colour in [0, 1, 1, 0] {
+                this.half_sweep(b, x, colour);
+            }
+        }
+        return;
+    }
+    for _ in 0..sweeps {
+        this.half_sweep(b, x, 0);
+        this.half_sweep(b, x, 1);
+    }
+    let mut r = std::mem::take(&mut this.r);
+    this.residual(b, x, &mut r);
+    let next = &mut rest[0];
+    let (mut cb, mut cx) = (std::mem::take(&mut next.b), std::mem::take(&mut next.x));
+    restrict(this, &r, next, &mut cb);
+    this.r = r;
+    cycle(rest, &cb, &mut cx, sweeps);
+    let next = &mut rest[0];
+    prolong_add(next, &cx, this, x);
+    (next.b, next.x) = (cb, cx);
+    for _ in 0..sweeps {
+        this.half_sweep(b, x, 1);
+        this.half_sweep(b, x, 0);
+    }
+}
+
+/// `cb = Pᵀ r` on the coarse fluid cells: fine cells `2I − 1 ..= 2I + 2`
+/// a side with weights ¼ ¾ ¾ ¼.
+fn restrict(fine: &Level, r: &[f64], coarse: &Level, cb: &mut [f64]) {
+    let fw = fine.w;
+    let ptr = Shared(cb.as_mut_ptr());
+    for_rows(coarse.cells(), coarse.rows, |jj| {
+        let p = &ptr;
+        let (lo, hi) = coarse.span[jj];
+        for ii in lo as usize..hi as usize {
+            let c = coarse.at(ii, jj);
+            // Fine (2ii − 1, 2jj − 1) is padded (2ii, 2jj): in range.
+            let f0 = 2 * jj * fw + 2 * ii;
+            let tap = |k: usize| {
+                let row = &r[f0 + k * fw..][..4];
+                0.25 * (row[0] + row[3]) + 0.75 * (row[1] + row[2])
+            };
+            let s = 0.25 * (tap(0) + tap(3)) + 0.75 * (tap(1) + tap(2));
+            // SAFETY: row `jj`'s cells are written by this task only.
+            unsafe { *p.0.add(c) = coarse.m[c] * s };
+        }
+    });
+}
+
+/// `x += P cx` on the fine fluid cells: each takes ¾ of its parent and ¼
+/// of the parent's neighbour on its side, per axis (`cx` is 0 off the
+/// coarse fluid and in the padding).
+fn prolong_add(coarse: &Level, cx: &[f64], fine: &Level, x: &mut [f64]) {
+    let cw = coarse.w;
+    let ptr = Shared(x.as_mut_ptr());
+    for_rows(fine.cells(), fine.rows, |j| {
+        let p = &ptr;
+        let (lo, hi) = fine.span[j];
+        // Padded coarse rows of the parent and of its neighbour on j's side.
+        let (pj, oj) = (j / 2 + 1, if j % 2 == 0 { j / 2 } else { j / 2 + 2 });
+        for i in lo as usize..hi as usize {
+            let (pi, oi) = (i / 2 + 1, if i % 2 == 0 { i / 2 } else { i / 2 + 2 });
+            let (a, b) = (&cx[pj * cw..], &cx[oj * cw..]);
+            let s = 0.75 * (0.75 * a[pi] + 0.25 * a[oi]) + 0.25 * (0.75 * b[pi] + 0.25 * b[oi]);
+            let c = fine.at(i, j);
+            // SAFETY: row `j`'s cells are written by this task only.
+            unsafe { *p.0.add(c) += fine.m[c] * s };
+        }
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A `nx × ny` box, fluid below row `depth`, air above, solid walls.
+    fn tank(nx: usize, ny: usize, depth: usize) -> (Vec<u8>, Vec<u8>) {
+        let kind: Vec<u8> = (0..nx * ny)
+            .map(|c| if c / nx < depth { FLUID } else { AIR })
+            .collect();
+        let mut flags = Vec::new();
+        Poisson {
+            kind: &kind,
+            nx,
+            ny,
+            outside: [SOLID, SOLID, SOLID, AIR],
+            rows: (0, ny),
+        }
+        .flags(&mut flags);
+        (kind, flags)
+    }
+
+    #[test]
+    fn v_cycle_is_symmetric() {
+        // CG needs a symmetric preconditioner: ⟨M⁻¹a, b⟩ = ⟨a, M⁻¹b⟩.
+        let (nx, ny) = (37, 29);
+        let (kind, flags) = tank(nx, ny, 21);
+        let mut mg = Multigrid {
+            sweeps: 2,
+            ..Default::default()
+        };
+        let p = Poisson {
+            kind: &kind,
+            nx,
+            ny,
+            outside: [SOLID, SOLID, SOLID, AIR],
+            rows: (0, ny),
+        };
+        mg.build(&p, &flags);
+        let field = |seed: f64| -> Vec<f64> {
+            (0..nx * ny)
+                .map(|c| {
+                    if flags[c] & SELF != 0 {
+                        ((c as f64 * 0.37 + seed).sin() * 1e3).fract()
+                    } else {
+                        0.0
+                    }
+                })
+                .collect()
+        };
+        let (a, b) = (field(1.0), field(2.0));
+        let (mut ma, mut mb) = (vec![0.0; nx * ny], vec![0.0; nx * ny]);
+        mg.apply(&a, &mut ma);
+        mg.apply(&b, &mut mb);
+        let dot = |x: &[f64], y: &[f64]| x.iter().zip(y).map(|(p, q)| p * q).sum::<f64>();
+        let (l, r) = (dot(&ma, &b), dot(&a, &mb));
+        assert!((l - r).abs() <= 1e-10 * l.abs().max(r.abs()), "{l} vs {r}");
+        assert!(dot(&ma, &a) > 0.0, "positive");
+    }
+}

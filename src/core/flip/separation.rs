@@ -1,0 +1,91 @@
+//! The `separation` stage (once per update): particles closer than the
+//! seeding spacing are pushed apart by half their overlap each (Müller's
+//! Ten Minute Physics FLIP), so clusters do not hide volume and the
+//! particle density stays even. A gather over the sorted cells: each
+//! particle sums its own push from the old positions (bit-identical for
+//! any thread count); walls and the container then take the move as they
+//! take an advection.
+
+use super::FlipSolver;
+use super::advection::contain;
+use super::transfer::cell_index;
+use glam::Vec2;
+use rayon::prelude::*;
+
+impl FlipSolver {
+    /// `separation_iterations` rounds of push, the first on the
+    /// measurement's sort, each further one on a fresh sort.
+    pub(super) fn separation(&mut self) {
+        let d0 = self.params.separation * self.particle_spacing();
+        for round in 0..self.params.separation_iterations {
+            if round > 0 {
+                self.sort();
+            }
+            self.separate_once(d0);
+        }
+    }
+
+    fn separate_once(&mut self, d0: f32) {
+        let (nx, ny, origin, inv) = (
+            self.grid.nx,
+            self.grid.ny,
+            self.grid.origin,
+            1.0 / self.grid.h,
+        );
+        let (start, pos) = (&self.cells.start, &self.particles.pos);
+        let n = self.cells.alive;
+        let d2 = d0 * d0;
+        let push = &mut self.cells.sv;
+        push.resize(n, Vec2::ZERO);
+        push.par_iter_mut()
+            .with_min_len(512)
+            .enumerate()
+            .for_each(|(i, out)| {
+                let p = pos[i];
+                // The cells the disc of radius d0 touches (2 × 2 at the
+                // seeding spacing of 4 per cell).
+                let lo = (p - origin - d0) * inv;
+                let hi = (p - origin + d0) * inv;
+                let (a, b) = (cell_index(lo.x, nx - 1), cell_index(hi.x, nx - 1));
+                let (c, e) = (cell_index(lo.y, ny - 1), cell_index(hi.y, ny - 1));
+                let mut s = Vec2::ZERO;
+                for j in c..=e {
+                    let range = start[j * nx + a] as usize..start[j * nx + b + 1] as usize;
+                    for k in range {
+                        let d = p - pos[k];
+                        let r2 = d.length_squared();
+                        if r2 >= d2 || k == i {
+                            continue;
+                        }
+                        let r = r2.sqrt();
+                        // Coincident particles part along x, the lower index left.
+                        let dir = if r > 1e-6 * d0 {
+                            d / r
+                        } else if i < k {
+                            Vec2::NEG_X
+                        } else {
+                            Vec2::X
+                        };
+                        s += dir * (0.5 * (d0 - r));
+                    }
+                }
+                *out = s;
+            });
+        let (walls, container, skin) = (&self.boundaries, self.params.container, self.skin());
+        let dt = self.stats.last_dt.max(f32::MIN_POSITIVE);
+        let parts = &mut self.particles;
+        let push = &self.cells.sv;
+        parts.pos[..n]
+            .par_iter_mut()
+            .zip(parts.vel[..n].par_iter_mut())
+            .with_min_len(512)
+            .enumerate()
+            .for_each(|(i, (x, v))| {
+                if push[i] == Vec2::ZERO {
+                    return;
+                }
+                let (y, w) = walls.resolve(*x, *x + push[i], *v, dt);
+                (*x, *v) = contain(container, skin, y, w);
+            });
+    }
+}

@@ -86,6 +86,7 @@ fn overlay(
     state: Res<OverlayState>,
     store: Res<DiagnosticsStore>,
     profile: Res<FluidProfile>,
+    fixed: Res<Time<Fixed>>,
     sph: Option<Res<SphFluid>>,
     lbm: Option<Res<LbmFluid>>,
     flip: Option<Res<FlipFluid>>,
@@ -119,9 +120,14 @@ fn overlay(
                 .get(&FrameTimeDiagnosticsPlugin::FRAME_TIME)
                 .and_then(|d| d.smoothed())
                 .unwrap_or(0.0);
+            // Per update (one fixed step of simulated time, all its substeps):
+            // what the frame rate feels.
+            let (u, n) = (profile.update_ms, profile.substeps.max(1));
+            let rtf = fixed.timestep().as_secs_f64() * 1e3 / u.max(1e-9);
             ui.label(format!(
-                "{fps:.0} FPS, frame {ft:.2} ms, update {:.2} ms, {} substeps",
-                profile.update_ms, profile.substeps
+                "{fps:.0} FPS, frame {ft:.2} ms | update {u:.2} ms: {} substeps × {:.2} ms, real time ×{rtf:.2}",
+                profile.substeps,
+                u / n as f64
             ));
             // Per-stage table.
             let total: f64 = profile.stages.iter().map(|s| s.ms).sum::<f64>().max(1e-9);

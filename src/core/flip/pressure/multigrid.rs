@@ -41,13 +41,13 @@ struct Level {
     span: Vec<(u32, u32)>,
     /// Interior rows `[lo, hi)` with any fluid.
     rows: (usize, usize),
-    dg: Vec<f64>,
-    inv: Vec<f64>,
+    dg: Vec<f32>,
+    inv: Vec<f32>,
     /// 1 on fluid cells with a neighbour that is not solid, else 0.
-    m: Vec<f64>,
-    b: Vec<f64>,
-    x: Vec<f64>,
-    r: Vec<f64>,
+    m: Vec<f32>,
+    b: Vec<f32>,
+    x: Vec<f32>,
+    r: Vec<f32>,
 }
 
 /// The hierarchy of the fine grid (level 0) and its coarsenings.
@@ -74,7 +74,7 @@ fn for_rows(cells: usize, (lo, hi): (usize, usize), f: impl Fn(usize) + Sync + S
 }
 
 /// A raw pointer for passes whose tasks write disjoint elements.
-struct Shared(*mut f64);
+struct Shared(*mut f32);
 // SAFETY: every use writes each element from one task only and reads no
 // element another task writes (see the passes); the pointer outlives them.
 unsafe impl Sync for Shared {}
@@ -90,7 +90,7 @@ impl Level {
                 + self.b.capacity()
                 + self.x.capacity()
                 + self.r.capacity())
-                * 8
+                * 4
     }
 
     /// Padded index of interior cell `(i, j)`.
@@ -120,7 +120,7 @@ impl Level {
             let row = &flags[j * nx..][..nx];
             let (mut lo, mut hi) = (nx, 0);
             for (i, &f) in row.iter().enumerate() {
-                let d = diag(f);
+                let d = diag(f) as f32;
                 if f & SELF != 0 && d > 0.0 {
                     let c = (j + 1) * self.w + i + 1;
                     self.dg[c] = d;
@@ -150,7 +150,7 @@ impl Level {
     }
 
     /// `r = b − A x` on the fluid cells (0 elsewhere stays 0).
-    fn residual(&self, b: &[f64], x: &[f64], r: &mut [f64]) {
+    fn residual(&self, b: &[f32], x: &[f32], r: &mut [f32]) {
         let w = self.w;
         let ptr = Shared(r.as_mut_ptr());
         for_rows(self.cells(), self.rows, |j| {
@@ -166,8 +166,10 @@ impl Level {
     }
 
     /// One red-black half-sweep: cells with `(i + j) % 2 == colour` set to
-    /// `(b + Σ x_n) / d`, reading only the other colour (0 off the fluid).
-    fn half_sweep(&self, b: &[f64], x: &mut [f64], colour: usize) {
+    /// `(b + Σ x_n) / d`, reading only the other colour (0 off the fluid);
+    /// `from_zero`: as if the other colour were 0 (the cycle's first sweep,
+    /// so `x` needs no clearing: every span cell is written before it is read).
+    fn half_sweep(&self, b: &[f32], x: &mut [f32], colour: usize, from_zero: bool) {
         let w = self.w;
         let ptr = Shared(x.as_mut_ptr());
         for_rows(self.cells(), self.rows, |j| {
@@ -180,7 +182,11 @@ impl Level {
                 // in one task's row, and reads only the other colour.
                 unsafe {
                     let x = p.0;
-                    let s = *x.add(c - 1) + *x.add(c + 1) + *x.add(c - w) + *x.add(c + w);
+                    let s = if from_zero {
+                        0.0
+                    } else {
+                        *x.add(c - 1) + *x.add(c + 1) + *x.add(c - w) + *x.add(c + w)
+                    };
                     *x.add(c) = (b[c] + s) * self.inv[c];
                 }
                 c += 2;
@@ -234,21 +240,32 @@ impl Multigrid {
         self.levels = levels;
     }
 
-    /// `z = M⁻¹ r`: one V-cycle from zero. `r` and `z` are the fine grid's
-    /// (unpadded); `z` is written on the fluid spans only.
+    /// `z = M⁻¹ r`: one V-cycle from zero, in f32 (a preconditioner needs
+    /// no more; half the bytes per pass). `r` and `z` are the fine grid's
+    /// (unpadded, f64); `z` is written on the fluid spans only.
     pub fn apply(&mut self, r: &[f64], z: &mut [f64]) {
         let l0 = &mut self.levels[0];
         let (nx, w) = (l0.nx, l0.w);
         let (mut b, mut x) = (std::mem::take(&mut l0.b), std::mem::take(&mut l0.x));
         for j in l0.rows.0..l0.rows.1 {
             let (lo, hi) = (l0.span[j].0 as usize, l0.span[j].1 as usize);
-            b[(j + 1) * w + 1 + lo..][..hi - lo].copy_from_slice(&r[j * nx + lo..][..hi - lo]);
+            for (o, &v) in b[(j + 1) * w + 1 + lo..][..hi - lo]
+                .iter_mut()
+                .zip(&r[j * nx + lo..][..hi - lo])
+            {
+                *o = v as f32;
+            }
         }
         cycle(&mut self.levels, &b, &mut x, self.sweeps.max(1));
         let l0 = &mut self.levels[0];
         for j in l0.rows.0..l0.rows.1 {
             let (lo, hi) = (l0.span[j].0 as usize, l0.span[j].1 as usize);
-            z[j * nx + lo..][..hi - lo].copy_from_slice(&x[(j + 1) * w + 1 + lo..][..hi - lo]);
+            for (o, &v) in z[j * nx + lo..][..hi - lo]
+                .iter_mut()
+                .zip(&x[(j + 1) * w + 1 + lo..][..hi - lo])
+            {
+                *o = v as f64;
+            }
         }
         (l0.b, l0.x) = (b, x);
     }
@@ -282,20 +299,20 @@ fn coarsen(fine: &[u8], fx: usize, fy: usize, out: &mut Vec<u8>, nx: usize, ny: 
 }
 
 /// `x` on `this` solved approximately for `b` by a V-cycle from zero.
-fn cycle(levels: &mut [Level], b: &[f64], x: &mut [f64], sweeps: u32) {
+fn cycle(levels: &mut [Level], b: &[f32], x: &mut [f32], sweeps: u32) {
     let (this, rest) = levels.split_first_mut().expect("at least one level");
-    x.fill(0.0);
+    // From x = 0: the first red half-sweep reads no neighbour.
     if rest.is_empty() {
-        for _ in 0..COARSEST_PAIRS {
-            for colour in [0, 1, 1, 0] {
-                this.half_sweep(b, x, colour);
+        for k in 0..COARSEST_PAIRS {
+            for (n, colour) in [0, 1, 1, 0].into_iter().enumerate() {
+                this.half_sweep(b, x, colour, k == 0 && n == 0);
             }
         }
         return;
     }
-    for _ in 0..sweeps {
-        this.half_sweep(b, x, 0);
-        this.half_sweep(b, x, 1);
+    for k in 0..sweeps {
+        this.half_sweep(b, x, 0, k == 0);
+        this.half_sweep(b, x, 1, false);
     }
     let mut r = std::mem::take(&mut this.r);
     this.residual(b, x, &mut r);
@@ -308,14 +325,14 @@ fn cycle(levels: &mut [Level], b: &[f64], x: &mut [f64], sweeps: u32) {
     prolong_add(next, &cx, this, x);
     (next.b, next.x) = (cb, cx);
     for _ in 0..sweeps {
-        this.half_sweep(b, x, 1);
-        this.half_sweep(b, x, 0);
+        this.half_sweep(b, x, 1, false);
+        this.half_sweep(b, x, 0, false);
     }
 }
 
 /// `cb = Pᵀ r` on the coarse fluid cells: fine cells `2I − 1 ..= 2I + 2`
 /// a side with weights ¼ ¾ ¾ ¼.
-fn restrict(fine: &Level, r: &[f64], coarse: &Level, cb: &mut [f64]) {
+fn restrict(fine: &Level, r: &[f32], coarse: &Level, cb: &mut [f32]) {
     let fw = fine.w;
     let ptr = Shared(cb.as_mut_ptr());
     for_rows(coarse.cells(), coarse.rows, |jj| {
@@ -339,7 +356,7 @@ fn restrict(fine: &Level, r: &[f64], coarse: &Level, cb: &mut [f64]) {
 /// `x += P cx` on the fine fluid cells: each takes ¾ of its parent and ¼
 /// of the parent's neighbour on its side, per axis (`cx` is 0 off the
 /// coarse fluid and in the padding).
-fn prolong_add(coarse: &Level, cx: &[f64], fine: &Level, x: &mut [f64]) {
+fn prolong_add(coarse: &Level, cx: &[f32], fine: &Level, x: &mut [f32]) {
     let cw = coarse.w;
     let ptr = Shared(x.as_mut_ptr());
     for_rows(fine.cells(), fine.rows, |j| {
@@ -413,7 +430,8 @@ mod tests {
         mg.apply(&b, &mut mb);
         let dot = |x: &[f64], y: &[f64]| x.iter().zip(y).map(|(p, q)| p * q).sum::<f64>();
         let (l, r) = (dot(&ma, &b), dot(&a, &mb));
-        assert!((l - r).abs() <= 1e-10 * l.abs().max(r.abs()), "{l} vs {r}");
+        // Exact arithmetic would give equality; the cycle runs in f32.
+        assert!((l - r).abs() <= 1e-5 * l.abs().max(r.abs()), "{l} vs {r}");
         assert!(dot(&ma, &a) > 0.0, "positive");
     }
 }

@@ -181,6 +181,40 @@ fn flip_stress_matrix() {
 }
 
 #[test]
+fn fills_are_clipped_to_the_box_and_count_what_they_add() {
+    // A rectangle a thousand times the box, with a wall across part of it:
+    // only the box's lattice spots outside the wall are filled, and the
+    // count returned is the count added (SPH and FLIP alike).
+    let huge = (Vec2::splat(-500.0), Vec2::splat(500.0));
+    let w = wall(Vec2::new(0.1, 0.3), Vec2::new(0.5, 0.3));
+    let mut s = sph(PressureSolver::Clavet);
+    s.colliders_mut().push(w.clone());
+    let added = s.fill_rect(huge.0, huge.1, Vec2::ZERO);
+    assert_eq!(added, s.elements());
+    // 50 × 30 spots at 2 cm, minus the 10 columns the 0.2 m wall covers.
+    assert_eq!(added, 40 * 30, "sph {added}");
+    let mut f = FlipSolver::new(
+        FlipParams {
+            cell_size: 0.02,
+            ..Default::default()
+        },
+        boundaries(),
+    )
+    .unwrap();
+    f.colliders_mut().push(w);
+    let added = f.fill_rect(huge.0, huge.1, Vec2::ZERO);
+    assert_eq!(added, f.elements());
+    assert!(added > 0 && added <= 4 * 50 * 30, "flip {added}");
+    for p in [&s.particles, &f.particles] {
+        assert!(
+            p.pos
+                .iter()
+                .all(|x| x.cmpgt(Vec2::ZERO).all() && x.cmplt(BOX).all())
+        );
+    }
+}
+
+#[test]
 fn invalid_parameters_at_run_time_keep_the_previous_ones() {
     let mut s = sph(PressureSolver::Clavet);
     let before = *s.params();

@@ -33,6 +33,7 @@ use crate::core::boundary::Boundaries;
 use crate::core::error::ParamError;
 use crate::core::grid::NeighbourGrid;
 use crate::core::kernel::CubicSpline;
+use crate::core::limits::MAX_PARTICLES;
 use crate::core::par;
 use crate::core::particles::Particles;
 use crate::core::substep::{CapRule, Substeps};
@@ -177,20 +178,38 @@ impl SphSolver {
         self.particles.push(pos, vel);
     }
 
-    /// Fills the rectangle `[min, max]` with particles on a square lattice at the spacing.
+    /// Fills the rectangle `[min, max]`, clipped to the domain box, with
+    /// particles on a square lattice at the spacing, outside the walls;
+    /// visits at most [`MAX_PARTICLES`] lattice spots and stops at that many
+    /// particles in all. Returns how many were added.
     pub fn fill_rect(&mut self, min: Vec2, max: Vec2, vel: Vec2) -> usize {
+        // Only the part inside the domain box, and never past the particle
+        // limit: a rectangle far larger than the box would otherwise loop
+        // over (and allocate) particles the box drops at once.
+        let d = self.boundaries.domain;
+        let (min, max) = (min.max(d.min), max.min(d.max));
+        if !(min.is_finite() && max.is_finite() && max.x > min.x && max.y > min.y) {
+            return 0;
+        }
         let s = self.params.particle_spacing;
-        let nx = ((max.x - min.x) / s).floor().max(0.0) as usize;
-        let ny = ((max.y - min.y) / s).floor().max(0.0) as usize;
-        for j in 0..ny {
+        let nx = (((max.x - min.x) / s).floor() as f64).min(MAX_PARTICLES as f64) as usize;
+        let ny = (((max.y - min.y) / s).floor() as f64).min(MAX_PARTICLES as f64) as usize;
+        let room = MAX_PARTICLES.saturating_sub(self.particles.len());
+        let (mut added, mut visited) = (0, 0);
+        'fill: for j in 0..ny {
             for i in 0..nx {
+                if added == room || visited == MAX_PARTICLES {
+                    break 'fill;
+                }
+                visited += 1;
                 let p = min + Vec2::new((i as f32 + 0.5) * s, (j as f32 + 0.5) * s);
                 if self.boundaries.inside_count(p) == 0 {
                     self.spawn(p, vel);
+                    added += 1;
                 }
             }
         }
-        nx * ny
+        added
     }
 
     /// Relaxes the particle arrangement in place: `iterations` damped substeps

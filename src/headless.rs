@@ -98,9 +98,7 @@ impl RunReport {
             0.0
         }
     }
-}
 
-impl RunReport {
     /// 0 for a sound run, [`EXIT_UNSOUND`] when it ended frozen or non-finite.
     pub fn exit_code(&self) -> i32 {
         if self.frozen || self.nonfinite > 0 {

@@ -25,8 +25,7 @@ impl FlipSolver {
         // Where an impact sped the fluid up beyond what the substep was
         // chosen for, the path through the (frozen) grid velocity is taken
         // in parts of at most `cfl` cells each.
-        let v = &self.particles.vel;
-        let vmax = crate::core::par::max(v.len(), |i| v[i].length());
+        let vmax = self.max_particle_speed();
         let reach = self.params.cfl * self.grid.h;
         let parts = ((vmax * dt / reach).ceil() as u32).clamp(1, MAX_PARTS);
         self.stats.advection_cfl = vmax * dt / parts as f32 / self.grid.h;

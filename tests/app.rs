@@ -132,7 +132,7 @@ fn emitter_cap_is_respected() {
 fn invalid_parameters_name_the_field_and_range() {
     let domain = || Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::ONE));
     type Edit = fn(&mut SphParams);
-    let cases: [(Edit, &str); 7] = [
+    let cases: [(Edit, &str); 12] = [
         (|p| p.smoothing_radius = f32::NAN, "smoothing_radius"),
         (|p| p.particle_spacing = -1.0, "particle_spacing"),
         (
@@ -149,6 +149,23 @@ fn invalid_parameters_name_the_field_and_range() {
         ),
         (|p| p.cfl = 3.0, "cfl"),
         (|p| p.clavet.stiffness = -5.0, "clavet.stiffness"),
+        (
+            |p| p.position_based.iterations = 0,
+            "position_based.iterations",
+        ),
+        (
+            |p| p.position_based.warm_start = 1.5,
+            "position_based.warm_start",
+        ),
+        (
+            |p| p.position_based.relaxation = f32::NAN,
+            "position_based.relaxation",
+        ),
+        (|p| p.position_based.cfl = 0.0, "position_based.cfl"),
+        (
+            |p| p.position_based.max_density_error = -0.01,
+            "position_based.max_density_error",
+        ),
     ];
     for (edit, field) in cases {
         let mut p = SphParams::default();

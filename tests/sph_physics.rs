@@ -168,9 +168,22 @@ fn dam_break(solver: PressureSolver, gmres: bool) {
     let e0 = energy(&sph);
     let mut e_max = e0;
     let mut worst_compression = 0.0f32;
-    for _ in 0..600 {
+    let mut worst_measured = (0.0f32, 0.0f32);
+    // Ritter's shallow-water front speed 2√(gH) bounds the leading edge.
+    let (x0, depth) = (0.4f32, 0.4f32);
+    let ritter = 2.0 * (G * depth).sqrt();
+    let mut front_excess = f32::MIN;
+    for k in 0..600 {
         sph.step(1.0 / 60.0).unwrap();
         worst_compression = worst_compression.max(sph.stats.density_error_max);
+        if solver == PressureSolver::PositionBased {
+            let (mean, max) = sph.measured_compression();
+            worst_measured = (worst_measured.0.max(mean), worst_measured.1.max(max));
+        }
+        let t = (k + 1) as f32 / 60.0;
+        let front = sph.particles.pos.iter().map(|x| x.x).fold(0.0, f32::max);
+        // A particle's width of slack: the block's last column starts s/2 in.
+        front_excess = front_excess.max(front - (x0 + ritter * t + s));
         assert_eq!(sph.particles.len(), n0, "particle count");
         for x in &sph.particles.pos {
             assert!(
@@ -186,10 +199,27 @@ fn dam_break(solver: PressureSolver, gmres: bool) {
         e_max = e_max.max(energy(&sph));
     }
     println!(
-        "{solver:?} (gmres {gmres}): E0 {e0:.4} max {e_max:.4} final {:.4}; worst max compression {worst_compression}, {} substeps redone",
+        "{solver:?} (gmres {gmres}): E0 {e0:.4} max {e_max:.4} final {:.4}; worst max compression {worst_compression}, {} substeps redone; front ahead of Ritter's by {front_excess} m at most; measured compression mean/max {worst_measured:?}",
         energy(&sph),
         sph.stats.rejected_substeps
     );
+    assert!(
+        front_excess <= 0.0,
+        "the leading edge outran 2√(gH) by {front_excess} m"
+    );
+    if solver == PressureSolver::PositionBased {
+        // Defaults (8 iterations, g Δt² ≤ 0.01 s) on this 20-particle-deep block.
+        assert!(
+            worst_measured.1 <= 0.05,
+            "max compression {}",
+            worst_measured.1
+        );
+        assert!(
+            worst_measured.0 <= 0.01,
+            "mean compression {}",
+            worst_measured.0
+        );
+    }
     if gmres {
         // `step_error` (1 %) bounds what a substep leaves; the check sums the
         // moved particles over the pre-move pairs with the wall to first order,
@@ -218,6 +248,64 @@ fn dam_break_conserves_incompressible() {
 #[test]
 fn dam_break_conserves_incompressible_gmres() {
     dam_break(PressureSolver::Incompressible, true);
+}
+
+#[test]
+fn dam_break_conserves_position_based() {
+    dam_break(PressureSolver::PositionBased, false);
+}
+
+#[test]
+fn hydrostatic_column_position_based() {
+    // 0.3 m of water in a 0.2 m wide tank, s = 1 cm: density and height held,
+    // at rest.
+    let (w, depth, s) = (0.2f32, 0.3f32, 0.01f32);
+    let mut p = params(PressureSolver::PositionBased, s);
+    // Jacobi passes leave a compression ∝ depth × gΔt² / iterations: 8
+    // substeps per update hold this 30-particle-deep column within 1 %.
+    p.min_substeps = 8;
+    let mut sph = SphSolver::new(
+        p,
+        Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::new(w, 1.0))),
+    )
+    .unwrap();
+    sph.fill_rect(Vec2::ZERO, Vec2::new(w, depth), Vec2::ZERO);
+    let n0 = sph.particles.len();
+    for _ in 0..120 {
+        sph.step(1.0 / 60.0).unwrap();
+    }
+    let mut worst_speed = 0.0f32;
+    let mut worst = (0.0f32, 0.0f32);
+    for _ in 0..60 {
+        sph.step(1.0 / 60.0).unwrap();
+        worst_speed = worst_speed.max(sph.stats.max_speed);
+        let (mean, max) = sph.measured_compression();
+        worst = (worst.0.max(mean), worst.1.max(max));
+    }
+    assert_eq!(sph.particles.len(), n0);
+    println!(
+        "position-based column: {:?}; measured compression mean/max {worst:?}, worst speed {worst_speed}",
+        sph.stats
+    );
+    assert!(worst.0 <= 0.01, "mean compression {}", worst.0);
+    assert!(worst.1 <= 0.05, "max compression {}", worst.1);
+    // An incompressible column keeps its height: the top particles at
+    // depth − s/2 within 2 % of the depth (the multipliers as pressures are
+    // not hydrostatic here: at 8 substeps they correct the jitter more than
+    // the substep's g Δt², and their fitted gradient was 2.4 ρ₀g).
+    let top = sph.particles.pos.iter().map(|x| x.y).fold(0.0, f32::max);
+    println!("top {top} vs {}", depth - 0.5 * s);
+    assert!(
+        (top - (depth - 0.5 * s)).abs() <= 0.02 * depth,
+        "column top at {top} m, filled to {depth} m"
+    );
+    // At rest up to the jitter of the per-substep gravity correction.
+    let cref = (G * depth).sqrt();
+    assert!(
+        worst_speed < 0.05 * cref,
+        "max speed {worst_speed} vs 5 % of √(gH) = {}",
+        0.05 * cref
+    );
 }
 
 #[test]
@@ -277,6 +365,11 @@ fn wall_dragged_at_50_m_per_s_leaves_no_particle_inside_clavet() {
 #[test]
 fn wall_dragged_at_50_m_per_s_leaves_no_particle_inside_incompressible() {
     wall_drag(PressureSolver::Incompressible, false);
+}
+
+#[test]
+fn wall_dragged_at_50_m_per_s_leaves_no_particle_inside_position_based() {
+    wall_drag(PressureSolver::PositionBased, false);
 }
 
 #[test]
@@ -340,7 +433,13 @@ fn run_hash(threads: usize, solver: PressureSolver, gmres: bool, s: f32, steps: 
         .build()
         .unwrap();
     pool.install(|| {
-        let p = params_with(solver, s, gmres);
+        let mut p = params_with(solver, s, gmres);
+        if gmres && solver == PressureSolver::PositionBased {
+            // Every optional stage on: warm start, vorticity confinement.
+            p.position_based.warm_start = 0.5;
+            p.position_based.vorticity = 0.1;
+            p.position_based.tensile_correction = 0.01;
+        }
         let mut b = Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::new(1.2, 0.8)));
         b.colliders.push(Collider::new(
             SharedShape::ball(0.08),
@@ -374,6 +473,9 @@ fn bit_identical_with_one_and_two_threads() {
         (PressureSolver::Clavet, false, 0.02, 500),
         (PressureSolver::Incompressible, false, 0.02, 500),
         (PressureSolver::Incompressible, true, 0.01, 120),
+        (PressureSolver::PositionBased, false, 0.02, 120),
+        // `true` here: every optional position-based stage on.
+        (PressureSolver::PositionBased, true, 0.02, 120),
     ] {
         let a = run_hash(1, solver, gmres, s, steps);
         let b = run_hash(2, solver, gmres, s, steps);

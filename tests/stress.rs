@@ -170,6 +170,11 @@ fn sph_incompressible_stress_matrix() {
 }
 
 #[test]
+fn sph_position_based_stress_matrix() {
+    particle_matrix("pbf", || sph(PressureSolver::PositionBased));
+}
+
+#[test]
 fn flip_stress_matrix() {
     particle_matrix("flip", || {
         let p = FlipParams {

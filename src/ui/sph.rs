@@ -34,6 +34,11 @@ pub(super) fn controls(ui: &mut egui::Ui, p: &mut SphParams) {
             PressureSolver::Incompressible,
             "incompressible",
         );
+        ui.radio_value(
+            &mut p.solver,
+            PressureSolver::PositionBased,
+            "position-based",
+        );
     });
     let s = p.particle_spacing;
     ui.add(egui::Slider::new(&mut p.smoothing_radius, (1.5 * s)..=(3.5 * s)).text("h (m)"));
@@ -52,6 +57,20 @@ pub(super) fn controls(ui: &mut egui::Ui, p: &mut SphParams) {
                 egui::Slider::new(&mut p.clavet.linear_viscosity, 0.0..=20.0)
                     .text("viscosity σ (1/s)"),
             );
+        }
+        PressureSolver::PositionBased => {
+            let pb = &mut p.position_based;
+            ui.add(egui::Slider::new(&mut pb.iterations, 1..=50).text("iterations"));
+            ui.add(egui::Slider::new(&mut pb.cfl, 0.1..=4.0).text("CFL"));
+            ui.add(egui::Slider::new(&mut pb.warm_start, 0.0..=1.0).text("warm start"));
+            ui.add(
+                egui::Slider::new(&mut pb.relaxation, 1e-4..=1.0)
+                    .logarithmic(true)
+                    .text("relaxation ε"),
+            );
+            ui.add(egui::Slider::new(&mut pb.tensile_correction, 0.0..=0.1).text("tensile s_corr"));
+            ui.add(egui::Slider::new(&mut pb.xsph, 0.0..=0.5).text("XSPH viscosity"));
+            ui.add(egui::Slider::new(&mut pb.vorticity, 0.0..=1.0).text("vorticity ε (m/s)"));
         }
         PressureSolver::Incompressible => {
             let ls = &mut p.incompressible.linear_solver;

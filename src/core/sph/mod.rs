@@ -23,10 +23,12 @@ mod clavet;
 mod iisph;
 mod model;
 pub mod params;
+mod position_based;
 mod update;
 
 pub use params::{
-    ClavetParams, IncompressibleParams, PressureLinearSolver, PressureSolver, SphParams,
+    ClavetParams, IncompressibleParams, PositionBasedParams, PressureLinearSolver, PressureSolver,
+    SphParams,
 };
 
 use crate::core::boundary::Boundaries;
@@ -236,6 +238,35 @@ impl SphSolver {
             None => self.dens.clone(),
             Some(k) => self.dens.iter().map(|d| d * k).collect(),
         }
+    }
+
+    /// Compression of the current positions, measured the same way for every
+    /// solver: `ρ_i = m Σ_j W_ij + ρ₀ V_b` (cubic spline, walls as a continued
+    /// lattice), returns `(mean, max)` of `max(0, ρ_i/ρ₀ − 1)`. One neighbour
+    /// sort and pass; for tests and benchmarks, outside their timed regions.
+    pub fn measured_compression(&mut self) -> (f32, f32) {
+        let p = self.params;
+        let (h, rho0, m) = (p.smoothing_radius, p.density, self.mass);
+        let b = &self.boundaries;
+        let pos = &self.particles.pos;
+        let mut grid = NeighbourGrid::default();
+        grid.build(b.domain.min, b.domain.max, h, pos, |_| false);
+        let mut sorted = pos.clone();
+        grid.permute(&mut sorted, &mut Vec::new());
+        let n = sorted.len();
+        if n == 0 {
+            return (0.0, 0.0);
+        }
+        let table = crate::core::kernel::WallVolume::new(&self.kernel, p.particle_spacing);
+        let kernel = self.kernel;
+        let err = |i: usize| {
+            let mut sum = kernel.w(0.0);
+            grid.for_each_neighbour(&sorted, i, h * h, |_, _, r2| sum += kernel.w(r2.sqrt()));
+            let (vb, _, _, _) = b.wall_volume(sorted[i], &table, h, Vec2::ZERO);
+            ((m * sum + rho0 * vb) / rho0 - 1.0).max(0.0)
+        };
+        let mean = par::sum(n, |i| err(i) as f64) / n as f64;
+        (mean as f32, par::max(n, err))
     }
 
     /// Pressure of each particle at the last substep (Pa for the incompressible solver).

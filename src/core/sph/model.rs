@@ -4,6 +4,7 @@
 
 use super::clavet::Clavet;
 use super::iisph::Iisph;
+use super::position_based::PositionBased;
 use super::{PressureSolver, SphParams, SphStage, SphStats};
 use crate::core::boundary::Boundaries;
 use crate::core::grid::NeighbourGrid;
@@ -35,6 +36,7 @@ pub(super) enum Model {
     // Boxed: the models' states differ widely in size.
     Clavet(Box<Clavet>),
     Incompressible(Box<Iisph>),
+    PositionBased(Box<PositionBased>),
 }
 
 impl Model {
@@ -42,6 +44,9 @@ impl Model {
         match p.solver {
             PressureSolver::Clavet => Self::Clavet(Box::new(Clavet::new(p))),
             PressureSolver::Incompressible => Self::Incompressible(Box::new(Iisph::new(p, kernel))),
+            PressureSolver::PositionBased => {
+                Self::PositionBased(Box::new(PositionBased::new(p, kernel)))
+            }
         }
     }
 
@@ -52,6 +57,7 @@ impl Model {
             (&*self, p.solver),
             (Self::Clavet(_), PressureSolver::Clavet)
                 | (Self::Incompressible(_), PressureSolver::Incompressible)
+                | (Self::PositionBased(_), PressureSolver::PositionBased)
         );
         if same {
             self.get_mut().configure(p, kernel);
@@ -64,6 +70,7 @@ impl Model {
         match self {
             Self::Clavet(m) => m.as_ref(),
             Self::Incompressible(m) => m.as_ref(),
+            Self::PositionBased(m) => m.as_ref(),
         }
     }
 
@@ -71,6 +78,7 @@ impl Model {
         match self {
             Self::Clavet(m) => m.as_mut(),
             Self::Incompressible(m) => m.as_mut(),
+            Self::PositionBased(m) => m.as_mut(),
         }
     }
 }
@@ -147,4 +155,19 @@ pub(super) fn density_stats(stats: &mut SphStats, nb: &[u16], dens: &[f32], rest
     let err = |i: usize| (dens[i] / rest - 1.0).max(0.0);
     stats.density_error_mean = (par::sum(n, |i| err(i) as f64) / n as f64) as f32;
     stats.density_error_max = par::max(n, err);
+}
+
+/// A deterministic unit direction for two coincident particles, opposite for
+/// the two members of the pair so they separate.
+#[inline]
+pub(super) fn coincident_dir(id_i: u32, id_j: u32) -> Vec2 {
+    let (a, b) = if id_i < id_j {
+        (id_i, id_j)
+    } else {
+        (id_j, id_i)
+    };
+    let hsh = a.wrapping_mul(0x9E37_79B9) ^ b.wrapping_mul(0x85EB_CA6B);
+    let ang = (hsh >> 8) as f32 * (std::f32::consts::TAU / (1u32 << 24) as f32);
+    let d = Vec2::from_angle(ang);
+    if id_i < id_j { d } else { -d }
 }

@@ -22,6 +22,11 @@ pub enum PressureSolver {
     /// Implicit incompressible SPH (Ihmsen et al. 2014): iterates a pressure
     /// Poisson equation until the mean density error falls below `tolerance`.
     Incompressible,
+    /// Position Based Fluids (Macklin & Müller 2013): density constraints
+    /// projected on positions by a few Jacobi iterations per substep, with
+    /// warm-started multipliers. Stable at a few substeps per 1/60 s: the
+    /// real-time setting.
+    PositionBased,
 }
 
 /// How the incompressible solver solves its pressure equation.
@@ -107,6 +112,56 @@ impl Default for IncompressibleParams {
     }
 }
 
+/// Position Based Fluids parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct PositionBasedParams {
+    /// Most Jacobi iterations of the density constraints per substep.
+    pub iterations: u32,
+    /// The iterations stop once the largest compression `max(ρ/ρ₀ − 1)` is
+    /// below this (0.01 = 1 %); 0 runs all `iterations`.
+    pub max_density_error: f32,
+    /// Constraint-force mixing ε of Macklin & Müller, as a fraction of a full
+    /// neighbourhood's `Σ|∇C|²`: softens the constraints of particles with
+    /// few neighbours (splashes). In [0, 10].
+    pub relaxation: f32,
+    /// Fraction of the last substep's pressure applied at the start of the
+    /// next, in [0, 1]: the iterations then correct only what changed, and a
+    /// resting column's compression (`∝ depth × Δt² / iterations` without it)
+    /// falls by `1 − warm_start`. Off by default: in a deep, fast flow (the
+    /// 1 m dam break at 50k) 0.5 threw particles at twice the free-fall
+    /// speed and 0.8 went unstable.
+    pub warm_start: f32,
+    /// Tensile-instability correction `s_corr = −k (W(r)/W(0.2 h))⁴`, with `k`
+    /// as a compression equivalent (0.01 = the push of a 1 % compression):
+    /// keeps surface particles from clustering. In [0, 1].
+    pub tensile_correction: f32,
+    /// XSPH viscosity `c` in `v_i += c Σ_j V_j (v_j − v_i) W_ij`, per substep, in [0, 1].
+    pub xsph: f32,
+    /// Vorticity confinement ε (m/s): the force `ε N × ω` (N towards higher |ω|)
+    /// gives back the swirl that damping removes; 0 skips it.
+    pub vorticity: f32,
+    /// CFL number of this solver (a particle moves at most `cfl · h` per
+    /// substep), in (0, 4]; replaces the shared `cfl`, since positions, not
+    /// a stiffness, hold the density.
+    pub cfl: f32,
+}
+
+impl Default for PositionBasedParams {
+    fn default() -> Self {
+        Self {
+            iterations: 8,
+            max_density_error: 0.01,
+            relaxation: 1.0,
+            warm_start: 0.0,
+            tensile_correction: 0.0,
+            xsph: 0.02,
+            vorticity: 0.0,
+            cfl: 1.0,
+        }
+    }
+}
+
 /// Everything the SPH solver needs. All quantities in SI units.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -125,6 +180,8 @@ pub struct SphParams {
     pub clavet: ClavetParams,
     /// Incompressible solver parameters.
     pub incompressible: IncompressibleParams,
+    /// Position-based solver parameters.
+    pub position_based: PositionBasedParams,
     /// CFL number: a particle moves at most `cfl · h` per substep.
     pub cfl: f32,
     /// Fewest substeps per update.
@@ -145,6 +202,7 @@ impl Default for SphParams {
             gravity: Vec2::new(0.0, -9.81),
             clavet: ClavetParams::default(),
             incompressible: IncompressibleParams::default(),
+            position_based: PositionBasedParams::default(),
             cfl: 0.4,
             min_substeps: 1,
             max_substeps: 64,
@@ -210,6 +268,37 @@ impl SphParams {
         }
         check_open("incompressible.residual", i.residual, 0.0, 1.0)?;
         check_open("incompressible.step_error", i.step_error, 0.0, 1.0)?;
+        let pb = &self.position_based;
+        if !(1..=1000).contains(&pb.iterations) {
+            return Err(ParamError::new(
+                "position_based.iterations",
+                pb.iterations,
+                "1 to 1000",
+            ));
+        }
+        check_range(
+            "position_based.max_density_error",
+            pb.max_density_error,
+            0.0,
+            0.5,
+        )?;
+        check_range("position_based.relaxation", pb.relaxation, 0.0, 10.0)?;
+        check_range("position_based.warm_start", pb.warm_start, 0.0, 1.0)?;
+        check_range(
+            "position_based.tensile_correction",
+            pb.tensile_correction,
+            0.0,
+            1.0,
+        )?;
+        check_range("position_based.xsph", pb.xsph, 0.0, 1.0)?;
+        check_range("position_based.vorticity", pb.vorticity, 0.0, 100.0)?;
+        if !(pb.cfl > 0.0 && pb.cfl <= 4.0) {
+            return Err(ParamError::new(
+                "position_based.cfl",
+                pb.cfl,
+                "a number in (0, 4]",
+            ));
+        }
         check_range("cfl", self.cfl, 1e-3, 1.0)?;
         if self.min_substeps == 0
             || self.max_substeps < self.min_substeps

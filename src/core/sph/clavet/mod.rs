@@ -12,7 +12,7 @@
 
 mod lanes;
 
-use super::model::{Fluid, PressureModel, density_stats};
+use super::model::{Fluid, PressureModel, coincident_dir, density_stats};
 use super::{SphParams, SphStage};
 use crate::core::kernel::{CubicSpline, WallTable};
 use crate::core::par;
@@ -264,19 +264,4 @@ fn wall_table(p: &SphParams) -> WallTable {
         let q = 1.0 - r / h;
         if ch == 0 { q * q * q } else { q * q * cos }
     })
-}
-
-/// A deterministic unit direction for two coincident particles, opposite for
-/// the two members of the pair so they separate.
-#[inline]
-fn coincident_dir(id_i: u32, id_j: u32) -> Vec2 {
-    let (a, b) = if id_i < id_j {
-        (id_i, id_j)
-    } else {
-        (id_j, id_i)
-    };
-    let hsh = a.wrapping_mul(0x9E37_79B9) ^ b.wrapping_mul(0x85EB_CA6B);
-    let ang = (hsh >> 8) as f32 * (std::f32::consts::TAU / (1u32 << 24) as f32);
-    let d = Vec2::from_angle(ang);
-    if id_i < id_j { d } else { -d }
 }

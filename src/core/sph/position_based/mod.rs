@@ -1,0 +1,437 @@
+//! Position Based Fluids (Macklin & Müller 2013) with warm-started multipliers.
+//!
+//! Per substep: the prediction `x* = x + (v + (g + w a_p) Δt) Δt` (with `a_p`
+//! the last substep's pressure acceleration, `w` = `warm_start`), the walls on
+//! the predicted path, the neighbour sort, then `iterations` Jacobi passes over
+//! the density constraints `C_i = ρ_i/ρ₀ − 1`:
+//!
+//! * `density`: `ρ_i = m Σ_j W_ij + ρ₀ V_b`, the multiplier step
+//!   `Δλ_i = −C_i / (D_i + ε D₀)` and the accumulated `λ_i ← min(λ_i + Δλ_i, 0)`
+//!   (a constraint that only pushes: the free surface needs no suction);
+//! * `pressure`: `Δx_i = Σ_j V (Δλ_i + Δλ_j + s_corr) ∇W_ij + 2 Δλ_i ∇V_b`
+//!   (walls mirror the particle's own multiplier, so a resting particle at a
+//!   wall feels no net push);
+//!
+//! then `v = (x − x_prev)/Δt`, the walls on the whole path, XSPH viscosity and
+//! optional vorticity confinement (`viscosity`).
+//!
+//! The warm start is what makes the method hold a deep column: without it the
+//! iterations must rebuild the hydrostatic pressure every substep, and a few
+//! Jacobi passes leave a compression of about `D₀ g Δt² H / iterations` at
+//! depth `H` (≈ 30 % at the floor of the 1 m, 50k dam break with four
+//! iterations and four substeps). With it, a multiplier carries over as the
+//! pressure `p = −λ ρ₀ / Δt²` (so a change of Δt rescales it), and the
+//! iterations correct only what changed.
+//!
+//! Gradients use the kernel's slope floored at its steepest (`r < h/3`,
+//! Thomas & Couchman 1992), so pairs closer than the inflection still repel
+//! (no pairing instability), and coincident pairs get a deterministic
+//! direction. Every pass is a gather: bit-identical across thread counts.
+
+use super::model::{Fluid, PressureModel, coincident_dir, density_stats};
+use super::{SphParams, SphStage};
+use crate::core::kernel::{CubicSpline, WallVolume, lattice_sum};
+use crate::core::par;
+use glam::Vec2;
+use rayon::prelude::*;
+
+/// Walls mirror the particle's multiplier: the ghost term `(λ_i + λ_b)` with `λ_b = λ_i`.
+const MIRROR: f32 = 2.0;
+
+/// Largest `g Δt²` per substep, in particle spacings. The iterations must
+/// move a column back by it every substep, and Jacobi passes that are few
+/// leave a compression growing with it; it also keeps the step short enough
+/// that shortening it is never needed (a position correction becomes a velocity
+/// `Δx/Δt`, so shorter steps turn old errors into faster, not smaller, motion).
+const GRAVITY_SHIFT: f32 = 0.01;
+
+/// The position-based solver's own state.
+pub(super) struct PositionBased {
+    wall_volume: WallVolume,
+    /// `Σ_j |V ∇W_ij|²` of a full neighbourhood on the rest lattice (1/m²):
+    /// scales the constraint-force mixing and the tensile correction.
+    lattice_d: f32,
+    /// `W(0.2 h)`, the reference of the tensile correction.
+    w_dq: f32,
+    /// Accumulated multiplier of the current substep.
+    lambda: Vec<f32>,
+    /// Its change in the current iteration.
+    dlambda: Vec<f32>,
+    /// Wall-volume gradient `∇V_b` (1/m).
+    bgrad: Vec<Vec2>,
+    /// Pressure acceleration of the last substep (m/s²), in particle order;
+    /// the warm start of the next prediction.
+    accp: Vec<Vec2>,
+    /// Velocity scratch (XSPH, vorticity).
+    vel: Vec<Vec2>,
+    /// Vorticity (1/s), when confinement is on.
+    omega: Vec<f32>,
+}
+
+impl PositionBased {
+    pub(super) fn new(p: &SphParams, kernel: &CubicSpline) -> Self {
+        let mut m = Self {
+            wall_volume: WallVolume::new(kernel, p.particle_spacing),
+            lattice_d: 1.0,
+            w_dq: 1.0,
+            lambda: Vec::new(),
+            dlambda: Vec::new(),
+            bgrad: Vec::new(),
+            accp: Vec::new(),
+            vel: Vec::new(),
+            omega: Vec::new(),
+        };
+        m.configure(p, kernel);
+        m
+    }
+}
+
+/// `dW/dr` floored at its steepest value (reached at `r = h/3`).
+#[inline]
+fn slope(kernel: &CubicSpline, r: f32, h: f32) -> f32 {
+    kernel.dw(r.max(h * (1.0 / 3.0)))
+}
+
+/// `∇_i W_ij` with the floored slope; coincident pairs (`r² ≤ eps2`) get a
+/// deterministic, antisymmetric direction.
+#[inline]
+fn grad(kernel: &CubicSpline, d: Vec2, r2: f32, h: f32, eps2: f32, ids: (u32, u32)) -> Vec2 {
+    if r2 <= eps2 {
+        coincident_dir(ids.0, ids.1) * slope(kernel, 0.0, h)
+    } else {
+        let r = r2.sqrt();
+        d * (slope(kernel, r, h) / r)
+    }
+}
+
+impl PressureModel for PositionBased {
+    fn configure(&mut self, p: &SphParams, kernel: &CubicSpline) {
+        let (s, h) = (p.particle_spacing, p.smoothing_radius);
+        self.wall_volume = WallVolume::new(kernel, s);
+        let v = s * s;
+        self.lattice_d = lattice_sum(s, h, |r| {
+            if r > 0.0 {
+                let g = v * slope(kernel, r, h);
+                (g * g) as f64
+            } else {
+                0.0
+            }
+        }) as f32;
+        self.w_dq = kernel.w(0.2 * h);
+    }
+
+    fn stable_dt(&self, p: &SphParams, cfl_dt: f32) -> f32 {
+        // The shared CFL bound, at this solver's own CFL number.
+        let mut dt = cfl_dt * (p.position_based.cfl / p.cfl);
+        // The compression a substep's gravity leaves for the iterations to
+        // undo, `g Δt²`, stays below `GRAVITY_SHIFT` × the spacing.
+        let g = p.gravity.length();
+        if g > 0.0 {
+            dt = dt.min((GRAVITY_SHIFT * p.particle_spacing / g).sqrt());
+        }
+        dt
+    }
+
+    fn density_scale(&self, _p: &SphParams) -> Option<f32> {
+        None
+    }
+
+    fn memory_bytes(&self) -> usize {
+        (self.lambda.capacity() + self.dlambda.capacity() + self.omega.capacity()) * 4
+            + (self.bgrad.capacity() + self.accp.capacity() + self.vel.capacity()) * 8
+    }
+
+    fn substep(&mut self, f: &mut Fluid<'_>, dt: f32, _may_reject: bool, speed_cap: f32) -> bool {
+        self.predict(f, dt);
+        f.sort();
+        let n = f.particles.len();
+        f.dens.resize(n, 0.0);
+        f.nbrs.resize(n, 0);
+        self.lambda.resize(n, 0.0);
+        self.dlambda.resize(n, 0.0);
+        self.bgrad.resize(n, Vec2::ZERO);
+        self.accp.resize(n, Vec2::ZERO);
+        // The warm multiplier: the pressure carried over, at this substep's Δt.
+        {
+            let pb = &f.params.position_based;
+            let k = -pb.warm_start * dt * dt / f.params.density;
+            let press = &*f.press;
+            par::gather(&mut self.lambda, |i| k * press[i]);
+        }
+        let pb = f.params.position_based;
+        let mut done = 0;
+        while done < pb.iterations {
+            let err = self.density(f);
+            done += 1;
+            // Stopping early on the largest compression, never on the mean: a
+            // low mean hides a compressed floor.
+            let last = done == pb.iterations || err <= pb.max_density_error;
+            self.pressure(f, dt, last);
+            if last {
+                break;
+            }
+        }
+        f.stats.pressure_iterations = done;
+        // The multiplier as a pressure (Pa), kept (and sorted) for the warm start.
+        {
+            let k = -f.params.density / (dt * dt);
+            let lambda = &self.lambda;
+            par::gather(f.press, |i| k * lambda[i]);
+        }
+        self.integrate(f, dt, speed_cap);
+        self.walls(f, dt);
+        self.viscosity(f, dt);
+        true
+    }
+}
+
+impl PositionBased {
+    /// `predict`: gravity, the warm pressure acceleration, the walls' share of
+    /// a hydrostatic pressure, the predicted positions, and the walls on the
+    /// predicted path.
+    fn predict(&mut self, f: &mut Fluid<'_>, dt: f32) {
+        let p = f.params;
+        let (g, h) = (p.gravity, p.smoothing_radius);
+        let w = p.position_based.warm_start;
+        let parts = &mut *f.particles;
+        let prev = &mut *f.prev;
+        prev.resize(parts.len(), Vec2::ZERO);
+        // The kept pressures and the warm start are in the order of the last
+        // substep: valid while no particle was removed since (removal clears them).
+        let press: &[f32] = f.press;
+        let warm = if press.len() == self.accp.len() {
+            &self.accp[..]
+        } else {
+            &[]
+        };
+        let (b, table) = (f.boundaries, &self.wall_volume);
+        let walls = b.has_walls();
+        f.timers.time(SphStage::Predict, || {
+            prev.copy_from_slice(&parts.pos);
+            par::for_each2(&mut parts.pos, &mut parts.vel, |i, x, v| {
+                let mut a = g + warm.get(i).map_or(Vec2::ZERO, |a| *a * w);
+                // A particle under pressure at a wall: the wall's ghosts carry
+                // the hydrostatic pressure continued past the surface (as
+                // IISPH's `M g`), the support the fluid side alone lacks
+                // (without it, fluid slides down the side walls at ~0.7 m/s).
+                if walls && press.get(i).is_some_and(|&q| q > 0.0) {
+                    let (_, _, _, mg) = b.wall_volume(*x, table, h, g);
+                    a -= mg;
+                }
+                *v += a * dt;
+                *x += *v * dt;
+            });
+        });
+        if walls {
+            let prev = &*prev;
+            f.timers.time(SphStage::Walls, || {
+                par::for_each2(&mut parts.pos, &mut parts.vel, |i, x, v| {
+                    (*x, *v) = b.resolve(prev[i], *x, *v, dt);
+                });
+            });
+        }
+    }
+
+    /// `density`: densities, wall volumes and the multiplier step; returns the
+    /// largest compression. The statistics keep the last pass's: the
+    /// compression before the substep's last correction.
+    fn density(&mut self, f: &mut Fluid<'_>) -> f32 {
+        let p = f.params;
+        let (h, rho0, m) = (p.smoothing_radius, p.density, f.mass);
+        let h2 = h * h;
+        let eps2 = (1e-6 * h) * (1e-6 * h);
+        let vol = m / rho0;
+        let kernel = f.kernel;
+        let w0 = kernel.w(0.0);
+        let cfm = p.position_based.relaxation * self.lattice_d;
+        let (grid, b, table) = (&*f.grid, f.boundaries, &self.wall_volume);
+        let pos = &f.particles.pos;
+        let ids = &f.particles.id;
+        let g = p.gravity;
+        let (dens, nbrs) = (&mut *f.dens, &mut *f.nbrs);
+        let (lambda, dlambda, bgrad) = (&mut self.lambda, &mut self.dlambda, &mut self.bgrad);
+        f.timers.time(SphStage::Density, || {
+            dens.par_iter_mut()
+                .zip(nbrs.par_iter_mut())
+                .zip(lambda.par_iter_mut())
+                .zip(dlambda.par_iter_mut())
+                .zip(bgrad.par_iter_mut())
+                .with_min_len(par::MIN_LEN)
+                .enumerate()
+                .for_each(|(i, ((((d, nb), lam), dlam), bg))| {
+                    let mut sum = w0;
+                    let mut gi = Vec2::ZERO;
+                    let mut s2 = 0.0f32;
+                    let mut c = 0u16;
+                    grid.for_each_neighbour(pos, i, h2, |j, dx, r2| {
+                        sum += kernel.w(r2.sqrt());
+                        let gw = grad(&kernel, dx, r2, h, eps2, (ids[i], ids[j])) * vol;
+                        gi += gw;
+                        s2 += gw.length_squared();
+                        c = c.saturating_add(1);
+                    });
+                    let (vb, gb, _, _) = b.wall_volume(pos[i], table, h, g);
+                    let rho = m * sum + rho0 * vb;
+                    // The change of C_i a unit Δλ_i makes: its own move (with
+                    // the mirrored wall) and its neighbours'.
+                    let own = ((gi + gb).dot(gi + gb * MIRROR)).max(0.0);
+                    let step = -(rho / rho0 - 1.0) / (own + s2 + cfm).max(1e-12);
+                    let new = (*lam + step).min(0.0);
+                    *dlam = new - *lam;
+                    *lam = new;
+                    *d = rho;
+                    *nb = c;
+                    *bg = gb;
+                });
+        });
+        density_stats(&mut *f.stats, &*f.nbrs, &*f.dens, rho0);
+        f.stats.density_error_max
+    }
+
+    /// `pressure`: the position correction of the multiplier steps, with the
+    /// tensile correction; on the `last` iteration also the pressure
+    /// acceleration of the accumulated multipliers (the next warm start).
+    fn pressure(&mut self, f: &mut Fluid<'_>, dt: f32, last: bool) {
+        let p = f.params;
+        let (h, rho0, m) = (p.smoothing_radius, p.density, f.mass);
+        let h2 = h * h;
+        let eps2 = (1e-6 * h) * (1e-6 * h);
+        let vol = m / rho0;
+        let kernel = f.kernel;
+        let k_corr = p.position_based.tensile_correction / self.lattice_d.max(1e-12);
+        let inv_wdq = 1.0 / self.w_dq;
+        let inv_dt2 = 1.0 / (dt * dt);
+        let grid = &*f.grid;
+        let pos = &f.particles.pos;
+        let ids = &f.particles.id;
+        let (lambda, dlambda, bgrad) = (&self.lambda, &self.dlambda, &self.bgrad);
+        let out = &mut *f.sv;
+        out.resize(pos.len(), Vec2::ZERO);
+        let accp = &mut self.accp;
+        f.timers.time(SphStage::Pressure, || {
+            out.par_iter_mut()
+                .zip(accp.par_iter_mut())
+                .with_min_len(par::MIN_LEN)
+                .enumerate()
+                .for_each(|(i, (o, ap))| {
+                    let (li, dli) = (lambda[i], dlambda[i]);
+                    let mut dx = Vec2::ZERO;
+                    let mut a = Vec2::ZERO;
+                    grid.for_each_neighbour(pos, i, h2, |j, d, r2| {
+                        let gw = grad(&kernel, d, r2, h, eps2, (ids[i], ids[j])) * vol;
+                        let q = kernel.w(r2.sqrt()) * inv_wdq;
+                        let q2 = q * q;
+                        let corr = -k_corr * q2 * q2;
+                        dx += gw * (dli + dlambda[j] + corr);
+                        if last {
+                            a += gw * (li + lambda[j]);
+                        }
+                    });
+                    dx += bgrad[i] * (MIRROR * dli);
+                    *o = pos[i] + dx;
+                    if last {
+                        *ap = (a + bgrad[i] * (MIRROR * li)) * inv_dt2;
+                    }
+                });
+        });
+        std::mem::swap(&mut f.particles.pos, f.sv);
+    }
+
+    /// `integrate`: velocities from the substep's displacement (capped where
+    /// `max_substeps` binds).
+    fn integrate(&mut self, f: &mut Fluid<'_>, dt: f32, speed_cap: f32) {
+        let parts = &mut *f.particles;
+        let prev = &*f.prev;
+        f.timers.time(SphStage::Integrate, || {
+            par::for_each2(&mut parts.pos, &mut parts.vel, |i, x, v| {
+                *v = (*x - prev[i]) / dt;
+                if speed_cap.is_finite() && v.length_squared() > speed_cap * speed_cap {
+                    *v = v.clamp_length_max(speed_cap);
+                    *x = prev[i] + *v * dt;
+                }
+            });
+        });
+    }
+
+    /// `walls`: the box and the colliders on the substep's whole path, then the
+    /// optional speed limit.
+    fn walls(&mut self, f: &mut Fluid<'_>, dt: f32) {
+        let b = f.boundaries;
+        let vmax = f.params.max_speed;
+        if !(b.has_walls() || vmax.is_some()) {
+            return;
+        }
+        let parts = &mut *f.particles;
+        let prev = &*f.prev;
+        f.timers.time(SphStage::Walls, || {
+            par::for_each2(&mut parts.pos, &mut parts.vel, |i, x, v| {
+                let (nx, mut nv) = b.resolve(prev[i], *x, *v, dt);
+                if let Some(m) = vmax {
+                    nv = nv.clamp_length_max(m);
+                }
+                *x = nx;
+                *v = nv;
+            });
+        });
+    }
+
+    /// `viscosity`: XSPH velocity smoothing and, when on, vorticity confinement.
+    fn viscosity(&mut self, f: &mut Fluid<'_>, dt: f32) {
+        let pb = f.params.position_based;
+        if pb.xsph <= 0.0 && pb.vorticity <= 0.0 {
+            return;
+        }
+        let p = f.params;
+        let (h, rho0, m) = (p.smoothing_radius, p.density, f.mass);
+        let h2 = h * h;
+        let eps2 = (1e-6 * h) * (1e-6 * h);
+        let vol = m / rho0;
+        let kernel = f.kernel;
+        let grid = &*f.grid;
+        let pos = &f.particles.pos;
+        let ids = &f.particles.id;
+        let n = pos.len();
+        let out = &mut self.vel;
+        out.resize(n, Vec2::ZERO);
+        let omega = &mut self.omega;
+        let vel = &mut f.particles.vel;
+        f.timers.time(SphStage::Viscosity, || {
+            if pb.vorticity > 0.0 {
+                omega.resize(n, 0.0);
+                let v = &*vel;
+                par::gather(omega, |i| {
+                    let mut w = 0.0f32;
+                    grid.for_each_neighbour(pos, i, h2, |j, d, r2| {
+                        let gw = grad(&kernel, d, r2, h, eps2, (ids[i], ids[j]));
+                        // ω = ∂v_y/∂x − ∂v_x/∂y = Σ V ∇W_ij × (v_j − v_i).
+                        w += vol * gw.perp_dot(v[j] - v[i]);
+                    });
+                    w
+                });
+            }
+            let (v, om) = (&*vel, &*omega);
+            par::gather(out, |i| {
+                let vi = v[i];
+                let mut dv = Vec2::ZERO;
+                let mut eta = Vec2::ZERO;
+                grid.for_each_neighbour(pos, i, h2, |j, d, r2| {
+                    dv += (v[j] - vi) * (vol * kernel.w(r2.sqrt()));
+                    if pb.vorticity > 0.0 {
+                        // η = ∇|ω|.
+                        eta += grad(&kernel, d, r2, h, eps2, (ids[i], ids[j]))
+                            * (vol * (om[j].abs() - om[i].abs()));
+                    }
+                });
+                let mut nv = vi + dv * pb.xsph;
+                if pb.vorticity > 0.0 {
+                    // N × ω with N = η/|η|, in 2D: ω (N_y, −N_x).
+                    let nrm = eta.normalize_or_zero();
+                    let w = om[i];
+                    nv += Vec2::new(nrm.y * w, -nrm.x * w) * (pb.vorticity * dt);
+                }
+                nv
+            });
+        });
+        std::mem::swap(vel, out);
+    }
+}

@@ -8,16 +8,18 @@
 //!   coursework's method done properly: SI units, a grid whose cells are ≥ h,
 //!   each pair counted once per particle (gather, symmetric), linear and
 //!   quadratic viscosity impulses, and CFL substeps.
-//! * **Incompressible** SPH as IISPH (Ihmsen et al. 2014). Chosen over DFSPH and
-//!   PBF because it yields a physical pressure field (the hydrostatic test checks
-//!   `p = ρ₀ g H`), its convergence criterion is the mean density error that the
-//!   knob `tolerance` exposes, it needs one solve per step (DFSPH needs two), and
-//!   it keeps the same neighbour passes as Clavet. Walls enter through a flat
-//!   "density map" (tabulated boundary volume) from each wall's parry2d distance.
+//! * **Incompressible** SPH as IISPH (Ihmsen et al. 2014): a physical pressure
+//!   field (the hydrostatic test checks `p = ρ₀ g H`), stopped on the mean density
+//!   error (`tolerance`), with the same neighbour passes as Clavet. Walls enter
+//!   through a flat "density map" (tabulated boundary volume) from each wall's
+//!   parry2d distance.
+//! * **PositionBased**: Position Based Fluids (Macklin & Müller 2013), density
+//!   constraints projected on positions by Jacobi iterations, stopped on the
+//!   largest compression; no stiffness, so no stiffness bound on the substep.
 //!
 //! Stages, in the names used by the diagnostics (`fluid/sph/<stage>`):
-//! `emit` (done by the Bevy layer), `neighbours`, `density`, `viscosity`,
-//! `pressure`, `integrate`, `walls`.
+//! `emit` (done by the Bevy layer), `predict`, `neighbours`, `density`,
+//! `viscosity`, `pressure`, `integrate`, `walls`.
 
 mod clavet;
 mod iisph;
@@ -49,15 +51,17 @@ crate::stages! {
     /// Clavet's viscosity impulses are part of its density pass (one
     /// neighbour loop), so its `viscosity` row shows as skipped.
     pub enum SphStage {
-        /// Gravity and the position prediction (Clavet).
+        /// Gravity and the position prediction (Clavet, position-based).
         Predict = "predict",
         /// Neighbour grid (counting sort) and the lane copies.
         Neighbours = "neighbours",
-        /// Densities (Clavet: with the viscosity impulses; then pressures).
+        /// Densities (Clavet: with the viscosity impulses; then pressures;
+        /// position-based: with the multiplier step, once per iteration).
         Density = "density",
-        /// Non-pressure accelerations (IISPH).
+        /// Non-pressure accelerations (IISPH); XSPH and vorticity confinement
+        /// (position-based).
         Viscosity = "viscosity",
-        /// Pressure solve or relaxation displacement.
+        /// Pressure solve, relaxation displacement or position correction.
         Pressure = "pressure",
         /// Velocities and positions.
         Integrate = "integrate",
@@ -119,6 +123,8 @@ pub struct SphSolver {
     sf: Vec<f32>,
     su: Vec<u32>,
     model: Model,
+    /// [`Self::measured_compression`]'s wall table and grid, kept between calls.
+    measure: Option<(crate::core::kernel::WallVolume, NeighbourGrid)>,
     /// Per-stage wall time of the last update.
     pub timers: StageTimes<SphStage>,
     /// Measurements of the last update.
@@ -154,6 +160,7 @@ impl SphSolver {
             sf: Vec::new(),
             su: Vec::new(),
             model: Model::new(&params, &kernel),
+            measure: None,
             timers: StageTimes::default(),
             stats: SphStats::default(),
         })
@@ -172,6 +179,7 @@ impl SphSolver {
         self.kernel = CubicSpline::new(params.smoothing_radius);
         self.mass = params.particle_mass();
         self.model.configure(&params, &self.kernel);
+        self.measure = None;
         Ok(())
     }
 
@@ -247,9 +255,15 @@ impl SphSolver {
     pub fn measured_compression(&mut self) -> (f32, f32) {
         let p = self.params;
         let (h, rho0, m) = (p.smoothing_radius, p.density, self.mass);
+        let kernel = self.kernel;
+        let (table, grid) = self.measure.get_or_insert_with(|| {
+            (
+                crate::core::kernel::WallVolume::new(&kernel, p.particle_spacing),
+                NeighbourGrid::default(),
+            )
+        });
         let b = &self.boundaries;
         let pos = &self.particles.pos;
-        let mut grid = NeighbourGrid::default();
         grid.build(b.domain.min, b.domain.max, h, pos, |_| false);
         let mut sorted = pos.clone();
         grid.permute(&mut sorted, &mut Vec::new());
@@ -257,12 +271,11 @@ impl SphSolver {
         if n == 0 {
             return (0.0, 0.0);
         }
-        let table = crate::core::kernel::WallVolume::new(&self.kernel, p.particle_spacing);
-        let kernel = self.kernel;
+        let (table, grid) = (&*table, &*grid);
         let err = |i: usize| {
             let mut sum = kernel.w(0.0);
             grid.for_each_neighbour(&sorted, i, h * h, |_, _, r2| sum += kernel.w(r2.sqrt()));
-            let (vb, _, _, _) = b.wall_volume(sorted[i], &table, h, Vec2::ZERO);
+            let (vb, _, _, _) = b.wall_volume(sorted[i], table, h, Vec2::ZERO);
             ((m * sum + rho0 * vb) / rho0 - 1.0).max(0.0)
         };
         let mean = par::sum(n, |i| err(i) as f64) / n as f64;

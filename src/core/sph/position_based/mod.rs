@@ -92,15 +92,50 @@ fn slope(kernel: &CubicSpline, r: f32, h: f32) -> f32 {
     kernel.dw(r.max(h * (1.0 / 3.0)))
 }
 
-/// `∇_i W_ij` with the floored slope; coincident pairs (`r² ≤ eps2`) get a
-/// deterministic, antisymmetric direction.
-#[inline]
-fn grad(kernel: &CubicSpline, d: Vec2, r2: f32, h: f32, eps2: f32, ids: (u32, u32)) -> Vec2 {
-    if r2 <= eps2 {
-        coincident_dir(ids.0, ids.1) * slope(kernel, 0.0, h)
-    } else {
-        let r = r2.sqrt();
-        d * (slope(kernel, r, h) / r)
+/// The cubic spline and its floored slope for the pair loops, both branches
+/// computed and selected (neighbour distances are unpredictable: a branch per
+/// piece costs more than the arithmetic).
+#[derive(Clone, Copy)]
+struct PairKernel {
+    inv_h: f32,
+    sigma: f32,
+    /// `r²` below which a pair counts as coincident.
+    eps2: f32,
+}
+
+impl PairKernel {
+    fn new(h: f32) -> Self {
+        Self {
+            inv_h: 1.0 / h,
+            sigma: 40.0 / (7.0 * std::f32::consts::PI * h * h),
+            eps2: (1e-6 * h) * (1e-6 * h),
+        }
+    }
+
+    /// `W(r)` for `r < h`.
+    #[inline(always)]
+    fn w(&self, r: f32) -> f32 {
+        let q = r * self.inv_h;
+        let a = 1.0 - q;
+        let inner = 6.0 * (q * q * q - q * q) + 1.0;
+        let outer = 2.0 * a * a * a;
+        self.sigma * if q <= 0.5 { inner } else { outer }
+    }
+
+    /// `∇_i W_ij` with the floored slope for `d = x_i − x_j`, `r² < h²`;
+    /// coincident pairs get a deterministic, antisymmetric direction.
+    #[inline(always)]
+    fn grad(&self, d: Vec2, r2: f32, r: f32, ids: (u32, u32)) -> Vec2 {
+        let q = (r * self.inv_h).max(1.0 / 3.0);
+        let a = 1.0 - q;
+        let inner = 6.0 * (3.0 * q * q - 2.0 * q);
+        let outer = -6.0 * a * a;
+        let dw = self.sigma * self.inv_h * if q <= 0.5 { inner } else { outer };
+        if r2 <= self.eps2 {
+            coincident_dir(ids.0, ids.1) * dw
+        } else {
+            d * (dw / r.max(1e-30))
+        }
     }
 }
 
@@ -239,10 +274,9 @@ impl PositionBased {
         let p = f.params;
         let (h, rho0, m) = (p.smoothing_radius, p.density, f.mass);
         let h2 = h * h;
-        let eps2 = (1e-6 * h) * (1e-6 * h);
         let vol = m / rho0;
-        let kernel = f.kernel;
-        let w0 = kernel.w(0.0);
+        let pk = PairKernel::new(h);
+        let w0 = pk.w(0.0);
         let cfm = p.position_based.relaxation * self.lattice_d;
         let (grid, b, table) = (&*f.grid, f.boundaries, &self.wall_volume);
         let pos = &f.particles.pos;
@@ -264,8 +298,9 @@ impl PositionBased {
                     let mut s2 = 0.0f32;
                     let mut c = 0u16;
                     grid.for_each_neighbour(pos, i, h2, |j, dx, r2| {
-                        sum += kernel.w(r2.sqrt());
-                        let gw = grad(&kernel, dx, r2, h, eps2, (ids[i], ids[j])) * vol;
+                        let r = r2.sqrt();
+                        sum += pk.w(r);
+                        let gw = pk.grad(dx, r2, r, (ids[i], ids[j])) * vol;
                         gi += gw;
                         s2 += gw.length_squared();
                         c = c.saturating_add(1);
@@ -295,10 +330,10 @@ impl PositionBased {
         let p = f.params;
         let (h, rho0, m) = (p.smoothing_radius, p.density, f.mass);
         let h2 = h * h;
-        let eps2 = (1e-6 * h) * (1e-6 * h);
         let vol = m / rho0;
-        let kernel = f.kernel;
+        let pk = PairKernel::new(h);
         let k_corr = p.position_based.tensile_correction / self.lattice_d.max(1e-12);
+        let tensile = k_corr > 0.0;
         let inv_wdq = 1.0 / self.w_dq;
         let inv_dt2 = 1.0 / (dt * dt);
         let grid = &*f.grid;
@@ -318,10 +353,15 @@ impl PositionBased {
                     let mut dx = Vec2::ZERO;
                     let mut a = Vec2::ZERO;
                     grid.for_each_neighbour(pos, i, h2, |j, d, r2| {
-                        let gw = grad(&kernel, d, r2, h, eps2, (ids[i], ids[j])) * vol;
-                        let q = kernel.w(r2.sqrt()) * inv_wdq;
-                        let q2 = q * q;
-                        let corr = -k_corr * q2 * q2;
+                        let r = r2.sqrt();
+                        let gw = pk.grad(d, r2, r, (ids[i], ids[j])) * vol;
+                        let corr = if tensile {
+                            let q = pk.w(r) * inv_wdq;
+                            let q2 = q * q;
+                            -k_corr * q2 * q2
+                        } else {
+                            0.0
+                        };
                         dx += gw * (dli + dlambda[j] + corr);
                         if last {
                             a += gw * (li + lambda[j]);
@@ -384,9 +424,8 @@ impl PositionBased {
         let p = f.params;
         let (h, rho0, m) = (p.smoothing_radius, p.density, f.mass);
         let h2 = h * h;
-        let eps2 = (1e-6 * h) * (1e-6 * h);
         let vol = m / rho0;
-        let kernel = f.kernel;
+        let pk = PairKernel::new(h);
         let grid = &*f.grid;
         let pos = &f.particles.pos;
         let ids = &f.particles.id;
@@ -402,7 +441,7 @@ impl PositionBased {
                 par::gather(omega, |i| {
                     let mut w = 0.0f32;
                     grid.for_each_neighbour(pos, i, h2, |j, d, r2| {
-                        let gw = grad(&kernel, d, r2, h, eps2, (ids[i], ids[j]));
+                        let gw = pk.grad(d, r2, r2.sqrt(), (ids[i], ids[j]));
                         // ω = ∂v_y/∂x − ∂v_x/∂y = Σ V ∇W_ij × (v_j − v_i).
                         w += vol * gw.perp_dot(v[j] - v[i]);
                     });
@@ -415,10 +454,11 @@ impl PositionBased {
                 let mut dv = Vec2::ZERO;
                 let mut eta = Vec2::ZERO;
                 grid.for_each_neighbour(pos, i, h2, |j, d, r2| {
-                    dv += (v[j] - vi) * (vol * kernel.w(r2.sqrt()));
+                    let r = r2.sqrt();
+                    dv += (v[j] - vi) * (vol * pk.w(r));
                     if pb.vorticity > 0.0 {
                         // η = ∇|ω|.
-                        eta += grad(&kernel, d, r2, h, eps2, (ids[i], ids[j]))
+                        eta += pk.grad(d, r2, r, (ids[i], ids[j]))
                             * (vol * (om[j].abs() - om[i].abs()));
                     }
                 });

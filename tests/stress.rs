@@ -220,6 +220,36 @@ fn fills_are_clipped_to_the_box_and_count_what_they_add() {
 }
 
 #[test]
+fn sph_solvers_switch_live_mid_flow() {
+    // The overlay's solver radio: each switch mid-run keeps every particle,
+    // finite, in the box; the kept pressures carry over or restart cleanly.
+    let mut s = sph(PressureSolver::Clavet);
+    s.fill_rect(Vec2::ZERO, Vec2::new(0.3, 0.3), Vec2::ZERO);
+    let n = s.elements();
+    let order = [
+        PressureSolver::PositionBased,
+        PressureSolver::Incompressible,
+        PressureSolver::PositionBased,
+        PressureSolver::Clavet,
+        PressureSolver::Incompressible,
+        PressureSolver::Clavet,
+    ];
+    for solver in order {
+        for _ in 0..10 {
+            update(&mut s, 1.0 / 60.0);
+        }
+        let mut p = *s.params();
+        p.solver = solver;
+        FluidSolver::set_params(&mut s, p).unwrap();
+        sound(&mut s, n, &format!("switched to {solver:?}"));
+    }
+    for _ in 0..10 {
+        update(&mut s, 1.0 / 60.0);
+    }
+    sound(&mut s, n, "after the switches");
+}
+
+#[test]
 fn invalid_parameters_at_run_time_keep_the_previous_ones() {
     let mut s = sph(PressureSolver::Clavet);
     let before = *s.params();

@@ -278,8 +278,10 @@ impl SphSolver {
             let (vb, _, _, _) = b.wall_volume(sorted[i], table, h, Vec2::ZERO);
             ((m * sum + rho0 * vb) / rho0 - 1.0).max(0.0)
         };
-        let mean = par::sum(n, |i| err(i) as f64) / n as f64;
-        (mean as f32, par::max(n, err))
+        let mut errs = vec![0.0f32; n];
+        par::gather(&mut errs, err);
+        let mean = par::sum(n, |i| errs[i] as f64) / n as f64;
+        (mean as f32, par::max(n, |i| errs[i]))
     }
 
     /// Pressure of each particle at the last substep (Pa for the incompressible solver).

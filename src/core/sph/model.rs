@@ -141,6 +141,30 @@ impl Fluid<'_> {
     }
 }
 
+impl Fluid<'_> {
+    /// `walls`: the box and the colliders on each particle's path over the
+    /// substep (from `prev`), then the optional speed limit.
+    pub fn walls(&mut self, dt: f32) {
+        let b = self.boundaries;
+        let vmax = self.params.max_speed;
+        if !(b.has_walls() || vmax.is_some()) {
+            return;
+        }
+        let parts = &mut *self.particles;
+        let prev = &*self.prev;
+        self.timers.time(SphStage::Walls, || {
+            par::for_each2(&mut parts.pos, &mut parts.vel, |i, x, v| {
+                let (nx, mut nv) = b.resolve(prev[i], *x, *v, dt);
+                if let Some(m) = vmax {
+                    nv = nv.clamp_length_max(m);
+                }
+                *x = nx;
+                *v = nv;
+            });
+        });
+    }
+}
+
 /// Mean neighbour count and density error from the density pass's buffers
 /// (`rest`: the rest density in the buffer's units).
 pub(super) fn density_stats(stats: &mut SphStats, nb: &[u16], dens: &[f32], rest: f32) {

@@ -231,7 +231,6 @@ impl PressureModel for Clavet {
         }
         std::mem::swap(&mut f.particles.pos, f.sv);
         // Velocities from the displacement, then walls.
-        let vmax = p.max_speed;
         {
             let parts = &mut *f.particles;
             let prev = &*f.prev;
@@ -240,19 +239,8 @@ impl PressureModel for Clavet {
                     *v = (*x - prev[i]) / dt;
                 });
             });
-            if b.has_walls() || vmax.is_some() {
-                f.timers.time(SphStage::Walls, || {
-                    par::for_each2(&mut parts.pos, &mut parts.vel, |i, x, v| {
-                        let (nx, mut nv) = b.resolve(prev[i], *x, *v, dt);
-                        if let Some(m) = vmax {
-                            nv = nv.clamp_length_max(m);
-                        }
-                        *x = nx;
-                        *v = nv;
-                    });
-                });
-            }
         }
+        f.walls(dt);
         f.stats.pressure_iterations = 1;
         true
     }

@@ -366,9 +366,7 @@ impl PressureModel for Iisph {
             });
         }
         // Integrate and resolve walls.
-        let b = f.boundaries;
         let vadv = &self.vadv;
-        let vmax = p.max_speed;
         {
             let accp = &self.accp;
             let prev = &mut *f.prev;
@@ -388,20 +386,8 @@ impl PressureModel for Iisph {
                     *x += *v * dt;
                 });
             });
-            let prev = &*f.prev;
-            if b.has_walls() || vmax.is_some() {
-                f.timers.time(SphStage::Walls, || {
-                    par::for_each2(&mut parts.pos, &mut parts.vel, |i, x, v| {
-                        let (nx, mut nv) = b.resolve(prev[i], *x, *v, dt);
-                        if let Some(mv) = vmax {
-                            nv = nv.clamp_length_max(mv);
-                        }
-                        *x = nx;
-                        *v = nv;
-                    });
-                });
-            }
         }
+        f.walls(dt);
         f.stats.pressure_iterations = iters;
         // Jacobi's convergence-driven step control: an unconverged solve leaves
         // compression that the next step would amplify, so the next substeps are

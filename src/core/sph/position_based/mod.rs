@@ -214,7 +214,7 @@ impl PressureModel for PositionBased {
             par::gather(f.press, |i| k * lambda[i]);
         }
         self.integrate(f, dt, speed_cap);
-        self.walls(f, dt);
+        f.walls(dt);
         self.viscosity(f, dt);
         true
     }
@@ -343,6 +343,8 @@ impl PositionBased {
         let out = &mut *f.sv;
         out.resize(pos.len(), Vec2::ZERO);
         let accp = &mut self.accp;
+        // The pressure acceleration only feeds the next warm start.
+        let last = last && p.position_based.warm_start > 0.0;
         f.timers.time(SphStage::Pressure, || {
             out.par_iter_mut()
                 .zip(accp.par_iter_mut())
@@ -389,28 +391,6 @@ impl PositionBased {
                     *v = v.clamp_length_max(speed_cap);
                     *x = prev[i] + *v * dt;
                 }
-            });
-        });
-    }
-
-    /// `walls`: the box and the colliders on the substep's whole path, then the
-    /// optional speed limit.
-    fn walls(&mut self, f: &mut Fluid<'_>, dt: f32) {
-        let b = f.boundaries;
-        let vmax = f.params.max_speed;
-        if !(b.has_walls() || vmax.is_some()) {
-            return;
-        }
-        let parts = &mut *f.particles;
-        let prev = &*f.prev;
-        f.timers.time(SphStage::Walls, || {
-            par::for_each2(&mut parts.pos, &mut parts.vel, |i, x, v| {
-                let (nx, mut nv) = b.resolve(prev[i], *x, *v, dt);
-                if let Some(m) = vmax {
-                    nv = nv.clamp_length_max(m);
-                }
-                *x = nx;
-                *v = nv;
             });
         });
     }

@@ -7,7 +7,11 @@
 //! - `iisph`: incompressible SPH, relaxed Jacobi to 0.1 % mean compression;
 //! - `pbf`: position-based, defaults (8 iterations, stop at 1 % max);
 //! - `pbf12`: position-based at ≥ 12 substeps per update (the shipped
-//!   `sph_dam_break_50k_position_based.ron`).
+//!   `sph_dam_break_50k_position_based.ron`);
+//! - `dfsph`: divergence-free, defaults (0.1 % mean, 2 % max compression).
+//!
+//! `SPH_BENCH_SCENE=salva` times salva's DFSPH benchmark instead: a 0.5 m ×
+//! 1 m block in a closed 2 m × 2 m box (run it for 20 updates, 0.33 s).
 //!
 //! Columns: ms per update, updates/s, substeps per update, ms per substep,
 //! real-time factor, pressure iterations per substep, bytes per particle,
@@ -29,7 +33,13 @@ use std::time::{Duration, Instant};
 const DT: f32 = 1.0 / 60.0;
 
 fn dam_break(n: usize, solver: PressureSolver, min_substeps: u32) -> SphSolver {
-    let s = (2.0 / n as f32).sqrt();
+    let salva = std::env::var("SPH_BENCH_SCENE").is_ok_and(|v| v == "salva");
+    let (block, domain) = if salva {
+        (Vec2::new(0.5, 1.0), Vec2::new(2.0, 2.0))
+    } else {
+        (Vec2::new(2.0, 1.0), Vec2::new(4.0, 2.0))
+    };
+    let s = (block.x * block.y / n as f32).sqrt();
     let p = SphParams {
         solver,
         particle_spacing: s,
@@ -41,12 +51,9 @@ fn dam_break(n: usize, solver: PressureSolver, min_substeps: u32) -> SphSolver {
         min_substeps,
         ..Default::default()
     };
-    let mut sph = SphSolver::new(
-        p,
-        Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::new(4.0, 2.0))),
-    )
-    .unwrap();
-    sph.fill_rect(Vec2::ZERO, Vec2::new(2.0, 1.0), Vec2::ZERO);
+    let mut sph =
+        SphSolver::new(p, Boundaries::new(DomainBox::closed(Vec2::ZERO, domain))).unwrap();
+    sph.fill_rect(Vec2::ZERO, block, Vec2::ZERO);
     sph
 }
 
@@ -63,14 +70,15 @@ fn main() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(30);
-    let solvers =
-        std::env::var("SPH_BENCH_SOLVERS").unwrap_or_else(|_| "clavet,iisph,pbf,pbf12".into());
+    let solvers = std::env::var("SPH_BENCH_SOLVERS")
+        .unwrap_or_else(|_| "clavet,iisph,pbf,pbf12,dfsph".into());
     let thread_counts: Vec<usize> = list("SPH_BENCH_THREADS", &[2]);
     let settings = [
         ("clavet", PressureSolver::Clavet, 1),
         ("iisph", PressureSolver::Incompressible, 1),
         ("pbf", PressureSolver::PositionBased, 1),
         ("pbf12", PressureSolver::PositionBased, 12),
+        ("dfsph", PressureSolver::DivergenceFree, 1),
     ];
     println!("dam break from release, timed over {updates} updates of 1/60 s");
     println!(

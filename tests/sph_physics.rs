@@ -177,7 +177,10 @@ fn dam_break(solver: PressureSolver, gmres: bool) {
     for k in 0..600 {
         sph.step(1.0 / 60.0).unwrap();
         worst_compression = worst_compression.max(sph.stats.density_error_max);
-        if solver == PressureSolver::PositionBased {
+        if matches!(
+            solver,
+            PressureSolver::PositionBased | PressureSolver::DivergenceFree
+        ) {
             let (mean, max) = sph.measured_compression();
             worst_measured = (worst_measured.0.max(mean), worst_measured.1.max(max));
             maxima.push(max);
@@ -232,6 +235,24 @@ fn dam_break(solver: PressureSolver, gmres: bool) {
             worst_measured.0
         );
     }
+    if solver == PressureSolver::DivergenceFree {
+        // The defaults' targets (0.1 % mean, 2 % max), measured from positions
+        // after every update, impacts on the obstacle included: the substeps
+        // whose moved particles would exceed the max are redone shorter. That
+        // check takes the walls to first order and the walls stage moves
+        // particles after it: the max within 1.25× (measured 0.998×).
+        let df = p.divergence_free;
+        assert!(
+            worst_measured.0 <= df.density_error,
+            "mean compression {}",
+            worst_measured.0
+        );
+        assert!(
+            worst_measured.1 <= 1.25 * df.density_error_max,
+            "max compression {}",
+            worst_measured.1
+        );
+    }
     if gmres {
         // `step_error` (1 %) bounds what a substep leaves; the check sums the
         // moved particles over the pre-move pairs with the wall to first order,
@@ -265,6 +286,11 @@ fn dam_break_conserves_incompressible_gmres() {
 #[test]
 fn dam_break_conserves_position_based() {
     dam_break(PressureSolver::PositionBased, false);
+}
+
+#[test]
+fn dam_break_conserves_divergence_free() {
+    dam_break(PressureSolver::DivergenceFree, false);
 }
 
 #[test]
@@ -318,6 +344,98 @@ fn hydrostatic_column_position_based() {
         "max speed {worst_speed} vs 5 % of √(gH) = {}",
         0.05 * cref
     );
+}
+
+#[test]
+fn hydrostatic_column_divergence_free() {
+    // The incompressible column's test at the defaults: 0.5 m of water in a
+    // 0.4 m wide tank, s = 1 cm.
+    let (w, depth, s) = (0.4f32, 0.5f32, 0.01f32);
+    let p = params(PressureSolver::DivergenceFree, s);
+    let mut sph = SphSolver::new(
+        p,
+        Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::new(w, 1.0))),
+    )
+    .unwrap();
+    sph.fill_rect(Vec2::ZERO, Vec2::new(w, depth), Vec2::ZERO);
+    let n0 = sph.particles.len();
+    for _ in 0..(2.0 * 60.0) as usize {
+        sph.step(1.0 / 60.0).unwrap();
+    }
+    let mut worst_speed = 0.0f32;
+    let mut worst = (0.0f32, 0.0f32);
+    // The pressure of one substep carries that substep's share of the two
+    // solves' corrections; its mean over the final second is hydrostatic.
+    let (mut p_floor, mut slope) = (0.0f64, 0.0f64);
+    for _ in 0..60 {
+        sph.step(1.0 / 60.0).unwrap();
+        worst_speed = worst_speed.max(sph.stats.max_speed);
+        let (mean, max) = sph.measured_compression();
+        worst = (worst.0.max(mean), worst.1.max(max));
+        let (a, b) = pressure_fit(&sph, w, depth);
+        p_floor += a / 60.0;
+        slope += b / 60.0;
+    }
+    assert_eq!(sph.particles.len(), n0);
+    println!(
+        "divergence-free column: {:?}; measured compression mean/max {worst:?}, worst speed {worst_speed}",
+        sph.stats
+    );
+    let expect = (p.density * G * depth) as f64;
+    println!("p_floor {p_floor} expect {expect} slope {slope}");
+    let top = sph.particles.pos.iter().map(|x| x.y).fold(0.0, f32::max);
+    println!("top {top} vs {}", depth - 0.5 * s);
+    // The solves' targets, measured from positions after every update.
+    let df = p.divergence_free;
+    assert!(worst.0 <= df.density_error, "mean compression {}", worst.0);
+    assert!(
+        worst.1 <= df.density_error_max,
+        "max compression {}",
+        worst.1
+    );
+    // Height held: the top particles at depth − s/2 within 2 % of the depth.
+    assert!(
+        (top - (depth - 0.5 * s)).abs() <= 0.02 * depth,
+        "column top at {top} m, filled to {depth} m"
+    );
+    // Hydrostatic within 5 %: the pressures are the two solves' per-substep
+    // corrections (no pressure equation is solved), measured −3.6 % at the
+    // floor and −3.5 % in gradient.
+    assert!(
+        (p_floor / expect - 1.0).abs() <= 0.05,
+        "bottom pressure {p_floor} vs ρ₀gH {expect}"
+    );
+    assert!(
+        (slope / -(p.density * G) as f64 - 1.0).abs() <= 0.05,
+        "pressure gradient {slope}"
+    );
+    // At rest up to the jitter of the per-substep corrections (measured 3 %).
+    let cref = (G * depth).sqrt();
+    assert!(
+        worst_speed < 0.05 * cref,
+        "max speed {worst_speed} vs 5 % of √(gH) = {}",
+        0.05 * cref
+    );
+}
+
+/// Least-squares line `p(y)` through the interior of a column (away from the
+/// floor and the free surface): its value at the floor and its slope.
+fn pressure_fit(sph: &SphSolver, w: f32, depth: f32) -> (f64, f64) {
+    let pr = sph.pressures();
+    let h = sph.smoothing_radius();
+    let (mut sx, mut sy, mut sxx, mut sxy, mut c) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for (i, x) in sph.particles.pos.iter().enumerate() {
+        if x.y > h && x.y < depth - 2.0 * h && x.x > h && x.x < w - h {
+            let (a, b) = (x.y as f64, pr[i] as f64);
+            sx += a;
+            sy += b;
+            sxx += a * a;
+            sxy += a * b;
+            c += 1.0;
+        }
+    }
+    let slope = (c * sxy - sx * sy) / (c * sxx - sx * sx);
+    ((sy - slope * sx) / c, slope)
 }
 
 #[test]
@@ -382,6 +500,11 @@ fn wall_dragged_at_50_m_per_s_leaves_no_particle_inside_incompressible() {
 #[test]
 fn wall_dragged_at_50_m_per_s_leaves_no_particle_inside_position_based() {
     wall_drag(PressureSolver::PositionBased, false);
+}
+
+#[test]
+fn wall_dragged_at_50_m_per_s_leaves_no_particle_inside_divergence_free() {
+    wall_drag(PressureSolver::DivergenceFree, false);
 }
 
 #[test]
@@ -488,6 +611,8 @@ fn bit_identical_with_one_and_two_threads() {
         (PressureSolver::PositionBased, false, 0.02, 120),
         // `true` here: every optional position-based stage on.
         (PressureSolver::PositionBased, true, 0.02, 120),
+        // 2,500 particles: several pair-list blocks and reduction chunks.
+        (PressureSolver::DivergenceFree, false, 0.01, 60),
     ] {
         let a = run_hash(1, solver, gmres, s, steps);
         let b = run_hash(2, solver, gmres, s, steps);

@@ -39,6 +39,11 @@ pub(super) fn controls(ui: &mut egui::Ui, p: &mut SphParams) {
             PressureSolver::PositionBased,
             "position-based",
         );
+        ui.radio_value(
+            &mut p.solver,
+            PressureSolver::DivergenceFree,
+            "divergence-free",
+        );
     });
     let s = p.particle_spacing;
     ui.add(egui::Slider::new(&mut p.smoothing_radius, (1.5 * s)..=(3.5 * s)).text("h (m)"));
@@ -71,6 +76,28 @@ pub(super) fn controls(ui: &mut egui::Ui, p: &mut SphParams) {
             ui.add(egui::Slider::new(&mut pb.tensile_correction, 0.0..=0.1).text("tensile s_corr"));
             ui.add(egui::Slider::new(&mut pb.xsph, 0.0..=0.5).text("XSPH viscosity"));
             ui.add(egui::Slider::new(&mut pb.vorticity, 0.0..=1.0).text("vorticity ε (m/s)"));
+        }
+        PressureSolver::DivergenceFree => {
+            let df = &mut p.divergence_free;
+            ui.add(
+                egui::Slider::new(&mut df.density_error, 1e-4..=1e-1)
+                    .logarithmic(true)
+                    .text("mean density error"),
+            );
+            ui.add(
+                egui::Slider::new(&mut df.density_error_max, 1e-3..=0.5)
+                    .logarithmic(true)
+                    .text("max density error"),
+            );
+            ui.add(
+                egui::Slider::new(&mut df.divergence_error, 1e-4..=1e-1)
+                    .logarithmic(true)
+                    .text("divergence error"),
+            );
+            ui.add(egui::Slider::new(&mut df.max_iterations, 1..=500).text("max iterations"));
+            ui.add(egui::Slider::new(&mut df.warm_start, 0.0..=1.0).text("warm start"));
+            ui.add(egui::Slider::new(&mut df.cfl, 0.05..=1.0).text("CFL"));
+            ui.add(egui::Slider::new(&mut df.viscosity, 0.0..=0.05).text("viscosity ν (m²/s)"));
         }
         PressureSolver::Incompressible => {
             let ls = &mut p.incompressible.linear_solver;

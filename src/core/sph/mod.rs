@@ -22,6 +22,7 @@
 //! `viscosity`, `pressure`, `integrate`, `walls`.
 
 mod clavet;
+mod divergence_free;
 mod iisph;
 mod model;
 pub mod params;
@@ -29,8 +30,8 @@ mod position_based;
 mod update;
 
 pub use params::{
-    ClavetParams, IncompressibleParams, PositionBasedParams, PressureLinearSolver, PressureSolver,
-    SphParams,
+    ClavetParams, DivergenceFreeParams, IncompressibleParams, PositionBasedParams,
+    PressureLinearSolver, PressureSolver, SphParams,
 };
 
 use crate::core::boundary::Boundaries;
@@ -61,6 +62,8 @@ crate::stages! {
         /// Non-pressure accelerations (IISPH); XSPH and vorticity confinement
         /// (position-based).
         Viscosity = "viscosity",
+        /// Divergence solve of the divergence-free solver.
+        Divergence = "divergence",
         /// Pressure solve, relaxation displacement or position correction.
         Pressure = "pressure",
         /// Velocities and positions.
@@ -91,6 +94,8 @@ pub struct SphStats {
     pub max_speed: f32,
     /// Pressure iterations of the last substep (1 for Clavet).
     pub pressure_iterations: u32,
+    /// Divergence-solve iterations of the last substep (divergence-free solver).
+    pub divergence_iterations: u32,
     /// Pressure iterations summed over the last update.
     pub pressure_iterations_total: u32,
     /// `true` when `max_substeps` capped the last update (CFL not met).

@@ -3,6 +3,7 @@
 //! selected model ([`Model`]). Adding a solver is one module, one variant.
 
 use super::clavet::Clavet;
+use super::divergence_free::DivergenceFree;
 use super::iisph::Iisph;
 use super::position_based::PositionBased;
 use super::{PressureSolver, SphParams, SphStage, SphStats};
@@ -37,6 +38,7 @@ pub(super) enum Model {
     Clavet(Box<Clavet>),
     Incompressible(Box<Iisph>),
     PositionBased(Box<PositionBased>),
+    DivergenceFree(Box<DivergenceFree>),
 }
 
 impl Model {
@@ -46,6 +48,9 @@ impl Model {
             PressureSolver::Incompressible => Self::Incompressible(Box::new(Iisph::new(p, kernel))),
             PressureSolver::PositionBased => {
                 Self::PositionBased(Box::new(PositionBased::new(p, kernel)))
+            }
+            PressureSolver::DivergenceFree => {
+                Self::DivergenceFree(Box::new(DivergenceFree::new(p, kernel)))
             }
         }
     }
@@ -58,6 +63,7 @@ impl Model {
             (Self::Clavet(_), PressureSolver::Clavet)
                 | (Self::Incompressible(_), PressureSolver::Incompressible)
                 | (Self::PositionBased(_), PressureSolver::PositionBased)
+                | (Self::DivergenceFree(_), PressureSolver::DivergenceFree)
         );
         if same {
             self.get_mut().configure(p, kernel);
@@ -71,6 +77,7 @@ impl Model {
             Self::Clavet(m) => m.as_ref(),
             Self::Incompressible(m) => m.as_ref(),
             Self::PositionBased(m) => m.as_ref(),
+            Self::DivergenceFree(m) => m.as_ref(),
         }
     }
 
@@ -79,6 +86,7 @@ impl Model {
             Self::Clavet(m) => m.as_mut(),
             Self::Incompressible(m) => m.as_mut(),
             Self::PositionBased(m) => m.as_mut(),
+            Self::DivergenceFree(m) => m.as_mut(),
         }
     }
 }
@@ -194,4 +202,51 @@ pub(super) fn coincident_dir(id_i: u32, id_j: u32) -> Vec2 {
     let ang = (hsh >> 8) as f32 * (std::f32::consts::TAU / (1u32 << 24) as f32);
     let d = Vec2::from_angle(ang);
     if id_i < id_j { d } else { -d }
+}
+
+/// The cubic spline and its floored slope for the pair loops, both branches
+/// computed and selected (neighbour distances are unpredictable: a branch per
+/// piece costs more than the arithmetic).
+#[derive(Clone, Copy)]
+pub(super) struct PairKernel {
+    inv_h: f32,
+    sigma: f32,
+    /// `r²` below which a pair counts as coincident.
+    eps2: f32,
+}
+
+impl PairKernel {
+    pub(super) fn new(h: f32) -> Self {
+        Self {
+            inv_h: 1.0 / h,
+            sigma: 40.0 / (7.0 * std::f32::consts::PI * h * h),
+            eps2: (1e-6 * h) * (1e-6 * h),
+        }
+    }
+
+    /// `W(r)` for `r < h`.
+    #[inline(always)]
+    pub(super) fn w(&self, r: f32) -> f32 {
+        let q = r * self.inv_h;
+        let a = 1.0 - q;
+        let inner = 6.0 * (q * q * q - q * q) + 1.0;
+        let outer = 2.0 * a * a * a;
+        self.sigma * if q <= 0.5 { inner } else { outer }
+    }
+
+    /// `∇_i W_ij` with the floored slope for `d = x_i − x_j`, `r² < h²`;
+    /// coincident pairs get a deterministic, antisymmetric direction.
+    #[inline(always)]
+    pub(super) fn grad(&self, d: Vec2, r2: f32, r: f32, ids: (u32, u32)) -> Vec2 {
+        let q = (r * self.inv_h).max(1.0 / 3.0);
+        let a = 1.0 - q;
+        let inner = 6.0 * (3.0 * q * q - 2.0 * q);
+        let outer = -6.0 * a * a;
+        let dw = self.sigma * self.inv_h * if q <= 0.5 { inner } else { outer };
+        if r2 <= self.eps2 {
+            coincident_dir(ids.0, ids.1) * dw
+        } else {
+            d * (dw / r.max(1e-30))
+        }
+    }
 }

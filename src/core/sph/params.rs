@@ -27,6 +27,11 @@ pub enum PressureSolver {
     /// warm-started multipliers. Stable at a few substeps per 1/60 s: the
     /// real-time setting.
     PositionBased,
+    /// Divergence-free SPH (Bender & Koschier 2015, 2017): a divergence solve
+    /// and a constant-density solve per substep, on velocities, warm-started
+    /// and stopped on both the mean and the largest density error: the
+    /// accurate incompressible setting.
+    DivergenceFree,
 }
 
 /// How the incompressible solver solves its pressure equation.
@@ -162,6 +167,43 @@ impl Default for PositionBasedParams {
     }
 }
 
+/// Divergence-free SPH parameters.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct DivergenceFreeParams {
+    /// Kinematic viscosity ν (m²/s); 0 skips the viscosity stage.
+    pub viscosity: f32,
+    /// Target mean compression `mean(max(0, ρ*/ρ₀ − 1))` of the constant-density
+    /// solve (0.001 = 0.1 %).
+    pub density_error: f32,
+    /// Target largest compression `max(ρ*/ρ₀ − 1)` of the same solve (0.02 = 2 %):
+    /// a low mean must not hide a compressed spot.
+    pub density_error_max: f32,
+    /// Target mean `max(0, Dρ/Dt) Δt / ρ₀` of the divergence solve (0.001 = 0.1 %).
+    pub divergence_error: f32,
+    /// Iteration cap of each solve.
+    pub max_iterations: u32,
+    /// Fraction of the last substep's pressures that starts each solve, in [0, 1].
+    pub warm_start: f32,
+    /// CFL number of this solver (a particle moves at most `cfl · h` per
+    /// substep), in (0, 1]; replaces the shared `cfl`.
+    pub cfl: f32,
+}
+
+impl Default for DivergenceFreeParams {
+    fn default() -> Self {
+        Self {
+            viscosity: 1e-3,
+            density_error: 1e-3,
+            density_error_max: 0.02,
+            divergence_error: 1e-3,
+            max_iterations: 100,
+            warm_start: 0.5,
+            cfl: 0.4,
+        }
+    }
+}
+
 /// Everything the SPH solver needs. All quantities in SI units.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -182,6 +224,8 @@ pub struct SphParams {
     pub incompressible: IncompressibleParams,
     /// Position-based solver parameters.
     pub position_based: PositionBasedParams,
+    /// Divergence-free solver parameters.
+    pub divergence_free: DivergenceFreeParams,
     /// CFL number: a particle moves at most `cfl · h` per substep.
     pub cfl: f32,
     /// Fewest substeps per update.
@@ -203,6 +247,7 @@ impl Default for SphParams {
             clavet: ClavetParams::default(),
             incompressible: IncompressibleParams::default(),
             position_based: PositionBasedParams::default(),
+            divergence_free: DivergenceFreeParams::default(),
             cfl: 0.4,
             min_substeps: 1,
             max_substeps: 64,
@@ -297,6 +342,36 @@ impl SphParams {
                 "position_based.cfl",
                 pb.cfl,
                 "a number in (0, 4]",
+            ));
+        }
+        let df = &self.divergence_free;
+        check_range("divergence_free.viscosity", df.viscosity, 0.0, 1e3)?;
+        check_range("divergence_free.density_error", df.density_error, 1e-7, 0.5)?;
+        check_range(
+            "divergence_free.density_error_max",
+            df.density_error_max,
+            1e-7,
+            1.0,
+        )?;
+        check_range(
+            "divergence_free.divergence_error",
+            df.divergence_error,
+            1e-7,
+            0.5,
+        )?;
+        if !(1..=10_000).contains(&df.max_iterations) {
+            return Err(ParamError::new(
+                "divergence_free.max_iterations",
+                df.max_iterations,
+                "1 to 10000",
+            ));
+        }
+        check_range("divergence_free.warm_start", df.warm_start, 0.0, 1.0)?;
+        if !(df.cfl > 0.0 && df.cfl <= 1.0) {
+            return Err(ParamError::new(
+                "divergence_free.cfl",
+                df.cfl,
+                "a number in (0, 1]",
             ));
         }
         check_range("cfl", self.cfl, 1e-3, 1.0)?;

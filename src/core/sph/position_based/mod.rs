@@ -28,7 +28,7 @@
 //! (no pairing instability), and coincident pairs get a deterministic
 //! direction. Every pass is a gather: bit-identical across thread counts.
 
-use super::model::{Fluid, PressureModel, coincident_dir, density_stats};
+use super::model::{Fluid, PairKernel, PressureModel, density_stats};
 use super::{SphParams, SphStage};
 use crate::core::kernel::{CubicSpline, WallVolume, lattice_sum};
 use crate::core::par;
@@ -90,53 +90,6 @@ impl PositionBased {
 #[inline]
 fn slope(kernel: &CubicSpline, r: f32, h: f32) -> f32 {
     kernel.dw(r.max(h * (1.0 / 3.0)))
-}
-
-/// The cubic spline and its floored slope for the pair loops, both branches
-/// computed and selected (neighbour distances are unpredictable: a branch per
-/// piece costs more than the arithmetic).
-#[derive(Clone, Copy)]
-struct PairKernel {
-    inv_h: f32,
-    sigma: f32,
-    /// `r²` below which a pair counts as coincident.
-    eps2: f32,
-}
-
-impl PairKernel {
-    fn new(h: f32) -> Self {
-        Self {
-            inv_h: 1.0 / h,
-            sigma: 40.0 / (7.0 * std::f32::consts::PI * h * h),
-            eps2: (1e-6 * h) * (1e-6 * h),
-        }
-    }
-
-    /// `W(r)` for `r < h`.
-    #[inline(always)]
-    fn w(&self, r: f32) -> f32 {
-        let q = r * self.inv_h;
-        let a = 1.0 - q;
-        let inner = 6.0 * (q * q * q - q * q) + 1.0;
-        let outer = 2.0 * a * a * a;
-        self.sigma * if q <= 0.5 { inner } else { outer }
-    }
-
-    /// `∇_i W_ij` with the floored slope for `d = x_i − x_j`, `r² < h²`;
-    /// coincident pairs get a deterministic, antisymmetric direction.
-    #[inline(always)]
-    fn grad(&self, d: Vec2, r2: f32, r: f32, ids: (u32, u32)) -> Vec2 {
-        let q = (r * self.inv_h).max(1.0 / 3.0);
-        let a = 1.0 - q;
-        let inner = 6.0 * (3.0 * q * q - 2.0 * q);
-        let outer = -6.0 * a * a;
-        let dw = self.sigma * self.inv_h * if q <= 0.5 { inner } else { outer };
-        if r2 <= self.eps2 {
-            coincident_dir(ids.0, ids.1) * dw
-        } else {
-            d * (dw / r.max(1e-30))
-        }
-    }
 }
 
 impl PressureModel for PositionBased {

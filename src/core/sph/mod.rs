@@ -16,10 +16,13 @@
 //! * **PositionBased**: Position Based Fluids (Macklin & Müller 2013), density
 //!   constraints projected on positions by Jacobi iterations, stopped on the
 //!   largest compression; no stiffness, so no stiffness bound on the substep.
+//! * **DivergenceFree**: DFSPH (Bender & Koschier 2015, 2017), a divergence solve
+//!   and a constant-density solve on velocities over a per-substep pair list,
+//!   stopped on the mean and the largest compression: the accurate setting.
 //!
 //! Stages, in the names used by the diagnostics (`fluid/sph/<stage>`):
 //! `emit` (done by the Bevy layer), `predict`, `neighbours`, `density`,
-//! `viscosity`, `pressure`, `integrate`, `walls`.
+//! `viscosity`, `divergence`, `pressure`, `integrate`, `walls`.
 
 mod clavet;
 mod divergence_free;

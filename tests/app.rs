@@ -132,7 +132,7 @@ fn emitter_cap_is_respected() {
 fn invalid_parameters_name_the_field_and_range() {
     let domain = || Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::ONE));
     type Edit = fn(&mut SphParams);
-    let cases: [(Edit, &str); 12] = [
+    let cases: [(Edit, &str); 18] = [
         (|p| p.smoothing_radius = f32::NAN, "smoothing_radius"),
         (|p| p.particle_spacing = -1.0, "particle_spacing"),
         (
@@ -165,6 +165,27 @@ fn invalid_parameters_name_the_field_and_range() {
         (
             |p| p.position_based.max_density_error = -0.01,
             "position_based.max_density_error",
+        ),
+        (
+            |p| p.divergence_free.density_error = 0.0,
+            "divergence_free.density_error",
+        ),
+        (
+            |p| p.divergence_free.density_error_max = f32::NAN,
+            "divergence_free.density_error_max",
+        ),
+        (
+            |p| p.divergence_free.max_iterations = 0,
+            "divergence_free.max_iterations",
+        ),
+        (
+            |p| p.divergence_free.warm_start = -0.5,
+            "divergence_free.warm_start",
+        ),
+        (|p| p.divergence_free.cfl = 2.0, "divergence_free.cfl"),
+        (
+            |p| p.divergence_free.viscosity = f32::INFINITY,
+            "divergence_free.viscosity",
         ),
     ];
     for (edit, field) in cases {

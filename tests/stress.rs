@@ -175,6 +175,11 @@ fn sph_position_based_stress_matrix() {
 }
 
 #[test]
+fn sph_divergence_free_stress_matrix() {
+    particle_matrix("dfsph", || sph(PressureSolver::DivergenceFree));
+}
+
+#[test]
 fn flip_stress_matrix() {
     particle_matrix("flip", || {
         let p = FlipParams {
@@ -229,7 +234,9 @@ fn sph_solvers_switch_live_mid_flow() {
     let order = [
         PressureSolver::PositionBased,
         PressureSolver::Incompressible,
+        PressureSolver::DivergenceFree,
         PressureSolver::PositionBased,
+        PressureSolver::DivergenceFree,
         PressureSolver::Clavet,
         PressureSolver::Incompressible,
         PressureSolver::Clavet,

@@ -5,7 +5,7 @@ use crate::plugin::{Fluid, SolverPaths};
 use bevy::diagnostic::{DiagnosticPath, Diagnostics};
 
 /// Stage timers (ms per update, summed over substeps), in [`SphStage`](crate::core::sph::SphStage) order.
-pub static STAGES: [DiagnosticPath; 7] = crate::stage_paths!("sph"; "predict", "neighbours", "density", "viscosity", "pressure", "integrate", "walls");
+pub static STAGES: [DiagnosticPath; 8] = crate::stage_paths!("sph"; "predict", "neighbours", "density", "viscosity", "divergence", "pressure", "integrate", "walls");
 crate::solver_paths! {
     "sph";
     /// The emitters (ms per update).
@@ -33,7 +33,8 @@ crate::solver_paths! {
     MAX_CFL = "max_cfl",
     /// Max speed (m/s).
     MAX_SPEED = "max_speed",
-    /// Substeps redone shorter since the start (GMRES's `step_error` check).
+    /// Substeps redone shorter since the start (the moved-compression check of
+    /// the incompressible GMRES and divergence-free solvers).
     REJECTED_SUBSTEPS = "rejected_substeps",
 }
 

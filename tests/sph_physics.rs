@@ -100,21 +100,7 @@ fn hydrostatic_column_incompressible() {
     );
     // Pressure: least-squares line p(y) through the interior (away from the
     // floor and the free surface), extrapolated to the floor, against ρ₀ g H.
-    let pr = sph.pressures();
-    let h = p.smoothing_radius;
-    let (mut sx, mut sy, mut sxx, mut sxy, mut c) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
-    for (i, x) in sph.particles.pos.iter().enumerate() {
-        if x.y > h && x.y < depth - 2.0 * h && x.x > h && x.x < w - h {
-            let (a, b) = (x.y as f64, pr[i] as f64);
-            sx += a;
-            sy += b;
-            sxx += a * a;
-            sxy += a * b;
-            c += 1.0;
-        }
-    }
-    let slope = (c * sxy - sx * sy) / (c * sxx - sx * sx);
-    let p_floor = (sy - slope * sx) / c;
+    let (p_floor, slope) = pressure_fit(&sph, w, depth);
     let expect = (p.density * G * depth) as f64;
     println!(
         "p_floor {p_floor} expect {expect} slope {slope} (−ρg = {})",

@@ -95,6 +95,8 @@ struct DensityKrylov {
     gmres: Gmres,
     x: Vec<f64>,
     b: Vec<f64>,
+    /// The solve's right-hand side `ρ* − ρ₀` in every row (`b` holds its active rows).
+    rhs: Vec<f64>,
     y: Vec<f64>,
     minv: Vec<f64>,
     k: Vec<f32>,
@@ -105,7 +107,12 @@ struct DensityKrylov {
 impl DensityKrylov {
     fn memory_bytes(&self) -> usize {
         self.gmres.memory_bytes()
-            + (self.x.capacity() + self.b.capacity() + self.y.capacity() + self.minv.capacity()) * 8
+            + (self.x.capacity()
+                + self.b.capacity()
+                + self.rhs.capacity()
+                + self.y.capacity()
+                + self.minv.capacity())
+                * 8
             + self.k.capacity() * 4
             + self.active.capacity()
             + self.next.capacity()
@@ -469,8 +476,10 @@ impl DivergenceFree {
             // The warm start: the kept pressure as this substep's multiplier, `p Δt / ρ²`.
             let w = (df.warm_start * dt) as f64;
             par::gather(&mut kr.x, |i| w * (pd[i] / (dens[i] * dens[i])) as f64);
-            let rhs = std::mem::take(&mut kr.b);
+            // Kept buffers, no allocation: `rhs` takes the compression, `b` the old `rhs`.
+            std::mem::swap(&mut kr.b, &mut kr.rhs);
             kr.b.resize(n, 0.0);
+            let rhs = &kr.rhs;
             let mut budget = df.max_iterations;
             for _ in 0..PASSES {
                 let active = &kr.active;
@@ -528,7 +537,6 @@ impl DivergenceFree {
                     break;
                 }
             }
-            kr.b = rhs;
             // The velocity change of the projected multipliers (the operator
             // left it in `dv`), and the multipliers as pressures (Pa).
             let x = &kr.x;

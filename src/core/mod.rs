@@ -17,6 +17,7 @@
 //! | [`boundary`] | domain box, parry2d colliders with continuous collision, sinks |
 //! | [`emitter`] | exact-rate particle emitters |
 //! | [`substep`] | the CFL substep partition the particle solvers share |
+//! | [`guard`] | the particle solvers' blow-up guard: per-substep check, replay naming the stage, recovery |
 //! | [`timing`] | stage enums and per-stage timers that the Bevy layer turns into diagnostics |
 //! | [`solver`] | [`solver::FluidSolver`], the interface the Bevy layer drives every solver through |
 //! | [`sph`] | the SPH solver: Clavet double-density relaxation and IISPH |
@@ -28,6 +29,7 @@ pub mod emitter;
 pub mod error;
 pub mod flip;
 pub mod grid;
+pub mod guard;
 pub mod kernel;
 pub mod krylov;
 pub mod lbm;

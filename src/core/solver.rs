@@ -3,6 +3,7 @@
 
 use crate::core::boundary::{Boundaries, Collider, Sink};
 use crate::core::error::ParamError;
+use crate::core::guard::BlowUp;
 use crate::core::timing::{Stage, StageTimes};
 use glam::Vec2;
 use std::fmt;
@@ -21,6 +22,10 @@ pub enum SolverNotice {
         /// Particles removed in this update.
         count: u64,
     },
+    /// The blow-up guard tripped (non-finite values or a speed no sound flow
+    /// reaches): which stage wrote the first bad value and whether redoing
+    /// the update with more substeps held (see [`crate::core::guard`]).
+    BlowUp(BlowUp),
     /// The update held more lattice steps than one update may run: the
     /// fluid's time lags the scene's.
     StepsCapped {
@@ -42,6 +47,7 @@ impl fmt::Display for SolverNotice {
                 f,
                 "instability: {count} particles reached a non-finite state and were removed"
             ),
+            Self::BlowUp(b) => b.fmt(f),
             Self::StepsCapped { needed, ran } => write!(
                 f,
                 "the update needed {needed} lattice steps; ran {ran} (the fluid runs slower than real time)"
@@ -58,8 +64,12 @@ impl SolverNotice {
         capped: bool,
         max_substeps: u32,
         removed: (u64, u64),
+        blow_up: Option<&BlowUp>,
         notices: &mut Vec<SolverNotice>,
     ) {
+        if let Some(b) = blow_up {
+            notices.push(Self::BlowUp(b.clone()));
+        }
         if capped {
             notices.push(Self::SubstepsCapped { max_substeps });
         }

@@ -124,6 +124,11 @@ pub trait Timed: Sized {
         let start = Instant::now();
         let r = f(self);
         self.stage_times().add(stage, start.elapsed());
+        self.after_stage(stage);
         r
     }
+    /// Called after every timed stage: the blow-up guard's probe of a replay
+    /// (see [`crate::core::guard`]); nothing by default.
+    #[inline]
+    fn after_stage(&mut self, _stage: Self::Stage) {}
 }

@@ -45,10 +45,11 @@ pub use params::{Advection, Container, FlipParams, FlipPressure, Transfer, Trans
 
 use crate::core::boundary::Boundaries;
 use crate::core::error::ParamError;
+use crate::core::guard::{self, BadValue, BlowUp, Probe, Snapshot};
 use crate::core::par;
 use crate::core::particles::Particles;
 use crate::core::substep::{CapRule, Substeps};
-use crate::core::timing::{StageTimes, Timed};
+use crate::core::timing::{Stage, StageTimes, Timed};
 use correction::VolumeCorrection;
 use glam::Vec2;
 use grid::{MacGrid, kind_at, rows_mut};
@@ -154,6 +155,10 @@ pub struct FlipStats {
     pub substeps_capped: bool,
     /// Particles removed because their state became non-finite.
     pub nonfinite_removed: u64,
+    /// The blow-up guard's report of the last update, if it tripped.
+    pub blow_up: Option<BlowUp>,
+    /// Updates that tripped the guard since the start.
+    pub blow_ups: u64,
 }
 
 /// The FLIP solver.
@@ -175,6 +180,11 @@ pub struct FlipSolver {
     pressure: Projection,
     pointer: Option<Pointer>,
     initial_volume: Option<f64>,
+    /// The state at the update's start and the per-stage probe of a replay (the blow-up guard).
+    snapshot: Snapshot,
+    probe: Probe,
+    /// Fastest particle ever spawned (m/s): the guard's speed limit allows for it.
+    inflow_speed: f32,
     /// Per-stage wall time of the last update.
     pub timers: StageTimes<FlipStage>,
     /// Measurements of the last update.
@@ -235,6 +245,9 @@ impl FlipSolver {
             pressure: Projection::new(cells),
             pointer: None,
             initial_volume: None,
+            snapshot: Snapshot::default(),
+            probe: Probe::default(),
+            inflow_speed: 0.0,
             timers: StageTimes::default(),
             stats: FlipStats::default(),
         };
@@ -310,6 +323,7 @@ impl FlipSolver {
                 + self.cells.sv.capacity()
                 + self.volume.sd.capacity())
                 * 8
+            + self.snapshot.memory_bytes()
             + (self.cells.of.capacity() + self.cells.order.capacity() + self.cells.su.capacity())
                 * 4
     }
@@ -351,6 +365,7 @@ impl FlipSolver {
     /// Adds one particle.
     pub fn spawn(&mut self, pos: Vec2, vel: Vec2) {
         self.particles.push(pos, vel);
+        self.inflow_speed = self.inflow_speed.max(vel.length());
         if self.params.transfer == Transfer::Apic {
             self.transfer.cx.push(Vec2::ZERO);
             self.transfer.cy.push(Vec2::ZERO);
@@ -404,13 +419,58 @@ impl FlipSolver {
     fn step_inner(&mut self, dt: f32) -> Result<(), ParamError> {
         crate::core::error::check_dt(dt)?;
         self.timers.reset();
+        self.stats.blow_up = None;
+        let p = self.params;
+        let wall = self.boundaries.max_wall_speed(dt);
+        self.stats.reseeded = 0;
+        let d = self.boundaries.domain;
+        // Non-finite input (set through the API) is dropped by the first sort
+        // and counted, not taken for a blow-up.
+        let input_bad = guard::finite_speed(&self.particles).1;
+        let limit = guard::speed_limit(
+            p.gravity,
+            (d.max - d.min).length(),
+            self.inflow_speed,
+            wall,
+            p.cell_size,
+            dt,
+        );
+        self.snapshot.save(
+            &self.particles,
+            &[],
+            &[&self.transfer.cx, &self.transfer.cy],
+        );
+        if let Some(what) = self.substeps(dt, 1, limit, true, input_bad) {
+            self.stats.blow_up = Some(self.recover(dt, what, limit, input_bad));
+            self.stats.blow_ups += 1;
+        }
+        for c in &mut self.boundaries.colliders {
+            c.prev = c.pose;
+        }
+        self.boundaries.set_substep(0.0, 1.0, 0.0);
+        self.stats.total_substeps += self.stats.substeps as u64;
+        Ok(())
+    }
+
+    /// The update's substeps, at least `min_substeps`; with `stop`, returns
+    /// at the first substep that trips the guard (non-finite particles, which
+    /// the next sort removes and counts, or a speed over `limit`).
+    fn substeps(
+        &mut self,
+        dt: f32,
+        min_substeps: u32,
+        limit: f32,
+        stop: bool,
+        input_bad: usize,
+    ) -> Option<BadValue> {
         let p = self.params;
         let wall = self.boundaries.max_wall_speed(dt);
         let mut n = 0u32;
         let mut max_cfl = 0.0f32;
         let mut iters = 0;
-        self.stats.reseeded = 0;
-        let mut steps = Substeps::new(dt, 1, p.max_substeps, CapRule::AfterSplit);
+        let mut tripped = None;
+        let removed = self.stats.nonfinite_removed;
+        let mut steps = Substeps::new(dt, min_substeps, p.max_substeps, CapRule::AfterSplit);
         let mut vmax = self.max_particle_speed().max(wall);
         // The fastest particle's acceleration over the last substep: where a
         // collapse or an impact builds pressure, more than gravity's.
@@ -418,35 +478,120 @@ impl FlipSolver {
         while steps.remaining() {
             let sub = steps.next(self.stable_dt(vmax, accel));
             self.boundaries.set_substep(sub.from, sub.to, sub.dt);
+            self.probe.substep = n;
+            self.probe.dt = sub.dt;
             self.substep(sub.dt);
             steps.take(&sub);
             let before = vmax;
-            vmax = self.max_particle_speed().max(wall);
+            let fastest = self.max_particle_speed();
+            vmax = fastest.max(wall);
             accel = ((vmax - before) / sub.dt).max(0.0);
             max_cfl = max_cfl.max(self.stats.advection_cfl);
             iters += self.stats.pressure_iterations;
             n += 1;
             self.stats.last_dt = sub.dt;
+            if tripped.is_none() {
+                let bad = (self.stats.nonfinite_removed - removed).saturating_sub(input_bad as u64);
+                if bad > 0 {
+                    tripped = Some(BadValue::NonFinite {
+                        count: bad as usize,
+                    });
+                } else if fastest > limit {
+                    tripped = Some(BadValue::Speed {
+                        speed: fastest,
+                        limit,
+                    });
+                }
+            }
+            if stop && (tripped.is_some() || self.probe.first.is_some()) {
+                break;
+            }
+        }
+        // What the last substep left non-finite, before the measurement's sort drops it.
+        if tripped.is_none() {
+            tripped = guard::check(&self.particles, &[], f32::INFINITY);
+        }
+        if !(stop && tripped.is_some()) {
+            self.boundaries.set_substep(0.0, 1.0, 0.0);
+            self.timed(FlipStage::Measure, Self::measure);
+            // On the measurement's fresh sort.
+            if p.separation > 0.0 {
+                self.timed(FlipStage::Separation, Self::separation);
+            }
+            // Once per update, on the measurement's fresh sort.
+            if p.reseed {
+                self.timed(FlipStage::Reseed, Self::reseed);
+            }
+            if tripped.is_none() {
+                tripped = guard::check(&self.particles, &[], limit);
+            }
         }
         self.stats.substeps_capped = steps.capped();
-        for c in &mut self.boundaries.colliders {
-            c.prev = c.pose;
-        }
-        self.boundaries.set_substep(0.0, 1.0, 0.0);
-        self.timed(FlipStage::Measure, Self::measure);
-        // On the measurement's fresh sort.
-        if p.separation > 0.0 {
-            self.timed(FlipStage::Separation, Self::separation);
-        }
-        // Once per update, on the measurement's fresh sort.
-        if p.reseed {
-            self.timed(FlipStage::Reseed, Self::reseed);
-        }
         self.stats.substeps = n;
-        self.stats.total_substeps += n as u64;
         self.stats.max_cfl = max_cfl;
         self.stats.pressure_iterations_total = iters;
-        Ok(())
+        tripped
+    }
+
+    /// After a tripped guard: the replay that names the stage, the update
+    /// redone with 4× the substeps, and if that trips too, the update kept
+    /// with its speeds clamped (see [`crate::core::guard`]).
+    fn recover(&mut self, dt: f32, what: BadValue, limit: f32, input_bad: usize) -> BlowUp {
+        let p = self.params;
+        let taken = self.stats.substeps.max(1);
+        self.restore_snapshot();
+        self.probe = Probe {
+            on: true,
+            limit,
+            ..Probe::default()
+        };
+        self.substeps(dt, 1, limit, true, input_bad);
+        let first = self.probe.first.take();
+        self.probe.on = false;
+        let retry = taken.saturating_mul(4).clamp(1, p.max_substeps);
+        self.restore_snapshot();
+        let recovered = self.substeps(dt, retry, limit, false, input_bad).is_none();
+        if !recovered {
+            guard::clamp_speeds(&mut self.particles.vel, 0.25 * limit);
+        }
+        BlowUp {
+            what,
+            stage: first.map(|f| f.0),
+            substep: first.map_or(0, |f| f.1),
+            recovered,
+            substeps: self.stats.substeps,
+        }
+    }
+
+    /// The particles and APIC rows of the update's start; the projection's
+    /// and the volume correction's warm starts are dropped (they may hold
+    /// the blow-up's values).
+    fn restore_snapshot(&mut self) {
+        self.snapshot.restore(
+            &mut self.particles,
+            &mut [],
+            &mut [&mut self.transfer.cx, &mut self.transfer.cy],
+        );
+        self.pressure.phi.fill(0.0);
+        self.volume.psi.fill(0.0);
+        self.transfer.k1_ready = false;
+    }
+
+    /// The guard's check after `stage` while replaying: the face velocities,
+    /// then the particles.
+    fn probe_stage(&mut self, stage: FlipStage) {
+        if !self.probe.on || self.probe.first.is_some() {
+            return;
+        }
+        let (u, v) = (&self.grid.u, &self.grid.v);
+        let bad =
+            par::count(u.len(), |i| !u[i].is_finite()) + par::count(v.len(), |i| !v[i].is_finite());
+        if bad > 0 {
+            let sub = self.probe.substep;
+            self.probe.first = Some((stage.name(), sub, BadValue::NonFinite { count: bad }));
+        } else {
+            self.probe.check(stage.name(), &self.particles, &[]);
+        }
     }
 
     /// One substep of length `dt`: the stages in order, each timed once.

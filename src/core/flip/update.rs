@@ -12,6 +12,9 @@ impl Timed for FlipSolver {
     fn stage_times(&mut self) -> &mut StageTimes<FlipStage> {
         &mut self.timers
     }
+    fn after_stage(&mut self, stage: FlipStage) {
+        self.probe_stage(stage);
+    }
 }
 
 impl FluidSolver for FlipSolver {
@@ -71,6 +74,7 @@ impl FluidSolver for FlipSolver {
             self.stats.substeps_capped,
             self.params.max_substeps,
             (removed, self.stats.nonfinite_removed),
+            self.stats.blow_up.as_ref(),
             notices,
         );
         Ok(())

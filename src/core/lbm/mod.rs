@@ -37,7 +37,7 @@ pub use params::{Collision, LbmEdge, LbmModel, LbmParams, Limiter, Profile, Shal
 
 use crate::core::boundary::Collider;
 use crate::core::error::ParamError;
-use crate::core::timing::{StageTimes, Timed};
+use crate::core::timing::{Stage, StageTimes, Timed};
 use front::{FINITE_VOLUME, Front, LINKED};
 use glam::Vec2;
 use kernel::{C, Collide, OPP, W, collide, cxy, equilibrium, equilibrium_shifted, for_links};
@@ -109,11 +109,15 @@ pub struct LbmStats {
 /// A rejected step: the state before it is kept.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error(
-    "LBM step {step} unstable: {nonfinite} non-finite values, min density/depth {min_value}, max Mach/Froude {max_number}; state kept from the previous step"
+    "LBM step {step} unstable: {nonfinite} non-finite values, min density/depth {min_value}, max Mach/Froude {max_number}, first written by stage `{stage}`; state kept from the previous step"
 )]
 pub struct LbmUnstable {
     /// Step index.
     pub step: u64,
+    /// The stage (its profiler row) that first wrote a bad value, in run
+    /// order: `collide_stream` (the kernel and the edge fix-ups), `front`
+    /// (the wet/dry front) or `forces` (the interpolated wall links).
+    pub stage: &'static str,
     /// Non-finite values.
     pub nonfinite: usize,
     /// Smallest density or depth.
@@ -480,6 +484,24 @@ impl LbmSolver {
             (true, true, false) => run!(true, true, false),
             (true, true, true) => run!(true, true, true),
         };
+        // Which stage wrote the first bad value, for the report of a rejected step.
+        let front_on = self.front.active;
+        let bad = |r: &NodeStats| {
+            r.nonfinite > 0 || (r.fluid > 0 && (r.min < 0.0 || (r.min == 0.0 && !front_on)))
+        };
+        let kernel_rows = rows.len() - front_on as usize;
+        let stage = if rows[..kernel_rows].iter().any(bad) {
+            LbmStage::CollideStream
+        } else if rows[kernel_rows..].iter().any(bad) {
+            LbmStage::Front
+        } else if edge_bad > 0 {
+            LbmStage::CollideStream
+        } else if bad(&walls) {
+            LbmStage::Forces
+        } else {
+            // Only the open edge columns that `measure` adds: the edge fix-ups.
+            LbmStage::CollideStream
+        };
         rows.push(walls);
         if !self.solids.links.is_empty() && !self.params.interpolated_walls {
             // Reads the pre-step populations (A).
@@ -499,6 +521,7 @@ impl LbmSolver {
             self.stats.nonfinite = st.nonfinite;
             return Err(LbmUnstable {
                 step: steps,
+                stage: stage.name(),
                 nonfinite: st.nonfinite,
                 min_value: st.min_value,
                 max_number: st.max_number,

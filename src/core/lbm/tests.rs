@@ -197,5 +197,7 @@ fn a_step_left_non_finite_by_an_edge_is_rejected_and_the_state_kept_finite() {
     s.params.edges[1] = LbmEdge::Pressure { value: 3.4e38 };
     let err = s.step().unwrap_err();
     assert!(err.nonfinite > 0, "{err}");
+    // The edge fix-ups are part of the `collide_stream` row; the kernel rows were sound.
+    assert_eq!(err.stage, "collide_stream", "{err}");
     assert_eq!(s.nonfinite(), 0, "the kept state holds non-finite values");
 }

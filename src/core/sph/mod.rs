@@ -40,6 +40,7 @@ pub use params::{
 use crate::core::boundary::Boundaries;
 use crate::core::error::ParamError;
 use crate::core::grid::NeighbourGrid;
+use crate::core::guard::{self, BadValue, BlowUp, Probe, Snapshot};
 use crate::core::kernel::CubicSpline;
 use crate::core::limits::MAX_PARTICLES;
 use crate::core::par;
@@ -107,6 +108,10 @@ pub struct SphStats {
     pub rejected_substeps: u64,
     /// Particles removed because their state became non-finite (instability).
     pub nonfinite_removed: u64,
+    /// The blow-up guard's report of the last update, if it tripped.
+    pub blow_up: Option<BlowUp>,
+    /// Updates that tripped the guard since the start.
+    pub blow_ups: u64,
 }
 
 /// The SPH solver: particles, neighbour grid, boundaries, the shared per-particle
@@ -131,6 +136,11 @@ pub struct SphSolver {
     sf: Vec<f32>,
     su: Vec<u32>,
     model: Model,
+    /// The state at the update's start and the per-stage probe of a replay (the blow-up guard).
+    snapshot: Snapshot,
+    probe: Probe,
+    /// Fastest particle ever spawned (m/s): the guard's speed limit allows for it.
+    inflow_speed: f32,
     /// [`Self::measured_compression`]'s wall table and grid, kept between calls.
     measure: Option<(crate::core::kernel::WallVolume, NeighbourGrid)>,
     /// Per-stage wall time of the last update.
@@ -168,6 +178,9 @@ impl SphSolver {
             sf: Vec::new(),
             su: Vec::new(),
             model: Model::new(&params, &kernel),
+            snapshot: Snapshot::default(),
+            probe: Probe::default(),
+            inflow_speed: 0.0,
             measure: None,
             timers: StageTimes::default(),
             stats: SphStats::default(),
@@ -194,6 +207,7 @@ impl SphSolver {
     /// Adds a particle.
     pub fn spawn(&mut self, pos: Vec2, vel: Vec2) {
         self.particles.push(pos, vel);
+        self.inflow_speed = self.inflow_speed.max(vel.length());
     }
 
     /// Fills the rectangle `[min, max]`, clipped to the domain box, with
@@ -311,6 +325,7 @@ impl SphSolver {
             + self.nbrs.capacity() * 2
             + self.su.capacity() * 4
             + self.model.get().memory_bytes()
+            + self.snapshot.memory_bytes()
     }
 
     /// Largest particle speed.
@@ -338,17 +353,52 @@ impl SphSolver {
     fn step_inner(&mut self, dt: f32) -> Result<(), ParamError> {
         crate::core::error::check_dt(dt)?;
         self.timers.reset();
+        self.stats.blow_up = None;
+        // Non-finite input (set through the API) is dropped and counted, not
+        // taken for a blow-up.
+        self.remove_nonfinite();
         self.wall_speed = self.boundaries.max_wall_speed(dt);
+        let p = self.params;
+        let d = self.boundaries.domain;
+        let limit = guard::speed_limit(
+            p.gravity,
+            (d.max - d.min).length(),
+            self.inflow_speed,
+            self.wall_speed,
+            p.smoothing_radius,
+            dt,
+        );
+        self.snapshot.save(&self.particles, &[&self.press], &[]);
+        if let Some(what) = self.substeps(dt, p.min_substeps, limit, true) {
+            self.stats.blow_up = Some(self.recover(dt, what, limit));
+            self.stats.blow_ups += 1;
+        }
+        for c in &mut self.boundaries.colliders {
+            c.prev = c.pose;
+        }
+        self.wall_speed = 0.0;
+        self.boundaries.set_substep(0.0, 1.0, 0.0);
+        self.stats.total_substeps += self.stats.substeps as u64;
+        Ok(())
+    }
+
+    /// The update's substeps, at least `min_substeps`; with `stop`, returns
+    /// at the first substep that trips the guard (non-finite values, or a
+    /// speed over `limit`).
+    fn substeps(&mut self, dt: f32, min_substeps: u32, limit: f32, stop: bool) -> Option<BadValue> {
         let p = self.params;
         let mut n = 0u32;
         let mut max_cfl = 0.0f32;
         let mut iters = 0u32;
-        let mut steps = Substeps::new(dt, p.min_substeps, p.max_substeps, CapRule::BeforeSplit);
+        let mut tripped = None;
+        let mut steps = Substeps::new(dt, min_substeps, p.max_substeps, CapRule::BeforeSplit);
         // The speed measured after each substep bounds the next one.
         let mut vmax = self.max_speed();
         while steps.remaining() {
             let sub = steps.next(self.stable_dt(vmax));
             self.boundaries.set_substep(sub.from, sub.to, sub.dt);
+            self.probe.substep = n;
+            self.probe.dt = sub.dt;
             // Past the cap the CFL bound cannot be met by shorter steps: the
             // displacement per substep is bounded instead.
             let speed_cap = if sub.capped {
@@ -356,6 +406,7 @@ impl SphSolver {
             } else {
                 f32::INFINITY
             };
+            let removed = self.stats.nonfinite_removed;
             if !self.try_substep(sub.dt, sub.dt > steps.min_dt(), speed_cap) {
                 // Rejected before it moved anything: the model bounds the retry.
                 self.stats.rejected_substeps += 1;
@@ -368,18 +419,66 @@ impl SphSolver {
             n += 1;
             self.stats.last_dt = sub.dt;
             self.stats.max_speed = vmax;
+            let bad = self.stats.nonfinite_removed - removed;
+            if tripped.is_none() {
+                if bad > 0 {
+                    tripped = Some(BadValue::NonFinite {
+                        count: bad as usize,
+                    });
+                } else if vmax > limit {
+                    tripped = Some(BadValue::Speed { speed: vmax, limit });
+                }
+            }
+            if stop && (tripped.is_some() || self.probe.first.is_some()) {
+                break;
+            }
         }
         self.stats.substeps_capped = steps.capped();
-        for c in &mut self.boundaries.colliders {
-            c.prev = c.pose;
-        }
-        self.wall_speed = 0.0;
-        self.boundaries.set_substep(0.0, 1.0, 0.0);
         self.stats.substeps = n;
-        self.stats.total_substeps += n as u64;
         self.stats.max_cfl = max_cfl;
         self.stats.pressure_iterations_total = iters;
-        Ok(())
+        tripped
+    }
+
+    /// After a tripped guard: the replay that names the stage, the update
+    /// redone with 4× the substeps, and if that trips too, the update kept
+    /// with its speeds clamped (see [`crate::core::guard`]).
+    fn recover(&mut self, dt: f32, what: BadValue, limit: f32) -> BlowUp {
+        let p = self.params;
+        let taken = self.stats.substeps.max(1);
+        self.restore_snapshot();
+        self.probe = Probe {
+            on: true,
+            limit,
+            ..Probe::default()
+        };
+        self.substeps(dt, p.min_substeps, limit, true);
+        let first = self.probe.first.take();
+        self.probe.on = false;
+        let retry = taken
+            .saturating_mul(4)
+            .clamp(p.min_substeps, p.max_substeps);
+        self.restore_snapshot();
+        let recovered = self.substeps(dt, retry, limit, false).is_none();
+        if !recovered {
+            guard::clamp_speeds(&mut self.particles.vel, 0.25 * limit);
+        }
+        BlowUp {
+            what,
+            stage: first.map(|f| f.0),
+            substep: first.map_or(0, |f| f.1),
+            recovered,
+            substeps: self.stats.substeps,
+        }
+    }
+
+    /// The particles and pressures of the update's start; the models' other
+    /// warm starts are dropped (they may hold the blow-up's values).
+    fn restore_snapshot(&mut self) {
+        self.snapshot
+            .restore(&mut self.particles, &mut [&mut self.press], &mut []);
+        self.prev.clear();
+        self.model.get_mut().forget();
     }
 
     /// One substep of length `dt` with the selected solver.
@@ -422,6 +521,7 @@ impl SphSolver {
                 su: &mut self.su,
                 timers: &mut self.timers,
                 stats: &mut self.stats,
+                probe: &mut self.probe,
             },
         )
     }

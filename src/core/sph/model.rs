@@ -9,6 +9,7 @@ use super::position_based::PositionBased;
 use super::{PressureSolver, SphParams, SphStage, SphStats};
 use crate::core::boundary::Boundaries;
 use crate::core::grid::NeighbourGrid;
+use crate::core::guard::Probe;
 use crate::core::kernel::CubicSpline;
 use crate::core::par;
 use crate::core::particles::Particles;
@@ -30,6 +31,9 @@ pub(super) trait PressureModel {
     fn density_scale(&self, p: &SphParams) -> Option<f32>;
     /// Bytes held by the model's own buffers.
     fn memory_bytes(&self) -> usize;
+    /// Drops the warm starts kept from earlier substeps (the blow-up guard's
+    /// restore: they may hold the values of the update it undoes).
+    fn forget(&mut self) {}
 }
 
 /// The selected pressure model.
@@ -114,7 +118,36 @@ pub(super) struct Fluid<'a> {
     pub su: &'a mut Vec<u32>,
     pub timers: &'a mut StageTimes<SphStage>,
     pub stats: &'a mut SphStats,
+    /// The blow-up guard's per-stage check (on only while replaying).
+    pub probe: &'a mut Probe,
 }
+
+/// The blow-up guard's check after a stage, when replaying (else one branch):
+/// `probe!(f, SphStage::Pressure)`. A macro, so that it borrows only the fields
+/// it reads and fits between a model's stages while their borrows live.
+macro_rules! probe {
+    ($f:expr, $stage:expr) => {
+        if $f.probe.on {
+            let fields: [&[f32]; 2] = [&$f.dens[..], &$f.press[..]];
+            $f.probe.check(
+                $crate::core::timing::Stage::name($stage),
+                &*$f.particles,
+                &fields,
+            );
+        }
+    };
+    // A position correction: the displacement since the substep's start is a speed too.
+    ($f:expr, $stage:expr, moved) => {
+        if $f.probe.on {
+            $f.probe.check_moved(
+                $crate::core::timing::Stage::name($stage),
+                &*$f.particles,
+                &$f.prev[..],
+            );
+        }
+    };
+}
+pub(super) use probe;
 
 impl Fluid<'_> {
     /// Builds the grid, drops dead particles and reorders every live buffer.
@@ -146,6 +179,7 @@ impl Fluid<'_> {
         let n = self.particles.len();
         self.prev.resize(n, Vec2::ZERO);
         self.press.resize(n, 0.0);
+        probe!(self, SphStage::Neighbours);
     }
 }
 
@@ -170,6 +204,7 @@ impl Fluid<'_> {
                 *v = nv;
             });
         });
+        probe!(self, SphStage::Walls);
     }
 }
 

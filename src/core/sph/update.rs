@@ -76,6 +76,7 @@ impl FluidSolver for SphSolver {
             self.stats.substeps_capped,
             self.params.max_substeps,
             (removed, self.stats.nonfinite_removed),
+            self.stats.blow_up.as_ref(),
             notices,
         );
         Ok(())

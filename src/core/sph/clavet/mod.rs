@@ -12,7 +12,7 @@
 
 mod lanes;
 
-use super::model::{Fluid, PressureModel, coincident_dir, density_stats};
+use super::model::{Fluid, PressureModel, coincident_dir, density_stats, probe};
 use super::{SphParams, SphStage};
 use crate::core::kernel::{CubicSpline, WallTable};
 use crate::core::par;
@@ -103,6 +103,7 @@ impl PressureModel for Clavet {
                 });
             });
         }
+        probe!(f, SphStage::Predict);
         f.sort();
         let n = f.particles.len();
         f.dens.resize(n, 0.0);
@@ -198,6 +199,7 @@ impl PressureModel for Clavet {
             });
         }
         density_stats(f.stats, f.nbrs, f.dens, rest);
+        probe!(f, SphStage::Density);
         // Relaxation displacement (into sv as the new positions).
         {
             let press = &*f.press;
@@ -230,6 +232,7 @@ impl PressureModel for Clavet {
             });
         }
         std::mem::swap(&mut f.particles.pos, f.sv);
+        probe!(f, SphStage::Pressure, moved);
         // Velocities from the displacement, then walls.
         {
             let parts = &mut *f.particles;
@@ -240,6 +243,7 @@ impl PressureModel for Clavet {
                 });
             });
         }
+        probe!(f, SphStage::Integrate);
         f.walls(dt);
         f.stats.pressure_iterations = 1;
         true

@@ -23,7 +23,7 @@
 //! thread counts.
 
 use super::iisph::viscosity_eps;
-use super::model::{Fluid, PairKernel, PressureModel, density_stats};
+use super::model::{Fluid, PairKernel, PressureModel, density_stats, probe};
 use super::{SphParams, SphStage};
 use crate::core::kernel::{CubicSpline, WallVolume, lattice_sum};
 use crate::core::krylov::Gmres;
@@ -201,6 +201,11 @@ impl PressureModel for DivergenceFree {
                 * 4
     }
 
+    fn forget(&mut self) {
+        self.kdiv.clear();
+        self.pdens.clear();
+    }
+
     fn substep(&mut self, f: &mut Fluid<'_>, dt: f32, may_reject: bool, speed_cap: f32) -> bool {
         f.sort();
         // The divergence multipliers follow their particles through the sort.
@@ -228,13 +233,17 @@ impl PressureModel for DivergenceFree {
         f.nbrs.resize(n, 0);
 
         self.density(f);
+        probe!(f, SphStage::Density);
         let df = f.params.divergence_free;
         // The velocities before the solves, for a rejected substep.
         self.saved.clear();
         self.saved.extend_from_slice(&f.particles.vel);
         f.stats.divergence_iterations = self.divergence(f, dt);
+        probe!(f, SphStage::Divergence);
         self.viscosity(f, dt);
+        probe!(f, SphStage::Viscosity);
         let iters = self.pressure(f, dt);
+        probe!(f, SphStage::Pressure);
         f.stats.pressure_iterations = iters;
         // The solve's densities are first order in Δt: the moved particles
         // are measured before anything moves, and a substep that would leave
@@ -256,6 +265,7 @@ impl PressureModel for DivergenceFree {
             self.solve_dt = f32::INFINITY;
         }
         self.integrate(f, dt, speed_cap);
+        probe!(f, SphStage::Integrate);
         f.walls(dt);
         true
     }

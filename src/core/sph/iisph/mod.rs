@@ -27,7 +27,7 @@
 
 mod gmres;
 
-use super::model::{Fluid, PressureModel, density_stats};
+use super::model::{Fluid, PressureModel, density_stats, probe};
 use super::{PressureLinearSolver, SphParams, SphStage};
 use crate::core::grid::NeighbourGrid;
 use crate::core::kernel::{CubicSpline, WallVolume};
@@ -199,6 +199,7 @@ impl PressureModel for Iisph {
             });
         }
         density_stats(&mut *f.stats, &*f.nbrs, &*f.dens, rho0);
+        probe!(f, SphStage::Density);
         let dens = &*f.dens;
         let bgrad = &self.bgrad;
         // Non-pressure accelerations: gravity and laminar viscosity.
@@ -295,6 +296,7 @@ impl PressureModel for Iisph {
                     });
             });
         }
+        probe!(f, SphStage::Viscosity);
         let mut iters = 0;
         if gmres {
             iters = self.gmres_solve(f, dt);
@@ -365,6 +367,7 @@ impl PressureModel for Iisph {
                 pressure_acceleration(accp, press, pos, dens, bgrad, grid, &kernel, m, rho0, h2);
             });
         }
+        probe!(f, SphStage::Pressure);
         // Integrate and resolve walls.
         let vadv = &self.vadv;
         {
@@ -387,6 +390,7 @@ impl PressureModel for Iisph {
                 });
             });
         }
+        probe!(f, SphStage::Integrate);
         f.walls(dt);
         f.stats.pressure_iterations = iters;
         // Jacobi's convergence-driven step control: an unconverged solve leaves

@@ -28,7 +28,7 @@
 //! (no pairing instability), and coincident pairs get a deterministic
 //! direction. Every pass is a gather: bit-identical across thread counts.
 
-use super::model::{Fluid, PairKernel, PressureModel, density_stats};
+use super::model::{Fluid, PairKernel, PressureModel, density_stats, probe};
 use super::{SphParams, SphStage};
 use crate::core::kernel::{CubicSpline, WallVolume, lattice_sum};
 use crate::core::par;
@@ -129,8 +129,13 @@ impl PressureModel for PositionBased {
             + (self.bgrad.capacity() + self.accp.capacity() + self.vel.capacity()) * 8
     }
 
+    fn forget(&mut self) {
+        self.accp.clear();
+    }
+
     fn substep(&mut self, f: &mut Fluid<'_>, dt: f32, _may_reject: bool, speed_cap: f32) -> bool {
         self.predict(f, dt);
+        probe!(f, SphStage::Predict);
         f.sort();
         let n = f.particles.len();
         f.dens.resize(n, 0.0);
@@ -150,11 +155,13 @@ impl PressureModel for PositionBased {
         let mut done = 0;
         while done < pb.iterations {
             let err = self.density(f);
+            probe!(f, SphStage::Density);
             done += 1;
             // Stopping early on the largest compression, never on the mean: a
             // low mean hides a compressed floor.
             let last = done == pb.iterations || err <= pb.max_density_error;
             self.pressure(f, dt, last);
+            probe!(f, SphStage::Pressure, moved);
             if last {
                 break;
             }
@@ -167,8 +174,10 @@ impl PressureModel for PositionBased {
             par::gather(f.press, |i| k * lambda[i]);
         }
         self.integrate(f, dt, speed_cap);
+        probe!(f, SphStage::Integrate);
         f.walls(dt);
         self.viscosity(f, dt);
+        probe!(f, SphStage::Viscosity);
         true
     }
 }

@@ -1,0 +1,185 @@
+//! The blow-up guard (`core::guard`): a run pushed past its stability limit
+//! trips it, the replay names the stage that first wrote a bad value, the
+//! update is redone with more substeps or kept with its speeds clamped, the
+//! problem is reported, and the state never holds a NaN or leaves the box.
+//! A sound run never trips it, and non-finite input set through the API is
+//! dropped and counted, not taken for a blow-up.
+
+use bevy_fluid::core::boundary::{Boundaries, DomainBox};
+use bevy_fluid::core::flip::{FlipParams, FlipSolver};
+use bevy_fluid::core::guard::{BadValue, BlowUp};
+use bevy_fluid::core::particles::Particles;
+use bevy_fluid::core::solver::{FluidSolver, SolverNotice};
+use bevy_fluid::core::sph::{ClavetParams, PressureSolver, SphParams, SphSolver};
+use glam::Vec2;
+
+const BOX: Vec2 = Vec2::new(1.0, 0.6);
+const DT: f32 = 1.0 / 60.0;
+
+fn boundaries() -> Boundaries {
+    Boundaries::new(DomainBox::closed(Vec2::ZERO, BOX))
+}
+
+fn sph(p: SphParams) -> SphSolver {
+    let mut s = SphSolver::new(p, boundaries()).unwrap();
+    s.fill_rect(Vec2::ZERO, Vec2::new(0.3, 0.3), Vec2::ZERO);
+    s
+}
+
+fn flip(p: FlipParams) -> FlipSolver {
+    let mut s = FlipSolver::new(p, boundaries()).unwrap();
+    s.fill_rect(Vec2::ZERO, Vec2::new(0.3, 0.3), Vec2::ZERO);
+    s
+}
+
+fn blow_ups(notices: &[SolverNotice]) -> Vec<&BlowUp> {
+    notices
+        .iter()
+        .filter_map(|n| match n {
+            SolverNotice::BlowUp(b) => Some(b),
+            _ => None,
+        })
+        .collect()
+}
+
+/// Finite, `n` of them, inside the box, none faster than `vmax`.
+fn sound(p: &Particles, n: usize, vmax: f32, what: &str) {
+    assert_eq!(p.len(), n, "{what}: particle count");
+    for (x, v) in p.pos.iter().zip(&p.vel) {
+        assert!(x.is_finite() && v.is_finite(), "{what}: {x} {v}");
+        assert!(
+            x.cmpge(Vec2::ZERO).all() && x.cmple(BOX).all(),
+            "{what}: outside the box at {x}"
+        );
+        assert!(v.length() <= vmax, "{what}: {} m/s", v.length());
+    }
+}
+
+#[test]
+fn sound_runs_never_trip_the_guard() {
+    for solver in [
+        PressureSolver::Clavet,
+        PressureSolver::Incompressible,
+        PressureSolver::PositionBased,
+        PressureSolver::DivergenceFree,
+    ] {
+        let h = if solver == PressureSolver::Incompressible {
+            0.04
+        } else {
+            0.05
+        };
+        let mut s = sph(SphParams {
+            solver,
+            smoothing_radius: h,
+            ..Default::default()
+        });
+        let mut notices = Vec::new();
+        for _ in 0..60 {
+            s.update(DT, &mut notices).unwrap();
+        }
+        assert_eq!(s.stats.blow_ups, 0, "{solver:?}: {:?}", blow_ups(&notices));
+        assert!(blow_ups(&notices).is_empty());
+    }
+    let mut f = flip(FlipParams::default());
+    let mut notices = Vec::new();
+    for _ in 0..60 {
+        f.update(DT, &mut notices).unwrap();
+    }
+    assert_eq!(f.stats.blow_ups, 0, "flip: {:?}", blow_ups(&notices));
+}
+
+/// Clavet at 100× its default stiffness, held to 4 substeps per update (its
+/// stiffness bound asks for ~300): the relaxation throws particles at 170 m/s
+/// in the first substep.
+#[test]
+fn clavet_past_its_stiffness_bound_is_caught_named_and_bounded() {
+    let mut s = sph(SphParams {
+        clavet: ClavetParams {
+            stiffness: 2e4,
+            near_stiffness: 2e3,
+            ..Default::default()
+        },
+        max_substeps: 4,
+        ..Default::default()
+    });
+    let n = s.particles.len();
+    // 4 (√(2 g |box|) + 0 + 0) + 10 h / Δt, the guard's limit for this scene.
+    let limit = 4.0 * (2.0 * 9.81 * BOX.length()).sqrt() + 10.0 * 0.05 / DT;
+    let mut notices = Vec::new();
+    s.update(DT, &mut notices).unwrap();
+    let b = blow_ups(&notices);
+    assert_eq!(b.len(), 1, "{notices:?}");
+    let b = b[0];
+    assert_eq!(b.stage, Some("pressure"), "{b}");
+    assert_eq!(b.substep, 0, "{b}");
+    assert!(
+        matches!(b.what, BadValue::Speed { speed, limit: l } if speed > l && (l - limit).abs() < 1e-3 * limit),
+        "{b}"
+    );
+    // Capped at 4: no longer update to retry with, so it is kept, clamped.
+    assert!(!b.recovered && b.substeps == 4, "{b}");
+    assert!(notices.contains(&SolverNotice::SubstepsCapped { max_substeps: 4 }));
+    sound(
+        &s.particles,
+        n,
+        0.25 * limit * 1.0001,
+        "after the first update",
+    );
+    for u in 1..30 {
+        let mut notices = Vec::new();
+        s.update(DT, &mut notices).unwrap();
+        sound(&s.particles, n, limit, &format!("update {u}"));
+    }
+    assert!(s.stats.blow_ups >= 1);
+}
+
+/// FLIP under 10⁴ m/s² of gravity in one substep of a 1/60 s update at CFL 5:
+/// the grid-to-particle transfer hands particles speeds past four times the
+/// free-fall speed across the box.
+#[test]
+fn flip_past_its_step_bound_is_caught_named_and_bounded() {
+    let g = 1e4;
+    let mut f = flip(FlipParams {
+        gravity: Vec2::new(0.0, -g),
+        cfl: 5.0,
+        max_substeps: 1,
+        ..Default::default()
+    });
+    let n = f.particles.len();
+    let limit = 4.0 * (2.0 * g * BOX.length()).sqrt() + 10.0 * f.params().cell_size / DT;
+    let mut all = Vec::new();
+    for u in 0..30 {
+        let mut notices = Vec::new();
+        f.update(DT, &mut notices).unwrap();
+        sound(&f.particles, n, limit, &format!("update {u}"));
+        all.extend(notices);
+    }
+    let b = blow_ups(&all);
+    assert!(!b.is_empty(), "no blow-up caught");
+    for b in b {
+        assert_eq!(b.stage, Some("g2p"), "{b}");
+        assert!(!b.recovered, "{b}");
+    }
+}
+
+#[test]
+fn non_finite_input_is_dropped_and_counted_not_taken_for_a_blow_up() {
+    let mut s = sph(SphParams::default());
+    let n = s.particles.len();
+    s.particles.vel[3] = Vec2::new(f32::NAN, 0.0);
+    s.particles.pos[7] = Vec2::new(0.1, f32::INFINITY);
+    let mut notices = Vec::new();
+    s.update(DT, &mut notices).unwrap();
+    assert!(blow_ups(&notices).is_empty(), "{notices:?}");
+    assert!(notices.contains(&SolverNotice::NonFiniteRemoved { count: 2 }));
+    sound(&s.particles, n - 2, 10.0, "sph");
+
+    let mut f = flip(FlipParams::default());
+    let n = f.particles.len();
+    f.particles.vel[3] = Vec2::new(f32::NAN, 0.0);
+    let mut notices = Vec::new();
+    f.update(DT, &mut notices).unwrap();
+    assert!(blow_ups(&notices).is_empty(), "{notices:?}");
+    assert!(notices.contains(&SolverNotice::NonFiniteRemoved { count: 1 }));
+    sound(&f.particles, n - 1, 10.0, "flip");
+}

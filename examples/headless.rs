@@ -2,7 +2,11 @@
 //! problem the solver reported. Exits 1 on a bad scene or output path, 3 when
 //! the run ended frozen or with non-finite values (see [`bevy_fluid::headless`]).
 //!
-//! `cargo run --release --example headless -- --scene assets/scenes/sph_dam_break_50k.ron --steps 100 [--threads 2] [--json out.json] [--dump particles.csv]`
+//! `cargo run --release --example headless -- --scene assets/scenes/sph_dam_break_50k.ron --steps 100 [--threads 2] [--json out.json] [--dump particles.csv] [--window K]`
+//!
+//! `--window K` makes it a soak run: every K updates it prints the time per
+//! update over the window, the solver's memory and the non-finite values held,
+//! then the change of both from the second window (after warm-up) to the last.
 
 use bevy_fluid::headless::HeadlessRun;
 use bevy_fluid::prelude::*;
@@ -15,6 +19,7 @@ struct Args {
     threads: Option<usize>,
     json: Option<String>,
     dump: Option<String>,
+    window: u64,
 }
 
 fn parse() -> Result<Args, String> {
@@ -24,6 +29,7 @@ fn parse() -> Result<Args, String> {
         threads: None,
         json: None,
         dump: None,
+        window: 0,
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -34,6 +40,7 @@ fn parse() -> Result<Args, String> {
             "--threads" => a.threads = Some(val()?.parse().map_err(|e| format!("--threads: {e}"))?),
             "--json" => a.json = Some(val()?),
             "--dump" => a.dump = Some(val()?),
+            "--window" => a.window = val()?.parse().map_err(|e| format!("--window: {e}"))?,
             other => return Err(format!("unknown argument {other}")),
         }
     }
@@ -48,7 +55,7 @@ fn main() {
         Ok(a) => a,
         Err(e) => {
             eprintln!(
-                "error: {e}\nusage: headless --scene FILE --steps N [--threads T] [--json OUT] [--dump CSV]"
+                "error: {e}\nusage: headless --scene FILE --steps N [--threads T] [--json OUT] [--dump CSV] [--window K]"
             );
             std::process::exit(2);
         }
@@ -73,7 +80,7 @@ fn main() {
             std::process::exit(1);
         }
     }
-    let run = match HeadlessRun::new(&scene).run(args.steps) {
+    let run = match HeadlessRun::new(&scene).window(args.window).run(args.steps) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("error: {}: {e}", args.scene);
@@ -112,6 +119,27 @@ fn main() {
     );
     for (k, v) in &r.diagnostics {
         println!("  {k} = {v}");
+    }
+    if !r.windows.is_empty() {
+        println!(
+            "{:>10} {:>10} {:>12} {:>10} {:>9}",
+            "updates", "ms/update", "memory (B)", "elements", "nonfinite"
+        );
+        for w in &r.windows {
+            println!(
+                "{:>10} {:>10.3} {:>12} {:>10} {:>9}",
+                w.updates, w.ms_per_update, w.memory, w.elements, w.nonfinite
+            );
+        }
+        if let (Some(a), Some(b)) = (r.windows.get(1), r.windows.last()) {
+            println!(
+                "soak: from update {} to {}: time per update {:+.1} %, memory {:+} B",
+                a.updates,
+                b.updates,
+                100.0 * (b.ms_per_update / a.ms_per_update.max(1e-12) - 1.0),
+                b.memory as i64 - a.memory as i64
+            );
+        }
     }
     for p in &r.problems {
         println!(
@@ -160,6 +188,13 @@ fn main() {
             "nonfinite": r.nonfinite,
             "frozen": r.frozen,
             "problems": problems,
+            "windows": r.windows.iter().map(|w| serde_json::json!({
+                "updates": w.updates,
+                "ms_per_update": w.ms_per_update,
+                "memory": w.memory,
+                "elements": w.elements,
+                "nonfinite": w.nonfinite,
+            })).collect::<Vec<_>>(),
             "exit_code": r.exit_code(),
             "memory_bytes": r.memory,
             "bytes_per_element": r.memory as f64 / r.elements.max(1) as f64,

@@ -77,6 +77,23 @@ pub struct RunReport {
     pub problems: Vec<ReportedProblem>,
     /// The last update failed: the fluid was frozen when the run ended.
     pub frozen: bool,
+    /// Samples every [`HeadlessRun::window`] updates (a soak run), else empty.
+    pub windows: Vec<Window>,
+}
+
+/// What a soak run samples at the end of each window of updates.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Window {
+    /// Updates done at the sample.
+    pub updates: u64,
+    /// Wall time per update over the window (ms).
+    pub ms_per_update: f64,
+    /// Bytes held by the solver.
+    pub memory: usize,
+    /// Particles or lattice nodes.
+    pub elements: usize,
+    /// Non-finite values held.
+    pub nonfinite: u64,
 }
 
 impl RunReport {
@@ -126,6 +143,7 @@ pub struct HeadlessRun {
     pub report: RunReport,
     cursor: MessageCursor<FluidEvent>,
     last_failed: u64,
+    window: u64,
 }
 
 impl HeadlessRun {
@@ -148,6 +166,40 @@ impl HeadlessRun {
             },
             cursor,
             last_failed: 0,
+            window: 0,
+        }
+    }
+
+    /// Samples time per update, memory and non-finite values every `updates`
+    /// updates into [`RunReport::windows`] (a soak run; 0 = never).
+    pub fn window(mut self, updates: u64) -> Self {
+        self.window = updates;
+        self
+    }
+
+    /// `(memory, elements, non-finite values held)` of the active solver.
+    fn holdings(&self) -> Option<(usize, usize, u64)> {
+        let world = self.app.world();
+        if let Some(f) = world.get_resource::<SphFluid>() {
+            let s = &f.solver;
+            Some((
+                s.memory_bytes(),
+                s.particles.len(),
+                s.particles.nonfinite() as u64,
+            ))
+        } else if let Some(f) = world.get_resource::<FlipFluid>() {
+            let s = &f.solver;
+            Some((
+                s.memory_bytes(),
+                s.particles.len(),
+                s.particles.nonfinite() as u64,
+            ))
+        } else {
+            world.get_resource::<LbmFluid>().map(|f| {
+                let s = &f.solver;
+                let (w, h) = s.size();
+                (s.memory_bytes(), w * h, s.nonfinite() as u64)
+            })
         }
     }
 
@@ -155,6 +207,7 @@ impl HeadlessRun {
     /// when the scene produced no solver.
     pub fn run(mut self, updates: u64) -> Result<Self, String> {
         let mut frames = 0;
+        let mut window_ms = 0.0;
         // The first frame runs no fixed update; a paused clock none at all.
         while self.updates() < updates && frames < updates + 10 {
             let before = self.updates();
@@ -170,6 +223,21 @@ impl HeadlessRun {
                     let e = r.stages.entry(s.name.to_string()).or_insert((0.0, false));
                     e.0 += s.ms;
                     e.1 |= s.ran;
+                }
+                window_ms += p.update_ms;
+                let done = self.updates();
+                if self.window > 0
+                    && done.is_multiple_of(self.window)
+                    && let Some((memory, elements, nonfinite)) = self.holdings()
+                {
+                    self.report.windows.push(Window {
+                        updates: done,
+                        ms_per_update: window_ms / self.window as f64,
+                        memory,
+                        elements,
+                        nonfinite,
+                    });
+                    window_ms = 0.0;
                 }
             }
         }

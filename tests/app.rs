@@ -7,7 +7,7 @@ use bevy::prelude::*;
 use bevy::time::TimeUpdateStrategy;
 use bevy_fluid::core::boundary::{Boundaries, DomainBox};
 use bevy_fluid::core::solver::SolverNotice;
-use bevy_fluid::core::sph::{SphParams, SphSolver};
+use bevy_fluid::core::sph::{PressureSolver, SphParams, SphSolver};
 use bevy_fluid::diagnostics::{FluidProfile, sph as paths};
 use bevy_fluid::prelude::*;
 use bevy_fluid::scene::scenes_dir;
@@ -132,8 +132,16 @@ fn emitter_cap_is_respected() {
 fn invalid_parameters_name_the_field_and_range() {
     let domain = || Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::ONE));
     type Edit = fn(&mut SphParams);
-    let cases: [(Edit, &str); 18] = [
+    let cases: [(Edit, &str); 19] = [
         (|p| p.smoothing_radius = f32::NAN, "smoothing_radius"),
+        // IISPH blows up past 2.5 × the spacing (docs/stability.md).
+        (
+            |p| {
+                p.solver = PressureSolver::Incompressible;
+                p.smoothing_radius = 3.0 * p.particle_spacing;
+            },
+            "smoothing_radius",
+        ),
         (|p| p.particle_spacing = -1.0, "particle_spacing"),
         (
             |p| p.incompressible.tolerance = 0.0,

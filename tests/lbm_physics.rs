@@ -1028,3 +1028,57 @@ fn open_channel_mass_is_accounted_by_its_edge_fluxes() {
         }
     }
 }
+
+/// Interpolated (Bouzidi) bounce-back does not conserve mass by itself; the
+/// loss of each step is handed back over the links in the next, so a channel
+/// past an interpolated cylinder leaves no more mass unaccounted than the
+/// same channel with half-way bounce-back (before: 1.2 × 10⁻³ more over 600
+/// updates of `lbm_obstacle.ron`).
+#[test]
+fn interpolated_walls_lose_no_more_mass_than_bounce_back() {
+    use bevy_fluid::core::boundary::{Collider, Contact};
+    use bevy_fluid::core::lbm::Profile;
+    use bevy_fluid::core::solver::FluidSolver;
+    use parry2d::math::Pose;
+    use parry2d::shape::SharedShape;
+    let unaccounted = |interpolated: bool| {
+        let (spacing, time_step) = (0.005, 1.0 / 600.0);
+        let p = LbmParams {
+            width: 120,
+            height: 40,
+            spacing,
+            time_step,
+            tau: 0.56,
+            interpolated_walls: interpolated,
+            edges: [
+                LbmEdge::Velocity {
+                    speed: 0.08 * spacing / time_step,
+                    profile: Profile::Uniform,
+                    value: None,
+                },
+                LbmEdge::Pressure { value: 1.0 },
+                LbmEdge::WALL,
+                LbmEdge::WALL,
+            ],
+            ..Default::default()
+        };
+        let mut s = LbmSolver::new(p, Vec2::ZERO).unwrap();
+        s.colliders_mut().push(Collider::new(
+            SharedShape::ball(0.021),
+            Pose::from_translation(Vec2::new(0.15, 0.1)),
+            Contact::default(),
+        ));
+        let mut notices = Vec::new();
+        for _ in 0..300 {
+            FluidSolver::update(&mut s, 1.0 / 60.0, &mut notices).unwrap();
+        }
+        s.stats().mass_unaccounted
+    };
+    let (bb, bouzidi) = (unaccounted(false), unaccounted(true));
+    println!("unaccounted: bounce-back {bb:+.3e}, interpolated {bouzidi:+.3e}");
+    assert!(
+        (bouzidi - bb).abs() < 2e-5,
+        "interpolated walls lose {:+.3e} more than bounce-back",
+        bouzidi - bb
+    );
+}

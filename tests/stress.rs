@@ -387,3 +387,66 @@ fn tiny_lattices_and_extreme_colliders() {
         "the channel never recovered after the covering collider left"
     );
 }
+
+/// At size: a million particles (Clavet held to 2 substeps per update, far
+/// below its stiffness bound at this spacing, so the blow-up guard works at
+/// size too; FLIP at its defaults) and a 4096 × 4096 lattice (1.7 GB).
+#[test]
+fn a_million_particles_and_a_4096_squared_lattice() {
+    let n = 1_000_000;
+    // Clavet: a block over the lower half of the box.
+    let block = Vec2::new(BOX.x, BOX.y * 0.5);
+    let s = (block.x * block.y / n as f32).sqrt();
+    let p = SphParams {
+        particle_spacing: s,
+        smoothing_radius: 2.5 * s,
+        max_substeps: 2,
+        ..Default::default()
+    };
+    let mut sph = SphSolver::new(p, boundaries()).unwrap();
+    let added = sph.fill_rect(Vec2::ZERO, block, Vec2::ZERO);
+    assert!(added >= n * 99 / 100, "{added} particles");
+    for _ in 0..2 {
+        update(&mut sph, 1.0 / 60.0);
+    }
+    sound(&mut sph, added, "1M Clavet");
+    println!(
+        "1M Clavet: {} particles, {} B/particle, {} substeps, {} blow-ups",
+        added,
+        sph.memory_bytes() / added,
+        sph.stats.substeps,
+        sph.stats.blow_ups
+    );
+
+    // FLIP: 4 particles per cell over the same block.
+    let h = (block.x * block.y / (n / 4) as f32).sqrt();
+    let p = FlipParams {
+        cell_size: h,
+        ..Default::default()
+    };
+    let mut flip = FlipSolver::new(p, boundaries()).unwrap();
+    let added = flip.fill_rect(Vec2::ZERO, block, Vec2::ZERO);
+    assert!(added >= n * 95 / 100, "{added} particles");
+    for _ in 0..2 {
+        update(&mut flip, 1.0 / 60.0);
+    }
+    sound(&mut flip, added, "1M FLIP");
+    println!(
+        "1M FLIP: {} particles, {} substeps, {} blow-ups",
+        added, flip.stats.substeps, flip.stats.blow_ups
+    );
+
+    // LBM: 4096², a few lattice steps, mass held (closed box).
+    let p = LbmParams {
+        width: 4096,
+        height: 4096,
+        ..Default::default()
+    };
+    let mut l = LbmSolver::new(p, Vec2::ZERO).unwrap();
+    let m0 = l.mass();
+    l.advance(3).expect("4096² steps");
+    assert_eq!(l.nonfinite(), 0);
+    let drift = (l.mass() / m0 - 1.0).abs();
+    assert!(drift < 1e-5, "4096² mass drift {drift}");
+    println!("4096²: {} MB", FluidSolver::memory_bytes(&l) / 1_000_000);
+}

@@ -177,6 +177,9 @@ struct Solids {
     link_node: Vec<u8>,
     /// Force on each collider (N per m of depth).
     forces: Vec<Vec2>,
+    /// Mass the interpolated links lost in the last step (lattice units):
+    /// handed back evenly over the links in the next one.
+    link_lost: f64,
 }
 
 impl Solids {
@@ -195,6 +198,7 @@ impl Solids {
             shapes_at_rest: false,
             link_node: vec![0; n],
             forces: Vec::new(),
+            link_lost: 0.0,
         }
     }
 

@@ -255,6 +255,28 @@ impl LbmSolver {
         let mut forces = std::mem::take(&mut self.solids.forces);
         forces.fill(Vec2::ZERO);
         let mut st = NodeStats::default();
+        // Interpolated bounce-back does not conserve mass: each link's
+        // incoming population differs from what went into the wall (plain
+        // bounce-back's `a + mv`). The step's loss is handed back evenly over
+        // the links in the next step, so the drift telescopes to one step's loss.
+        let skipped = |pn: usize| {
+            let x = pn % wp;
+            (fixed[0] && x == 1)
+                || (fixed[1] && x == w)
+                || self.solids.link_node[pn] & FINITE_VOLUME != 0
+        };
+        let count = self
+            .solids
+            .links
+            .iter()
+            .filter(|l| !skipped(l.node as usize))
+            .count();
+        let carry = if count > 0 {
+            (self.solids.link_lost / count as f64) as f32
+        } else {
+            0.0
+        };
+        let mut lost = 0.0f64;
         let mut i = 0;
         while i < self.solids.links.len() {
             let node = self.solids.links[i].node;
@@ -264,10 +286,7 @@ impl LbmSolver {
             }
             let pn = node as usize;
             let (y, x) = (pn / wp, pn % wp);
-            if (fixed[0] && x == 1)
-                || (fixed[1] && x == w)
-                || self.solids.link_node[pn] & FINITE_VOLUME != 0
-            {
+            if skipped(pn) {
                 // An inlet/outlet node keeps its edge condition; a front node
                 // is the finite volumes'.
                 i = j;
@@ -295,6 +314,8 @@ impl LbmSolver {
                 } else {
                     (a + (2.0 * qw - 1.0) * at_(y, q, x) + mv) / (2.0 * qw)
                 };
+                lost += (a + mv - value) as f64;
+                let value = value + carry;
                 fin[q] = value;
                 // Momentum handed to the wall over this link (full populations).
                 let (cx, cy) = cxy(q);
@@ -311,6 +332,7 @@ impl LbmSolver {
             st.add(n.rho, n.u[0], n.u[1], SWE, k.g_eq);
             i = j;
         }
+        self.solids.link_lost = lost;
         self.solids.forces = forces;
         st
     }

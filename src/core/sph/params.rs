@@ -8,6 +8,11 @@ use serde::{Deserialize, Serialize};
 
 /// Largest `smoothing_radius / particle_spacing`.
 pub const MAX_KERNEL_RATIO: f32 = 8.0;
+/// Largest `smoothing_radius / particle_spacing` of the incompressible
+/// (IISPH) solver: at 3× both its solves blow up on a 0.3 m dam break (the
+/// blow-up guard trips; `examples/limits.rs`), the divergence-free solver
+/// holds to 8×.
+pub const MAX_IISPH_KERNEL_RATIO: f32 = 2.5;
 /// Largest Clavet stiffness (`stiffness`, `near_stiffness`): beyond it the
 /// stiffness bound asks for more substeps than `max_substeps` allows.
 pub const MAX_STIFFNESS: f32 = 1e6;
@@ -271,6 +276,21 @@ impl SphParams {
                 format!(
                     "1 to {MAX_KERNEL_RATIO} × particle_spacing ({} m), ideally 2–2.5 ×",
                     self.particle_spacing
+                ),
+            ));
+        }
+        // Relative slack: 2.5 × a spacing in f32 may land a bit above 2.5.
+        if self.solver == PressureSolver::Incompressible
+            && ratio > MAX_IISPH_KERNEL_RATIO * (1.0 + 1e-4)
+        {
+            return Err(ParamError::new(
+                "smoothing_radius",
+                self.smoothing_radius,
+                format!(
+                    "at most {MAX_IISPH_KERNEL_RATIO} × particle_spacing ({} m) with the \
+                     incompressible solver (beyond, it blows up; the divergence-free solver \
+                     takes up to {MAX_KERNEL_RATIO} ×)",
+                    MAX_IISPH_KERNEL_RATIO * self.particle_spacing
                 ),
             ));
         }

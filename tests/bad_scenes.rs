@@ -191,3 +191,19 @@ fn a_fraction_in_a_counting_field_says_so() {
         other => panic!("{other:?}"),
     }
 }
+
+#[test]
+fn a_soak_window_samples_time_and_memory() {
+    // The shipped shallow-water scene, sampled every 10 updates: the memory is
+    // allocated in the first update and never grows.
+    let scene =
+        FluidScene::load(bevy_fluid::scene::scenes_dir().join("lbm_swe_default.ron")).unwrap();
+    let run = HeadlessRun::new(&scene).window(10).run(40).unwrap();
+    let w = &run.report.windows;
+    assert_eq!(
+        w.iter().map(|w| w.updates).collect::<Vec<_>>(),
+        [10, 20, 30, 40]
+    );
+    assert!(w.iter().all(|x| x.memory == w[0].memory && x.memory > 0));
+    assert!(w.iter().all(|w| w.nonfinite == 0 && w.ms_per_update > 0.0));
+}

@@ -223,6 +223,60 @@ fn copy_all<T: Copy>(to: &mut Vec<Vec<T>>, from: &[&[T]]) {
     }
 }
 
+/// A particle solver the guard can replay and redo.
+pub trait Guarded {
+    /// Restores the state saved at the update's start, dropping warm starts.
+    fn restore_snapshot(&mut self);
+    /// The update's substeps, at least `min_substeps`; with `stop`, returns
+    /// at the first substep that trips the guard.
+    fn run_substeps(
+        &mut self,
+        dt: f32,
+        min_substeps: u32,
+        limit: f32,
+        stop: bool,
+    ) -> Option<BadValue>;
+    /// The per-stage probe.
+    fn probe_mut(&mut self) -> &mut Probe;
+    /// Substeps the last run took.
+    fn substeps_taken(&self) -> u32;
+    /// `(min_substeps, max_substeps)`.
+    fn substep_bounds(&self) -> (u32, u32);
+    /// The particles' velocities.
+    fn velocities(&mut self) -> &mut [Vec2];
+}
+
+/// After a tripped guard: the replay that names the stage, the update
+/// redone with 4× the substeps, and if that trips too, the update kept with
+/// its speeds clamped (see the module doc).
+pub fn recover<S: Guarded>(s: &mut S, dt: f32, what: BadValue, limit: f32) -> BlowUp {
+    let (min, max) = s.substep_bounds();
+    let taken = s.substeps_taken().max(1);
+    s.restore_snapshot();
+    *s.probe_mut() = Probe {
+        on: true,
+        limit,
+        ..Probe::default()
+    };
+    s.run_substeps(dt, min, limit, true);
+    let probe = s.probe_mut();
+    let first = probe.first.take();
+    probe.on = false;
+    s.restore_snapshot();
+    let retry = taken.saturating_mul(4).clamp(min, max);
+    let recovered = s.run_substeps(dt, retry, limit, false).is_none();
+    if !recovered {
+        clamp_speeds(s.velocities(), 0.25 * limit);
+    }
+    BlowUp {
+        what,
+        stage: first.map(|f| f.0),
+        substep: first.map_or(0, |f| f.1),
+        recovered,
+        substeps: s.substeps_taken(),
+    }
+}
+
 /// Clamps every speed to `limit` (the last resort of an update that blew up,
 /// at a quarter of the guard's limit so that the next update does not trip
 /// on gravity alone: it keeps the flow's energy bounded, not its accuracy).

@@ -45,7 +45,7 @@ pub use params::{Advection, Container, FlipParams, FlipPressure, Transfer, Trans
 
 use crate::core::boundary::Boundaries;
 use crate::core::error::ParamError;
-use crate::core::guard::{self, BadValue, BlowUp, Probe, Snapshot};
+use crate::core::guard::{self, BadValue, BlowUp, Guarded, Probe, Snapshot};
 use crate::core::par;
 use crate::core::particles::Particles;
 use crate::core::substep::{CapRule, Substeps};
@@ -185,6 +185,8 @@ pub struct FlipSolver {
     probe: Probe,
     /// Fastest particle ever spawned (m/s): the guard's speed limit allows for it.
     inflow_speed: f32,
+    /// Non-finite particles at the update's start (API input, not a blow-up).
+    input_bad: usize,
     /// Per-stage wall time of the last update.
     pub timers: StageTimes<FlipStage>,
     /// Measurements of the last update.
@@ -248,6 +250,7 @@ impl FlipSolver {
             snapshot: Snapshot::default(),
             probe: Probe::default(),
             inflow_speed: 0.0,
+            input_bad: 0,
             timers: StageTimes::default(),
             stats: FlipStats::default(),
         };
@@ -440,8 +443,9 @@ impl FlipSolver {
             &[],
             &[&self.transfer.cx, &self.transfer.cy],
         );
-        if let Some(what) = self.substeps(dt, 1, limit, true, input_bad) {
-            self.stats.blow_up = Some(self.recover(dt, what, limit, input_bad));
+        self.input_bad = input_bad;
+        if let Some(what) = self.run_substeps(dt, 1, limit, true) {
+            self.stats.blow_up = Some(guard::recover(self, dt, what, limit));
             self.stats.blow_ups += 1;
         }
         for c in &mut self.boundaries.colliders {
@@ -450,131 +454,6 @@ impl FlipSolver {
         self.boundaries.set_substep(0.0, 1.0, 0.0);
         self.stats.total_substeps += self.stats.substeps as u64;
         Ok(())
-    }
-
-    /// The update's substeps, at least `min_substeps`; with `stop`, returns
-    /// at the first substep that trips the guard (non-finite particles, which
-    /// the next sort removes and counts, or a speed over `limit`).
-    fn substeps(
-        &mut self,
-        dt: f32,
-        min_substeps: u32,
-        limit: f32,
-        stop: bool,
-        input_bad: usize,
-    ) -> Option<BadValue> {
-        let p = self.params;
-        let wall = self.boundaries.max_wall_speed(dt);
-        let mut n = 0u32;
-        let mut max_cfl = 0.0f32;
-        let mut iters = 0;
-        let mut tripped = None;
-        let removed = self.stats.nonfinite_removed;
-        let mut steps = Substeps::new(dt, min_substeps, p.max_substeps, CapRule::AfterSplit);
-        let mut vmax = self.max_particle_speed().max(wall);
-        // The fastest particle's acceleration over the last substep: where a
-        // collapse or an impact builds pressure, more than gravity's.
-        let mut accel = 0.0f32;
-        while steps.remaining() {
-            let sub = steps.next(self.stable_dt(vmax, accel));
-            self.boundaries.set_substep(sub.from, sub.to, sub.dt);
-            self.probe.substep = n;
-            self.probe.dt = sub.dt;
-            self.substep(sub.dt);
-            steps.take(&sub);
-            let before = vmax;
-            let fastest = self.max_particle_speed();
-            vmax = fastest.max(wall);
-            accel = ((vmax - before) / sub.dt).max(0.0);
-            max_cfl = max_cfl.max(self.stats.advection_cfl);
-            iters += self.stats.pressure_iterations;
-            n += 1;
-            self.stats.last_dt = sub.dt;
-            if tripped.is_none() {
-                let bad = (self.stats.nonfinite_removed - removed).saturating_sub(input_bad as u64);
-                if bad > 0 {
-                    tripped = Some(BadValue::NonFinite {
-                        count: bad as usize,
-                    });
-                } else if fastest > limit {
-                    tripped = Some(BadValue::Speed {
-                        speed: fastest,
-                        limit,
-                    });
-                }
-            }
-            if stop && (tripped.is_some() || self.probe.first.is_some()) {
-                break;
-            }
-        }
-        // What the last substep left non-finite, before the measurement's sort drops it.
-        if tripped.is_none() {
-            tripped = guard::check(&self.particles, &[], f32::INFINITY);
-        }
-        if !(stop && tripped.is_some()) {
-            self.boundaries.set_substep(0.0, 1.0, 0.0);
-            self.timed(FlipStage::Measure, Self::measure);
-            // On the measurement's fresh sort.
-            if p.separation > 0.0 {
-                self.timed(FlipStage::Separation, Self::separation);
-            }
-            // Once per update, on the measurement's fresh sort.
-            if p.reseed {
-                self.timed(FlipStage::Reseed, Self::reseed);
-            }
-            if tripped.is_none() {
-                tripped = guard::check(&self.particles, &[], limit);
-            }
-        }
-        self.stats.substeps_capped = steps.capped();
-        self.stats.substeps = n;
-        self.stats.max_cfl = max_cfl;
-        self.stats.pressure_iterations_total = iters;
-        tripped
-    }
-
-    /// After a tripped guard: the replay that names the stage, the update
-    /// redone with 4× the substeps, and if that trips too, the update kept
-    /// with its speeds clamped (see [`crate::core::guard`]).
-    fn recover(&mut self, dt: f32, what: BadValue, limit: f32, input_bad: usize) -> BlowUp {
-        let p = self.params;
-        let taken = self.stats.substeps.max(1);
-        self.restore_snapshot();
-        self.probe = Probe {
-            on: true,
-            limit,
-            ..Probe::default()
-        };
-        self.substeps(dt, 1, limit, true, input_bad);
-        let first = self.probe.first.take();
-        self.probe.on = false;
-        let retry = taken.saturating_mul(4).clamp(1, p.max_substeps);
-        self.restore_snapshot();
-        let recovered = self.substeps(dt, retry, limit, false, input_bad).is_none();
-        if !recovered {
-            guard::clamp_speeds(&mut self.particles.vel, 0.25 * limit);
-        }
-        BlowUp {
-            what,
-            stage: first.map(|f| f.0),
-            substep: first.map_or(0, |f| f.1),
-            recovered,
-            substeps: self.stats.substeps,
-        }
-    }
-
-    /// The particles and APIC rows of the update's start; the projection's
-    /// and the volume correction's warm starts are dropped (they may hold
-    /// the blow-up's values).
-    fn restore_snapshot(&mut self) {
-        self.snapshot.restore(
-            &mut self.particles,
-            &mut [],
-            &mut [&mut self.transfer.cx, &mut self.transfer.cy],
-        );
-        self.pressure.phi.fill(0.0);
-        self.volume.psi.fill(0.0);
-        self.transfer.k1_ready = false;
     }
 
     /// The guard's check after `stage` while replaying: the face velocities,
@@ -700,6 +579,119 @@ impl FlipSolver {
     // ---- volume preservation --------------------------------------------
 
     // ---- measurements ---------------------------------------------------
+}
+
+impl Guarded for FlipSolver {
+    /// The particles and APIC rows of the update's start; the projection's
+    /// and the volume correction's warm starts are dropped (they may hold
+    /// the blow-up's values).
+    fn restore_snapshot(&mut self) {
+        self.snapshot.restore(
+            &mut self.particles,
+            &mut [],
+            &mut [&mut self.transfer.cx, &mut self.transfer.cy],
+        );
+        self.pressure.phi.fill(0.0);
+        self.volume.psi.fill(0.0);
+        self.transfer.k1_ready = false;
+    }
+
+    /// The update's substeps, at least `min_substeps`; with `stop`, returns
+    /// at the first substep that trips the guard (non-finite particles, which
+    /// the next sort removes and counts, or a speed over `limit`).
+    fn run_substeps(
+        &mut self,
+        dt: f32,
+        min_substeps: u32,
+        limit: f32,
+        stop: bool,
+    ) -> Option<BadValue> {
+        let input_bad = self.input_bad;
+        let p = self.params;
+        let wall = self.boundaries.max_wall_speed(dt);
+        let mut n = 0u32;
+        let mut max_cfl = 0.0f32;
+        let mut iters = 0;
+        let mut tripped = None;
+        let removed = self.stats.nonfinite_removed;
+        let mut steps = Substeps::new(dt, min_substeps, p.max_substeps, CapRule::AfterSplit);
+        let mut vmax = self.max_particle_speed().max(wall);
+        // The fastest particle's acceleration over the last substep: where a
+        // collapse or an impact builds pressure, more than gravity's.
+        let mut accel = 0.0f32;
+        while steps.remaining() {
+            let sub = steps.next(self.stable_dt(vmax, accel));
+            self.boundaries.set_substep(sub.from, sub.to, sub.dt);
+            self.probe.substep = n;
+            self.probe.dt = sub.dt;
+            self.substep(sub.dt);
+            steps.take(&sub);
+            let before = vmax;
+            let fastest = self.max_particle_speed();
+            vmax = fastest.max(wall);
+            accel = ((vmax - before) / sub.dt).max(0.0);
+            max_cfl = max_cfl.max(self.stats.advection_cfl);
+            iters += self.stats.pressure_iterations;
+            n += 1;
+            self.stats.last_dt = sub.dt;
+            if tripped.is_none() {
+                let bad = (self.stats.nonfinite_removed - removed).saturating_sub(input_bad as u64);
+                if bad > 0 {
+                    tripped = Some(BadValue::NonFinite {
+                        count: bad as usize,
+                    });
+                } else if fastest > limit {
+                    tripped = Some(BadValue::Speed {
+                        speed: fastest,
+                        limit,
+                    });
+                }
+            }
+            if stop && (tripped.is_some() || self.probe.first.is_some()) {
+                break;
+            }
+        }
+        // What the last substep left non-finite, before the measurement's sort drops it.
+        if tripped.is_none() {
+            tripped = guard::check(&self.particles, &[], f32::INFINITY);
+        }
+        if !(stop && tripped.is_some()) {
+            self.boundaries.set_substep(0.0, 1.0, 0.0);
+            self.timed(FlipStage::Measure, Self::measure);
+            // On the measurement's fresh sort.
+            if p.separation > 0.0 {
+                self.timed(FlipStage::Separation, Self::separation);
+            }
+            // Once per update, on the measurement's fresh sort.
+            if p.reseed {
+                self.timed(FlipStage::Reseed, Self::reseed);
+            }
+            if tripped.is_none() {
+                tripped = guard::check(&self.particles, &[], limit);
+            }
+        }
+        self.stats.substeps_capped = steps.capped();
+        self.stats.substeps = n;
+        self.stats.max_cfl = max_cfl;
+        self.stats.pressure_iterations_total = iters;
+        tripped
+    }
+
+    fn probe_mut(&mut self) -> &mut Probe {
+        &mut self.probe
+    }
+
+    fn substeps_taken(&self) -> u32 {
+        self.stats.substeps
+    }
+
+    fn substep_bounds(&self) -> (u32, u32) {
+        (1, self.params.max_substeps)
+    }
+
+    fn velocities(&mut self) -> &mut [Vec2] {
+        &mut self.particles.vel
+    }
 }
 
 #[cfg(test)]

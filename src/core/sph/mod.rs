@@ -40,7 +40,7 @@ pub use params::{
 use crate::core::boundary::Boundaries;
 use crate::core::error::ParamError;
 use crate::core::grid::NeighbourGrid;
-use crate::core::guard::{self, BadValue, BlowUp, Probe, Snapshot};
+use crate::core::guard::{self, BadValue, BlowUp, Guarded, Probe, Snapshot};
 use crate::core::kernel::CubicSpline;
 use crate::core::limits::MAX_PARTICLES;
 use crate::core::par;
@@ -369,8 +369,8 @@ impl SphSolver {
             dt,
         );
         self.snapshot.save(&self.particles, &[&self.press], &[]);
-        if let Some(what) = self.substeps(dt, p.min_substeps, limit, true) {
-            self.stats.blow_up = Some(self.recover(dt, what, limit));
+        if let Some(what) = self.run_substeps(dt, p.min_substeps, limit, true) {
+            self.stats.blow_up = Some(guard::recover(self, dt, what, limit));
             self.stats.blow_ups += 1;
         }
         for c in &mut self.boundaries.colliders {
@@ -381,11 +381,43 @@ impl SphSolver {
         self.stats.total_substeps += self.stats.substeps as u64;
         Ok(())
     }
+}
 
-    /// The update's substeps, at least `min_substeps`; with `stop`, returns
-    /// at the first substep that trips the guard (non-finite values, or a
-    /// speed over `limit`).
-    fn substeps(&mut self, dt: f32, min_substeps: u32, limit: f32, stop: bool) -> Option<BadValue> {
+impl Guarded for SphSolver {
+    /// The particles and pressures of the update's start; the models' other
+    /// warm starts are dropped (they may hold the blow-up's values).
+    fn restore_snapshot(&mut self) {
+        self.snapshot
+            .restore(&mut self.particles, &mut [&mut self.press], &mut []);
+        self.prev.clear();
+        self.model.get_mut().forget();
+    }
+
+    fn probe_mut(&mut self) -> &mut Probe {
+        &mut self.probe
+    }
+
+    fn substeps_taken(&self) -> u32 {
+        self.stats.substeps
+    }
+
+    fn substep_bounds(&self) -> (u32, u32) {
+        (self.params.min_substeps, self.params.max_substeps)
+    }
+
+    fn velocities(&mut self) -> &mut [Vec2] {
+        &mut self.particles.vel
+    }
+
+    /// Non-finite values (the particles removed after a substep) or a speed
+    /// over `limit` trip it.
+    fn run_substeps(
+        &mut self,
+        dt: f32,
+        min_substeps: u32,
+        limit: f32,
+        stop: bool,
+    ) -> Option<BadValue> {
         let p = self.params;
         let mut n = 0u32;
         let mut max_cfl = 0.0f32;
@@ -439,48 +471,9 @@ impl SphSolver {
         self.stats.pressure_iterations_total = iters;
         tripped
     }
+}
 
-    /// After a tripped guard: the replay that names the stage, the update
-    /// redone with 4× the substeps, and if that trips too, the update kept
-    /// with its speeds clamped (see [`crate::core::guard`]).
-    fn recover(&mut self, dt: f32, what: BadValue, limit: f32) -> BlowUp {
-        let p = self.params;
-        let taken = self.stats.substeps.max(1);
-        self.restore_snapshot();
-        self.probe = Probe {
-            on: true,
-            limit,
-            ..Probe::default()
-        };
-        self.substeps(dt, p.min_substeps, limit, true);
-        let first = self.probe.first.take();
-        self.probe.on = false;
-        let retry = taken
-            .saturating_mul(4)
-            .clamp(p.min_substeps, p.max_substeps);
-        self.restore_snapshot();
-        let recovered = self.substeps(dt, retry, limit, false).is_none();
-        if !recovered {
-            guard::clamp_speeds(&mut self.particles.vel, 0.25 * limit);
-        }
-        BlowUp {
-            what,
-            stage: first.map(|f| f.0),
-            substep: first.map_or(0, |f| f.1),
-            recovered,
-            substeps: self.stats.substeps,
-        }
-    }
-
-    /// The particles and pressures of the update's start; the models' other
-    /// warm starts are dropped (they may hold the blow-up's values).
-    fn restore_snapshot(&mut self) {
-        self.snapshot
-            .restore(&mut self.particles, &mut [&mut self.press], &mut []);
-        self.prev.clear();
-        self.model.get_mut().forget();
-    }
-
+impl SphSolver {
     /// One substep of length `dt` with the selected solver.
     pub fn substep(&mut self, dt: f32) {
         self.try_substep(dt, false, f32::INFINITY);

@@ -11,7 +11,7 @@
 
 use bevy_fluid::core::boundary::{Boundaries, DomainBox};
 use bevy_fluid::core::flip::{FlipParams, FlipSolver};
-use bevy_fluid::core::lbm::{LbmEdge, LbmParams, LbmSolver, Profile};
+use bevy_fluid::core::lbm::{LbmParams, LbmSolver};
 use bevy_fluid::core::limits::{MAX_PARTICLES, MAX_SOLVER_BYTES};
 use bevy_fluid::core::solver::FluidSolver;
 use bevy_fluid::core::sph::{PressureSolver, SphParams, SphSolver};
@@ -141,23 +141,9 @@ fn base(solver: PressureSolver, ratio: f32) -> SphParams {
 fn channel(tau: f32, smagorinsky: f32, u: f32) -> LbmSolver {
     let (spacing, time_step) = (0.005, 1.0 / 600.0);
     let p = LbmParams {
-        width: 60,
-        height: 24,
-        spacing,
-        time_step,
         tau,
         smagorinsky,
-        edges: [
-            LbmEdge::Velocity {
-                speed: u * spacing / time_step,
-                profile: Profile::Uniform,
-                value: None,
-            },
-            LbmEdge::Pressure { value: 1.0 },
-            LbmEdge::WALL,
-            LbmEdge::WALL,
-        ],
-        ..Default::default()
+        ..LbmParams::channel(60, 24, spacing, time_step, u * spacing / time_step)
     };
     let mut l = LbmSolver::new(p, Vec2::ZERO).unwrap();
     l.paint(Vec2::new(0.08, 0.06), 0.015, true);

@@ -1037,30 +1037,15 @@ fn open_channel_mass_is_accounted_by_its_edge_fluxes() {
 #[test]
 fn interpolated_walls_lose_no_more_mass_than_bounce_back() {
     use bevy_fluid::core::boundary::{Collider, Contact};
-    use bevy_fluid::core::lbm::Profile;
     use bevy_fluid::core::solver::FluidSolver;
     use parry2d::math::Pose;
     use parry2d::shape::SharedShape;
     let unaccounted = |interpolated: bool| {
         let (spacing, time_step) = (0.005, 1.0 / 600.0);
         let p = LbmParams {
-            width: 120,
-            height: 40,
-            spacing,
-            time_step,
             tau: 0.56,
             interpolated_walls: interpolated,
-            edges: [
-                LbmEdge::Velocity {
-                    speed: 0.08 * spacing / time_step,
-                    profile: Profile::Uniform,
-                    value: None,
-                },
-                LbmEdge::Pressure { value: 1.0 },
-                LbmEdge::WALL,
-                LbmEdge::WALL,
-            ],
-            ..Default::default()
+            ..LbmParams::channel(120, 40, spacing, time_step, 0.08 * spacing / time_step)
         };
         let mut s = LbmSolver::new(p, Vec2::ZERO).unwrap();
         s.colliders_mut().push(Collider::new(

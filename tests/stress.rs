@@ -9,7 +9,7 @@
 
 use bevy_fluid::core::boundary::{Boundaries, Collider, Contact, DomainBox};
 use bevy_fluid::core::flip::{FlipParams, FlipSolver};
-use bevy_fluid::core::lbm::{LbmEdge, LbmParams, LbmSolver, Profile};
+use bevy_fluid::core::lbm::{LbmParams, LbmSolver};
 use bevy_fluid::core::particles::Particles;
 use bevy_fluid::core::solver::{FluidSolver, SolverNotice};
 use bevy_fluid::core::sph::{PressureSolver, SphParams, SphSolver};
@@ -307,23 +307,15 @@ fn channel(tau: f32, smagorinsky: f32, inlet_lattice: f32) -> LbmSolver {
     let spacing = 0.005;
     let time_step = 1.0 / 600.0;
     let p = LbmParams {
-        width: 60,
-        height: 24,
-        spacing,
-        time_step,
         tau,
         smagorinsky,
-        edges: [
-            LbmEdge::Velocity {
-                speed: inlet_lattice * spacing / time_step,
-                profile: Profile::Uniform,
-                value: None,
-            },
-            LbmEdge::Pressure { value: 1.0 },
-            LbmEdge::WALL,
-            LbmEdge::WALL,
-        ],
-        ..Default::default()
+        ..LbmParams::channel(
+            60,
+            24,
+            spacing,
+            time_step,
+            inlet_lattice * spacing / time_step,
+        )
     };
     let mut l = LbmSolver::new(p, Vec2::ZERO).unwrap();
     l.paint(Vec2::new(0.08, 0.06), 0.015, true);

@@ -206,6 +206,29 @@ impl Default for LbmParams {
 }
 
 impl LbmParams {
+    /// A `width` × `height` channel: a uniform velocity inlet of `speed` (m/s)
+    /// on the left, a pressure outlet at the rest density on the right,
+    /// walls at the top and bottom; the other fields at their defaults.
+    pub fn channel(width: usize, height: usize, spacing: f32, time_step: f32, speed: f32) -> Self {
+        Self {
+            width,
+            height,
+            spacing,
+            time_step,
+            edges: [
+                LbmEdge::Velocity {
+                    speed,
+                    profile: Profile::Uniform,
+                    value: None,
+                },
+                LbmEdge::Pressure { value: 1.0 },
+                LbmEdge::WALL,
+                LbmEdge::WALL,
+            ],
+            ..Default::default()
+        }
+    }
+
     /// Lattice speed `e = Δx/Δt` (m/s).
     pub fn lattice_speed(&self) -> f32 {
         self.spacing / self.time_step

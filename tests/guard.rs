@@ -1,13 +1,13 @@
 //! The blow-up guard (`core::guard`): a run pushed past its stability limit
 //! trips it, the replay names the stage that first wrote a bad value, the
-//! update is redone with more substeps or kept with its speeds clamped, the
-//! problem is reported, and the state never holds a NaN or leaves the box.
+//! update is redone with more substeps or kept as it ran, the problem is
+//! reported, and the state never holds a NaN or leaves the box.
 //! A sound run never trips it, and non-finite input set through the API is
 //! dropped and counted, not taken for a blow-up.
 
 use bevy_fluid::core::boundary::{Boundaries, DomainBox};
 use bevy_fluid::core::flip::{FlipParams, FlipSolver};
-use bevy_fluid::core::guard::{BadValue, BlowUp};
+use bevy_fluid::core::guard::{BadValue, BlowUp, START};
 use bevy_fluid::core::particles::Particles;
 use bevy_fluid::core::solver::{FluidSolver, SolverNotice};
 use bevy_fluid::core::sph::{ClavetParams, PressureSolver, SphParams, SphSolver};
@@ -44,6 +44,7 @@ fn blow_ups(notices: &[SolverNotice]) -> Vec<&BlowUp> {
 
 /// Finite, `n` of them, inside the box, none faster than `vmax`.
 fn sound(p: &Particles, n: usize, vmax: f32, what: &str) {
+    let vmax = if vmax > 0.0 { vmax } else { f32::INFINITY };
     assert_eq!(p.len(), n, "{what}: particle count");
     for (x, v) in p.pos.iter().zip(&p.vel) {
         assert!(x.is_finite() && v.is_finite(), "{what}: {x} {v}");
@@ -92,7 +93,7 @@ fn sound_runs_never_trip_the_guard() {
 /// stiffness bound asks for ~300): the relaxation throws particles at 170 m/s
 /// in the first substep.
 #[test]
-fn clavet_past_its_stiffness_bound_is_caught_named_and_bounded() {
+fn clavet_past_its_stiffness_bound_is_caught_and_named() {
     let mut s = sph(SphParams {
         clavet: ClavetParams {
             stiffness: 2e4,
@@ -116,19 +117,14 @@ fn clavet_past_its_stiffness_bound_is_caught_named_and_bounded() {
         matches!(b.what, BadValue::Speed { speed, limit: l } if speed > l && (l - limit).abs() < 1e-3 * limit),
         "{b}"
     );
-    // Capped at 4: no longer update to retry with, so it is kept, clamped.
+    // Capped at 4: no longer update to redo it with, so it is kept as it ran.
     assert!(!b.recovered && b.substeps == 4, "{b}");
     assert!(notices.contains(&SolverNotice::SubstepsCapped { max_substeps: 4 }));
-    sound(
-        &s.particles,
-        n,
-        0.25 * limit * 1.0001,
-        "after the first update",
-    );
+    sound(&s.particles, n, 0.0, "after the first update");
     for u in 1..30 {
         let mut notices = Vec::new();
         s.update(DT, &mut notices).unwrap();
-        sound(&s.particles, n, limit, &format!("update {u}"));
+        sound(&s.particles, n, 0.0, &format!("update {u}"));
     }
     assert!(s.stats.blow_ups >= 1);
 }
@@ -137,7 +133,7 @@ fn clavet_past_its_stiffness_bound_is_caught_named_and_bounded() {
 /// the grid-to-particle transfer hands particles speeds past four times the
 /// free-fall speed across the box.
 #[test]
-fn flip_past_its_step_bound_is_caught_named_and_bounded() {
+fn flip_past_its_step_bound_is_caught_and_named() {
     let g = 1e4;
     let mut f = flip(FlipParams {
         gravity: Vec2::new(0.0, -g),
@@ -146,18 +142,19 @@ fn flip_past_its_step_bound_is_caught_named_and_bounded() {
         ..Default::default()
     });
     let n = f.particles.len();
-    let limit = 4.0 * (2.0 * g * BOX.length()).sqrt() + 10.0 * f.params().cell_size / DT;
     let mut all = Vec::new();
     for u in 0..30 {
         let mut notices = Vec::new();
         f.update(DT, &mut notices).unwrap();
-        sound(&f.particles, n, limit, &format!("update {u}"));
+        sound(&f.particles, n, 0.0, &format!("update {u}"));
         all.extend(notices);
     }
     let b = blow_ups(&all);
     assert!(!b.is_empty(), "no blow-up caught");
+    assert_eq!(b[0].stage, Some("g2p"), "{}", b[0]);
     for b in b {
-        assert_eq!(b.stage, Some("g2p"), "{b}");
+        // Later ones may start over the limit: the last was kept as it ran.
+        assert!(matches!(b.stage, Some("g2p") | Some(START)), "{b}");
         assert!(!b.recovered, "{b}");
     }
 }

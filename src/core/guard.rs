@@ -11,9 +11,11 @@
 //!    stage that first wrote a bad value (the replay is deterministic, so it
 //!    reproduces the run unless the trip came from solver state that the
 //!    snapshot does not hold; then the stage is reported as unknown);
-//! 2. redoes the update with 4× its substeps (up to `max_substeps`);
-//! 3. if that trips too, keeps it with the non-finite particles removed and
-//!    the speeds clamped to a quarter of the limit.
+//! 2. redoes the update with 4× its substeps when `max_substeps` leaves
+//!    room, else keeps the update as it first ran (non-finite particles
+//!    removed and counted, as always). Speeds are not clamped: a clamp to the
+//!    energy bound turned the IISPH blade test (`tests/sph_physics.rs`) from
+//!    sound into 120 particles lost to NaN.
 //!
 //! Whatever happened is reported as one [`BlowUp`]
 //! ([`crate::core::solver::SolverNotice::BlowUp`]).
@@ -51,6 +53,10 @@ impl fmt::Display for BadValue {
     }
 }
 
+/// [`BlowUp::stage`] when the update started over the limit (an earlier
+/// update that could not be redone was kept as it ran).
+pub const START: &str = "start";
+
 /// A tripped guard, as reported.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BlowUp {
@@ -87,7 +93,7 @@ impl fmt::Display for BlowUp {
         } else {
             write!(
                 f,
-                "; not recovered in {} substeps: non-finite particles removed, speeds clamped to a quarter of the limit",
+                "; kept as run in {} substeps (at the substep cap or still tripping); non-finite particles removed",
                 self.substeps
             )
         }
@@ -175,6 +181,9 @@ pub fn check(parts: &Particles, fields: &[&[f32]], limit: f32) -> Option<BadValu
 /// reused (no allocation per update once warm).
 #[derive(Debug, Clone, Default)]
 pub struct Snapshot {
+    /// A counter the solver restores with the state (its removed
+    /// particles), so that a replay does not count them again.
+    pub counter: u64,
     parts: Particles,
     /// Per-particle fields the solver carries between updates (SPH:
     /// pressures; FLIP: APIC's affine rows).
@@ -227,6 +236,11 @@ fn copy_all<T: Copy>(to: &mut Vec<Vec<T>>, from: &[&[T]]) {
 pub trait Guarded {
     /// Restores the state saved at the update's start, dropping warm starts.
     fn restore_snapshot(&mut self);
+    /// Keeps the state a tripped update ended with (when it cannot be redone
+    /// with more substeps), for [`Guarded::restore_result`] after the replay.
+    fn keep_result(&mut self);
+    /// Restores what [`Guarded::keep_result`] kept, with its substep count.
+    fn restore_result(&mut self);
     /// The update's substeps, at least `min_substeps`; with `stop`, returns
     /// at the first substep that trips the guard.
     fn run_substeps(
@@ -238,36 +252,49 @@ pub trait Guarded {
     ) -> Option<BadValue>;
     /// The per-stage probe.
     fn probe_mut(&mut self) -> &mut Probe;
+    /// The particles.
+    fn particles(&self) -> &Particles;
     /// Substeps the last run took.
     fn substeps_taken(&self) -> u32;
     /// `(min_substeps, max_substeps)`.
     fn substep_bounds(&self) -> (u32, u32);
-    /// The particles' velocities.
-    fn velocities(&mut self) -> &mut [Vec2];
 }
 
-/// After a tripped guard: the replay that names the stage, the update
-/// redone with 4× the substeps, and if that trips too, the update kept with
-/// its speeds clamped (see the module doc).
+/// After an update that tripped the guard (run to its end): the replay that
+/// names the stage; then, when the substep cap leaves room, the update redone
+/// with 4× its substeps, else the tripped update kept as it ran (see the
+/// module doc).
 pub fn recover<S: Guarded>(s: &mut S, dt: f32, what: BadValue, limit: f32) -> BlowUp {
     let (min, max) = s.substep_bounds();
     let taken = s.substeps_taken().max(1);
-    s.restore_snapshot();
-    *s.probe_mut() = Probe {
-        on: true,
-        limit,
-        ..Probe::default()
-    };
-    s.run_substeps(dt, min, limit, true);
-    let probe = s.probe_mut();
-    let first = probe.first.take();
-    probe.on = false;
-    s.restore_snapshot();
     let retry = taken.saturating_mul(4).clamp(min, max);
-    let recovered = s.run_substeps(dt, retry, limit, false).is_none();
-    if !recovered {
-        clamp_speeds(s.velocities(), 0.25 * limit);
+    let redo = retry > taken;
+    if !redo {
+        s.keep_result();
     }
+    s.restore_snapshot();
+    // A start already over the limit (an earlier update kept as it ran) needs no replay.
+    let first = match check(s.particles(), &[], limit) {
+        Some(bad) => Some((START, 0, bad)),
+        None => {
+            *s.probe_mut() = Probe {
+                on: true,
+                limit,
+                ..Probe::default()
+            };
+            s.run_substeps(dt, min, limit, true);
+            let probe = s.probe_mut();
+            probe.on = false;
+            probe.first.take()
+        }
+    };
+    let recovered = if redo {
+        s.restore_snapshot();
+        s.run_substeps(dt, retry, limit, false).is_none()
+    } else {
+        s.restore_result();
+        false
+    };
     BlowUp {
         what,
         stage: first.map(|f| f.0),
@@ -275,14 +302,4 @@ pub fn recover<S: Guarded>(s: &mut S, dt: f32, what: BadValue, limit: f32) -> Bl
         recovered,
         substeps: s.substeps_taken(),
     }
-}
-
-/// Clamps every speed to `limit` (the last resort of an update that blew up,
-/// at a quarter of the guard's limit so that the next update does not trip
-/// on gravity alone: it keeps the flow's energy bounded, not its accuracy).
-pub fn clamp_speeds(vel: &mut [Vec2], limit: f32) {
-    use rayon::prelude::*;
-    vel.par_iter_mut()
-        .with_min_len(par::MIN_LEN)
-        .for_each(|v| *v = v.clamp_length_max(limit));
 }

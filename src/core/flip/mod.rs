@@ -182,6 +182,8 @@ pub struct FlipSolver {
     initial_volume: Option<f64>,
     /// The state at the update's start and the per-stage probe of a replay (the blow-up guard).
     snapshot: Snapshot,
+    /// The end state of a tripped update kept while it is replayed.
+    result: Snapshot,
     probe: Probe,
     /// Fastest particle ever spawned (m/s): the guard's speed limit allows for it.
     inflow_speed: f32,
@@ -248,6 +250,7 @@ impl FlipSolver {
             pointer: None,
             initial_volume: None,
             snapshot: Snapshot::default(),
+            result: Snapshot::default(),
             probe: Probe::default(),
             inflow_speed: 0.0,
             input_bad: 0,
@@ -327,6 +330,7 @@ impl FlipSolver {
                 + self.volume.sd.capacity())
                 * 8
             + self.snapshot.memory_bytes()
+            + self.result.memory_bytes()
             + (self.cells.of.capacity() + self.cells.order.capacity() + self.cells.su.capacity())
                 * 4
     }
@@ -443,8 +447,9 @@ impl FlipSolver {
             &[],
             &[&self.transfer.cx, &self.transfer.cy],
         );
+        self.snapshot.counter = self.stats.nonfinite_removed;
         self.input_bad = input_bad;
-        if let Some(what) = self.run_substeps(dt, 1, limit, true) {
+        if let Some(what) = self.run_substeps(dt, 1, limit, false) {
             self.stats.blow_up = Some(guard::recover(self, dt, what, limit));
             self.stats.blow_ups += 1;
         }
@@ -591,6 +596,7 @@ impl Guarded for FlipSolver {
             &mut [],
             &mut [&mut self.transfer.cx, &mut self.transfer.cy],
         );
+        self.stats.nonfinite_removed = self.snapshot.counter;
         self.pressure.phi.fill(0.0);
         self.volume.psi.fill(0.0);
         self.transfer.k1_ready = false;
@@ -677,8 +683,33 @@ impl Guarded for FlipSolver {
         tripped
     }
 
+    fn keep_result(&mut self) {
+        self.result.save(
+            &self.particles,
+            &[],
+            &[&self.transfer.cx, &self.transfer.cy],
+        );
+        self.result.counter = self.stats.substeps as u64;
+    }
+
+    fn restore_result(&mut self) {
+        self.result.restore(
+            &mut self.particles,
+            &mut [],
+            &mut [&mut self.transfer.cx, &mut self.transfer.cy],
+        );
+        self.stats.substeps = self.result.counter as u32;
+        self.pressure.phi.fill(0.0);
+        self.volume.psi.fill(0.0);
+        self.transfer.k1_ready = false;
+    }
+
     fn probe_mut(&mut self) -> &mut Probe {
         &mut self.probe
+    }
+
+    fn particles(&self) -> &Particles {
+        &self.particles
     }
 
     fn substeps_taken(&self) -> u32 {
@@ -687,10 +718,6 @@ impl Guarded for FlipSolver {
 
     fn substep_bounds(&self) -> (u32, u32) {
         (1, self.params.max_substeps)
-    }
-
-    fn velocities(&mut self) -> &mut [Vec2] {
-        &mut self.particles.vel
     }
 }
 

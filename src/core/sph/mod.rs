@@ -138,6 +138,8 @@ pub struct SphSolver {
     model: Model,
     /// The state at the update's start and the per-stage probe of a replay (the blow-up guard).
     snapshot: Snapshot,
+    /// The end state of a tripped update kept while it is replayed.
+    result: Snapshot,
     probe: Probe,
     /// Fastest particle ever spawned (m/s): the guard's speed limit allows for it.
     inflow_speed: f32,
@@ -179,6 +181,7 @@ impl SphSolver {
             su: Vec::new(),
             model: Model::new(&params, &kernel),
             snapshot: Snapshot::default(),
+            result: Snapshot::default(),
             probe: Probe::default(),
             inflow_speed: 0.0,
             measure: None,
@@ -326,6 +329,7 @@ impl SphSolver {
             + self.su.capacity() * 4
             + self.model.get().memory_bytes()
             + self.snapshot.memory_bytes()
+            + self.result.memory_bytes()
     }
 
     /// Largest particle speed.
@@ -369,7 +373,8 @@ impl SphSolver {
             dt,
         );
         self.snapshot.save(&self.particles, &[&self.press], &[]);
-        if let Some(what) = self.run_substeps(dt, p.min_substeps, limit, true) {
+        self.snapshot.counter = self.stats.nonfinite_removed;
+        if let Some(what) = self.run_substeps(dt, p.min_substeps, limit, false) {
             self.stats.blow_up = Some(guard::recover(self, dt, what, limit));
             self.stats.blow_ups += 1;
         }
@@ -389,6 +394,20 @@ impl Guarded for SphSolver {
     fn restore_snapshot(&mut self) {
         self.snapshot
             .restore(&mut self.particles, &mut [&mut self.press], &mut []);
+        self.stats.nonfinite_removed = self.snapshot.counter;
+        self.prev.clear();
+        self.model.get_mut().forget();
+    }
+
+    fn keep_result(&mut self) {
+        self.result.save(&self.particles, &[&self.press], &[]);
+        self.result.counter = self.stats.substeps as u64;
+    }
+
+    fn restore_result(&mut self) {
+        self.result
+            .restore(&mut self.particles, &mut [&mut self.press], &mut []);
+        self.stats.substeps = self.result.counter as u32;
         self.prev.clear();
         self.model.get_mut().forget();
     }
@@ -397,16 +416,16 @@ impl Guarded for SphSolver {
         &mut self.probe
     }
 
+    fn particles(&self) -> &Particles {
+        &self.particles
+    }
+
     fn substeps_taken(&self) -> u32 {
         self.stats.substeps
     }
 
     fn substep_bounds(&self) -> (u32, u32) {
         (self.params.min_substeps, self.params.max_substeps)
-    }
-
-    fn velocities(&mut self) -> &mut [Vec2] {
-        &mut self.particles.vel
     }
 
     /// Non-finite values (the particles removed after a substep) or a speed

@@ -64,6 +64,7 @@ pub mod lbm;
 pub mod plugin;
 #[cfg(feature = "render")]
 pub mod render;
+pub mod report;
 pub mod scene;
 pub mod schedule;
 pub mod sph;

@@ -45,6 +45,33 @@ pub fn for_each2<A: Send, B: Send, F: Fn(usize, &mut A, &mut B) + Sync + Send>(
         .for_each(|(i, (a, b))| f(i, a, b));
 }
 
+/// `Σ a[i] b[i]` over fixed chunks, each summed in four interleaved lanes
+/// (a serial f64 chain waits on every add; four lanes vectorise), the lanes
+/// and the chunks combined in order: bit-identical for any thread count.
+pub fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let chunks: Vec<f64> = (0..n.div_ceil(CHUNK))
+        .into_par_iter()
+        .map(|c| {
+            let (lo, hi) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
+            let (a, b) = (&a[lo..hi], &b[lo..hi]);
+            let mut s = [0.0f64; 4];
+            let (qa, ra) = a.split_at(a.len() / 4 * 4);
+            let (qb, rb) = b.split_at(qa.len());
+            for (x, y) in qa.chunks_exact(4).zip(qb.chunks_exact(4)) {
+                for l in 0..4 {
+                    s[l] += x[l] * y[l];
+                }
+            }
+            for (l, (x, y)) in ra.iter().zip(rb).enumerate() {
+                s[l] += x * y;
+            }
+            (s[0] + s[1]) + (s[2] + s[3])
+        })
+        .collect();
+    chunks.iter().sum()
+}
+
 /// Fixed-chunk sum of `f(i)` over `0..n`, in f64.
 pub fn sum(n: usize, f: impl Fn(usize) -> f64 + Sync + Send) -> f64 {
     let chunks: Vec<f64> = (0..n.div_ceil(CHUNK))
@@ -115,4 +142,28 @@ pub fn simd() -> SimdLevel {
 /// contraction either way, the same lane order).
 pub fn avx2() -> bool {
     simd() != SimdLevel::None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dot_is_thread_independent_and_close_to_the_serial_sum() {
+        let n = 3 * CHUNK + 7;
+        let a: Vec<f64> = (0..n).map(|i| (i as f64 * 0.37).sin()).collect();
+        let b: Vec<f64> = (0..n).map(|i| (i as f64 * 0.11).cos() * 1e3).collect();
+        let on = |threads| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| dot(&a, &b))
+        };
+        let (one, two) = (on(1), on(2));
+        assert_eq!(one.to_bits(), two.to_bits());
+        let serial: f64 = a.iter().zip(&b).map(|(x, y)| x * y).sum();
+        let scale: f64 = a.iter().zip(&b).map(|(x, y)| (x * y).abs()).sum();
+        assert!((one - serial).abs() <= 1e-13 * scale, "{one} vs {serial}");
+    }
 }

@@ -368,7 +368,7 @@ impl Op<'_> {
     }
 
     fn dot(&self, a: &[f64], b: &[f64]) -> f64 {
-        par::sum(a.len(), |i| a[i] * b[i])
+        par::dot(a, b)
     }
 
     /// The cells of every row's fluid span, in grid order.

@@ -1,0 +1,371 @@
+//! Trade-off: error against cost (wall ms per simulated second) as each
+//! solver's accuracy knob sweeps, against analytic references where they
+//! exist and conservation laws where they do not.
+//!
+//! | method | knob | errors |
+//! |---|---|---|
+//! | SPH (PBF, DFSPH, IISPH, Clavet) | iterations / tolerance / substeps on the dam break | mean and max compression (worst sampled update) |
+//! | FLIP multigrid-PCG, Jacobi | tolerance / sweeps on the slosh | mean relative residual, max divergence, \|volume drift\| |
+//! | LBM BGK, TRT | resolution (diffusive scaling) | Taylor–Green L2 velocity error at a quarter decay time; Poiseuille max error |
+//! | LBM BGK, TRT | lattice Mach number (acoustic scaling, fixed ν) | Taylor–Green L2 error |
+//! | LBM BGK, TRT | τ (bisection) | the lowest stable viscosity behind a cylinder at lattice speed 0.1 |
+
+use super::scenes;
+use super::scaling::UPDATE;
+use crate::core::flip::{FlipParams, FlipSolver};
+use crate::core::lbm::{Collision, LbmEdge, LbmParams, LbmSolver};
+use crate::core::sph::{
+    DivergenceFreeParams, IncompressibleParams, PositionBasedParams, PressureSolver, SphParams,
+    SphSolver,
+};
+use glam::Vec2;
+use std::time::Instant;
+
+/// One point of a sweep: the knob's value, what it cost and one error it left.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TradeoffRow {
+    /// `SPH`, `FLIP` or `LBM`.
+    pub method: &'static str,
+    /// The solver variant (a curve of the plot).
+    pub variant: &'static str,
+    /// The knob swept.
+    pub knob: &'static str,
+    /// Its value.
+    pub value: f64,
+    /// Wall time per simulated second (ms).
+    pub cost_ms_per_s: f64,
+    /// The error's name.
+    pub error: &'static str,
+    /// The error (relative, dimensionless, unless its name says otherwise).
+    pub error_value: f64,
+}
+
+/// How large the sweeps' scenes are.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Size {
+    /// For the test: seconds in all.
+    Tiny,
+    /// `--quick`: a few minutes.
+    Quick,
+    /// The full report.
+    Full,
+}
+
+impl Size {
+    fn pick<T: Copy>(self, tiny: T, quick: T, full: T) -> T {
+        match self {
+            Size::Tiny => tiny,
+            Size::Quick => quick,
+            Size::Full => full,
+        }
+    }
+}
+
+/// Every sweep, in order; `progress` is told each sweep's name as it starts.
+pub fn sweeps(size: Size, mut progress: impl FnMut(&str)) -> Vec<TradeoffRow> {
+    let mut rows = Vec::new();
+    progress("SPH sweeps");
+    rows.extend(sph(size));
+    progress("FLIP sweeps");
+    rows.extend(flip(size));
+    progress("LBM Taylor–Green and Poiseuille");
+    rows.extend(lbm_accuracy(size));
+    progress("LBM stability limit");
+    rows.extend(lbm_stability(size));
+    rows
+}
+
+/// Runs a dam break for `seconds`; (ms per simulated s, worst mean and max
+/// compression of the updates).
+fn sph_run(n: usize, params: SphParams, seconds: f32) -> (f64, f64, f64) {
+    let mut s: SphSolver = scenes::sph_dam_break(n, params);
+    let updates = (seconds / UPDATE).round().max(1.0) as u32;
+    let (mut wall, mut mean, mut max) = (0.0f64, 0.0f64, 0.0f64);
+    for _ in 0..updates {
+        let t = Instant::now();
+        s.step(UPDATE).expect("valid step");
+        wall += t.elapsed().as_secs_f64();
+        let (a, b) = s.measured_compression();
+        mean = mean.max(a as f64);
+        max = max.max(b as f64);
+    }
+    (wall * 1e3 / (updates as f64 * UPDATE as f64), mean, max)
+}
+
+fn sph(size: Size) -> Vec<TradeoffRow> {
+    let n = size.pick(300, 2_000, 10_000);
+    let seconds = size.pick(0.25, 0.5, 1.0);
+    let mut rows = Vec::new();
+    let mut push = |variant, knob, value: f64, (cost, mean, max): (f64, f64, f64)| {
+        for (error, e) in [("compression_mean", mean), ("compression_max", max)] {
+            rows.push(TradeoffRow { method: "SPH", variant, knob, value, cost_ms_per_s: cost, error, error_value: e });
+        }
+    };
+    for it in [1u32, 2, 4, 8, 16] {
+        let p = SphParams {
+            solver: PressureSolver::PositionBased,
+            // Every iteration runs (no early stop), so the knob is the count.
+            position_based: PositionBasedParams { iterations: it, max_density_error: 0.0, ..Default::default() },
+            ..Default::default()
+        };
+        push("pbf", "iterations", it as f64, sph_run(n, p, seconds));
+    }
+    for tol in [3e-2, 1e-2, 3e-3, 1e-3] {
+        let p = SphParams {
+            solver: PressureSolver::DivergenceFree,
+            divergence_free: DivergenceFreeParams {
+                density_error: tol as f32,
+                // The max target follows the mean's (the default pair is 0.1 % / 2 %).
+                density_error_max: (20.0 * tol as f32).min(0.5),
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        push("dfsph", "tolerance", tol, sph_run(n, p, seconds));
+    }
+    for tol in [3e-2, 1e-2, 3e-3, 1e-3] {
+        let p = SphParams {
+            solver: PressureSolver::Incompressible,
+            incompressible: IncompressibleParams { tolerance: tol as f32, ..Default::default() },
+            ..Default::default()
+        };
+        push("iisph", "tolerance", tol, sph_run(n, p, seconds));
+    }
+    // Clavet's density is held by its stiffness (its substeps follow it:
+    // the stable step shrinks as 1/√k).
+    for k in [50.0, 100.0, 200.0, 400.0, 800.0] {
+        let d = crate::core::sph::ClavetParams::default();
+        let p = SphParams {
+            solver: PressureSolver::Clavet,
+            clavet: crate::core::sph::ClavetParams { stiffness: k as f32, near_stiffness: k as f32 * d.near_stiffness / d.stiffness, ..d },
+            ..Default::default()
+        };
+        push("clavet", "stiffness", k, sph_run(n, p, seconds));
+    }
+    rows
+}
+
+/// Sloshes for `seconds`; (ms per simulated s, mean residual, max
+/// divergence, |volume drift| at the end).
+fn flip_run(n: usize, params: FlipParams, seconds: f32) -> (f64, f64, f64, f64) {
+    let mut s: FlipSolver = scenes::flip_slosh(n, params);
+    let updates = (seconds / UPDATE).round().max(1.0) as u32;
+    let (mut wall, mut residual, mut divergence) = (0.0f64, 0.0f64, 0.0f64);
+    for _ in 0..updates {
+        let t = Instant::now();
+        s.step(UPDATE).expect("valid step");
+        wall += t.elapsed().as_secs_f64();
+        residual += s.stats.residual;
+        divergence = divergence.max(s.stats.divergence);
+    }
+    (
+        wall * 1e3 / (updates as f64 * UPDATE as f64),
+        residual / updates as f64,
+        divergence,
+        s.stats.volume_drift.abs(),
+    )
+}
+
+fn flip(size: Size) -> Vec<TradeoffRow> {
+    let n = size.pick(1_000, 5_000, 20_000);
+    let seconds = size.pick(0.5, 1.0, 2.0);
+    let mut rows = Vec::new();
+    let mut push = |variant, knob, value: f64, (cost, res, div, drift): (f64, f64, f64, f64)| {
+        for (error, e) in [("residual", res), ("divergence", div), ("volume_drift", drift)] {
+            rows.push(TradeoffRow { method: "FLIP", variant, knob, value, cost_ms_per_s: cost, error, error_value: e });
+        }
+    };
+    for tol in [1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6] {
+        let p = FlipParams { tolerance: tol as f32, ..Default::default() };
+        push("multigrid", "tolerance", tol, flip_run(n, p, seconds));
+    }
+    for sweeps in [5u32, 15, 50, 150] {
+        let p = FlipParams { jacobi_iterations: sweeps, ..FlipParams::coursework() };
+        push("jacobi", "sweeps", sweeps as f64, flip_run(n, p, seconds));
+    }
+    rows
+}
+
+/// Taylor–Green vortex (1 m periodic box, U₀ = 1 cm/s, ν = 10⁻³ m²/s) on
+/// `n²` nodes with substep `dt`, run to a quarter of the decay time; (ms per
+/// simulated s, L2 velocity error relative to the amplitude). `None` if the
+/// lattice rejects the settings or goes unstable.
+fn taylor_green(n: usize, dt: f32, collision: Collision) -> Option<(f64, f64)> {
+    let (u0, nu) = (0.01f32, 1e-3f32);
+    let dx = 1.0 / n as f32;
+    let mut p = LbmParams {
+        width: n,
+        height: n,
+        spacing: dx,
+        time_step: dt,
+        collision,
+        edges: [LbmEdge::Periodic; 4],
+        ..Default::default()
+    };
+    p.tau = p.tau_for_viscosity(nu);
+    let k = std::f32::consts::TAU;
+    let td = 1.0 / (2.0 * nu * k * k);
+    let field = |x: Vec2, t: f32| {
+        let d = (-t / td).exp();
+        let u = Vec2::new(
+            -u0 * (k * x.x).cos() * (k * x.y).sin() * d,
+            u0 * (k * x.x).sin() * (k * x.y).cos() * d,
+        );
+        // ρ = 1 + p / c_s² in lattice units, c_s² = e²/3.
+        let e2 = (dx / dt) * (dx / dt);
+        let pr = -0.25 * u0 * u0 * ((2.0 * k * x.x).cos() + (2.0 * k * x.y).cos()) * d * d;
+        (1.0 + 3.0 * pr / e2, u)
+    };
+    let mut s = LbmSolver::new(p, Vec2::ZERO).ok()?;
+    s.init_with(|x| field(x, 0.0));
+    let steps = ((0.25 * td) / dt).round().max(1.0) as usize;
+    let t = Instant::now();
+    for _ in 0..steps {
+        s.step().ok()?;
+    }
+    let wall = t.elapsed().as_secs_f64();
+    let time = steps as f32 * dt;
+    let (mut num, mut den) = (0.0f64, 0.0f64);
+    for y in 0..n {
+        for x in 0..n {
+            let (_, u, _) = s.node(x, y);
+            let (_, ue) = field(s.node_pos(x, y), time);
+            num += (u - ue).length_squared() as f64;
+            den += ue.length_squared() as f64;
+        }
+    }
+    Some((wall * 1e3 / time as f64, (num / den).sqrt()))
+}
+
+/// Body-force Poiseuille flow across a 0.1 m channel (ν = 10⁻³ m²/s, 1 cm/s
+/// on the axis) on `h` nodes, τ fixed (diffusive scaling), run to steady
+/// state; (ms per simulated s, max error relative to the centre speed).
+fn poiseuille(h: usize, tau: f32, collision: Collision) -> Option<(f64, f64)> {
+    let (width, nu, umax) = (0.1f32, 1e-3f32, 0.01f32);
+    let dx = width / h as f32;
+    let dt = (tau - 0.5) / 3.0 * dx * dx / nu;
+    let a = 8.0 * nu * umax / (width * width);
+    let p = LbmParams {
+        width: 4,
+        height: h,
+        spacing: dx,
+        time_step: dt,
+        tau,
+        collision,
+        body_force: Vec2::new(a, 0.0),
+        edges: [LbmEdge::Periodic, LbmEdge::Periodic, LbmEdge::WALL, LbmEdge::WALL],
+        ..Default::default()
+    };
+    let mut s = LbmSolver::new(p, Vec2::ZERO).ok()?;
+    // Ten viscous times of the channel (width² / ν) reach steady state.
+    let time = 3.0 * width * width / nu;
+    let steps = (time / dt).round() as usize;
+    let t = Instant::now();
+    for _ in 0..steps {
+        s.step().ok()?;
+    }
+    let wall = t.elapsed().as_secs_f64();
+    let mut err = 0.0f64;
+    for y in 0..h {
+        let d = (y as f32 + 0.5) * dx;
+        let exact = a / (2.0 * nu) * d * (width - d);
+        let (_, u, _) = s.node(1, y);
+        err = err.max(((u.x - exact).abs() / umax) as f64);
+    }
+    Some((wall * 1e3 / (steps as f64 * dt as f64), err))
+}
+
+fn lbm_accuracy(size: Size) -> Vec<TradeoffRow> {
+    let mut rows = Vec::new();
+    let curves = [("ns_bgk", Collision::Bgk), ("ns_trt", Collision::TRT)];
+    let resolutions: &[usize] = size.pick(&[8, 16, 32], &[16, 32, 64], &[16, 32, 64, 128]);
+    for (variant, c) in curves {
+        for &n in resolutions {
+            // τ = 0.65 at every resolution: Δt ∝ Δx², the lattice Mach ∝ 1/n.
+            let dx = 1.0 / n as f32;
+            let dt = 0.05 * dx * dx / 1e-3;
+            if let Some((cost, e)) = taylor_green(n, dt, c) {
+                rows.push(TradeoffRow { method: "LBM", variant, knob: "resolution", value: n as f64, cost_ms_per_s: cost, error: "taylor_green_l2", error_value: e });
+            }
+        }
+        let n = size.pick(16, 32, 64);
+        for mach in [0.02, 0.05, 0.1, 0.2] {
+            // The lattice Mach U₀Δt/Δx sets Δt (acoustic scaling at fixed ν).
+            let dt = mach as f32 / n as f32 / 0.01;
+            if let Some((cost, e)) = taylor_green(n, dt, c) {
+                rows.push(TradeoffRow { method: "LBM", variant, knob: "lattice_mach", value: mach, cost_ms_per_s: cost, error: "taylor_green_l2", error_value: e });
+            }
+        }
+        for &h in size.pick(&[8usize, 16][..], &[8, 16, 32], &[8, 16, 32, 64]) {
+            if let Some((cost, e)) = poiseuille(h, 0.8, c) {
+                rows.push(TradeoffRow { method: "LBM", variant, knob: "resolution", value: h as f64, cost_ms_per_s: cost, error: "poiseuille_max", error_value: e });
+            }
+        }
+    }
+    rows
+}
+
+/// Whether the cylinder channel of [`scenes::lbm_channel`] runs `steps`
+/// lattice steps at `tau` without a rejected step or a speed above three
+/// times the inlet's; and its wall ms per simulated s.
+fn channel_stable(nodes: usize, collision: Collision, tau: f32, steps: u32) -> (bool, f64) {
+    let mut s = scenes::lbm_channel(nodes, collision);
+    let mut p = *s.params();
+    p.tau = tau;
+    if s.set_params(p).is_err() {
+        return (false, 0.0);
+    }
+    let inlet = 0.15;
+    let t = Instant::now();
+    let mut notices = Vec::new();
+    use crate::core::solver::FluidSolver;
+    let mut done = 0;
+    let ok = loop {
+        if done >= steps {
+            break true;
+        }
+        if s.update(p.time_step, &mut notices).is_err() || s.stats().max_speed > 3.0 * inlet {
+            break false;
+        }
+        done += 1;
+    };
+    let sim = done.max(1) as f64 * p.time_step as f64;
+    (ok, t.elapsed().as_secs_f64() * 1e3 / sim)
+}
+
+fn lbm_stability(size: Size) -> Vec<TradeoffRow> {
+    let nodes = size.pick(1_500, 4_000, 16_000);
+    let steps = size.pick(400, 1_500, 4_000);
+    let mut rows = Vec::new();
+    for (variant, c) in [("ns_bgk", Collision::Bgk), ("ns_trt", Collision::TRT)] {
+        // Bisection on τ − ½ over a log scale between 10⁻⁴ and 0.1.
+        let (mut lo, mut hi) = (1e-4f32.ln(), 0.1f32.ln());
+        let (stable_hi, mut cost) = channel_stable(nodes, c, 0.5 + hi.exp(), steps);
+        if !stable_hi {
+            continue;
+        }
+        for _ in 0..size.pick(5, 8, 10) {
+            let mid = 0.5 * (lo + hi);
+            let (ok, c_ms) = channel_stable(nodes, c, 0.5 + mid.exp(), steps);
+            if ok {
+                hi = mid;
+                cost = c_ms;
+            } else {
+                lo = mid;
+            }
+        }
+        let dx = 2.0 / ((2.5 * nodes as f32).sqrt().round());
+        let dt = 0.1 * dx / 0.15;
+        let nu = hi.exp() / 3.0 * dx * dx / dt;
+        rows.push(TradeoffRow {
+            method: "LBM",
+            variant,
+            knob: "stability",
+            value: nodes as f64,
+            cost_ms_per_s: cost,
+            error: "lowest_stable_viscosity_m2_s",
+            error_value: nu as f64,
+        });
+    }
+    rows
+}

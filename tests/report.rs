@@ -3,7 +3,9 @@
 //! (the PCG residual falls with the tolerance, the Taylor–Green error with
 //! the resolution, the SPH compression with the position-based iterations).
 
-use bevy_fluid::report::{self, Budget, SCALING_COLUMNS, Size, TRADEOFF_COLUMNS, TradeoffRow, VARIANTS};
+use bevy_fluid::report::{
+    self, Budget, SCALING_COLUMNS, Size, TRADEOFF_COLUMNS, TradeoffRow, VARIANTS,
+};
 use std::time::Duration;
 
 /// Parses a CSV written by the report: the header, then rows of as many
@@ -20,7 +22,9 @@ fn check_csv(text: &str, columns: &[&str], text_columns: &[&str]) -> usize {
             if text_columns.contains(name) {
                 assert!(!f.is_empty(), "{name} empty in {line:?}");
             } else {
-                let v: f64 = f.parse().unwrap_or_else(|_| panic!("{name} = {f:?} is not a number"));
+                let v: f64 = f
+                    .parse()
+                    .unwrap_or_else(|_| panic!("{name} = {f:?} is not a number"));
                 assert!(v.is_finite(), "{name} = {v} in {line:?}");
             }
         }
@@ -31,17 +35,28 @@ fn check_csv(text: &str, columns: &[&str], text_columns: &[&str]) -> usize {
 
 #[test]
 fn scaling_rows_are_finite_for_every_variant() {
-    let budget = Budget { updates: 2, time: Duration::from_secs(1), max_ms_per_update: 1e4 };
+    let budget = Budget {
+        updates: 2,
+        time: Duration::from_secs(1),
+        max_ms_per_update: 1e4,
+    };
     let rows: Vec<_> = VARIANTS
         .iter()
-        .map(|v| report::scaling::measure(*v, 300, budget, 2).unwrap_or_else(|e| panic!("{}: {e}", v.name)))
+        .map(|v| {
+            report::scaling::measure(*v, 300, budget, 2)
+                .unwrap_or_else(|e| panic!("{}: {e}", v.name))
+        })
         .collect();
     for r in &rows {
         assert!(r.elements > 0, "{}: no elements", r.variant.name);
         assert!(r.ms_per_update > 0.0 && r.bytes_per_element > 0.0, "{r:?}");
         assert!(!r.stages.is_empty(), "{}: no stage timed", r.variant.name);
     }
-    let n = check_csv(&report::write_scaling_csv(&rows), SCALING_COLUMNS, &["method", "variant"]);
+    let n = check_csv(
+        &report::write_scaling_csv(&rows),
+        SCALING_COLUMNS,
+        &["method", "variant"],
+    );
     assert_eq!(n, VARIANTS.len());
 }
 
@@ -60,21 +75,35 @@ fn curve(rows: &[TradeoffRow], variant: &str, knob: &str, error: &str) -> Vec<(f
 #[test]
 fn tradeoff_errors_fall_as_the_knobs_tighten() {
     let rows = report::tradeoff::sweeps(Size::Tiny, |_| {});
-    check_csv(&report::write_tradeoff_csv(&rows), TRADEOFF_COLUMNS, &["method", "variant", "knob", "error"]);
+    check_csv(
+        &report::write_tradeoff_csv(&rows),
+        TRADEOFF_COLUMNS,
+        &["method", "variant", "knob", "error"],
+    );
     // Looser tolerance → larger residual: sorted by tolerance, the residual rises.
     let res = curve(&rows, "multigrid", "tolerance", "residual");
     println!("multigrid residual by tolerance: {res:?}");
     for w in res.windows(2) {
         assert!(w[0].1 < w[1].1, "residual {:?} then {:?}", w[0], w[1]);
         // Each solve stops at its tolerance.
-        assert!(w[0].1 <= w[0].0, "residual {} above its tolerance {}", w[0].1, w[0].0);
+        assert!(
+            w[0].1 <= w[0].0,
+            "residual {} above its tolerance {}",
+            w[0].1,
+            w[0].0
+        );
     }
     for variant in ["ns_bgk", "ns_trt"] {
         let tg = curve(&rows, variant, "resolution", "taylor_green_l2");
         println!("{variant} Taylor–Green error by resolution: {tg:?}");
         for w in tg.windows(2) {
             // Second order: doubling the resolution divides the error by ≥ 3.
-            assert!(w[0].1 >= 3.0 * w[1].1, "{variant}: {:?} then {:?}", w[0], w[1]);
+            assert!(
+                w[0].1 >= 3.0 * w[1].1,
+                "{variant}: {:?} then {:?}",
+                w[0],
+                w[1]
+            );
         }
     }
     let pbf = curve(&rows, "pbf", "iterations", "compression_mean");

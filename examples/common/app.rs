@@ -52,21 +52,43 @@ fn screenshot(mut commands: Commands, mut shot: ResMut<Shot>, mut exit: MessageW
     }
 }
 
-/// Centres the camera on a new or changed domain and fits it in the window.
+/// Fits the camera to the domain in the part of the window the overlay
+/// leaves free, again whenever the domain, the window size or the overlay's
+/// visibility changes.
 fn fit_camera(
-    domains: Query<&FluidDomain, Changed<FluidDomain>>,
+    domains: Query<Ref<FluidDomain>>,
+    windows: Query<&Window, With<bevy::window::PrimaryWindow>>,
+    #[cfg(feature = "egui")] overlay: Res<bevy_fluid::ui::OverlayState>,
+    mut last: Local<Option<(Vec2, f32)>>,
     mut cams: Query<(&mut Transform, &mut Projection), With<Camera2d>>,
 ) {
-    for d in &domains {
-        for (mut t, mut p) in &mut cams {
-            t.translation = ((d.min + d.max) * 0.5).extend(10.0);
-            if let Projection::Orthographic(o) = &mut *p {
-                let size = d.max - d.min;
-                o.scaling_mode = ScalingMode::AutoMin {
-                    min_width: size.x * 1.03,
-                    min_height: size.y * 1.03,
-                };
-            }
+    let Ok(window) = windows.single() else { return };
+    let Some(d) = domains.iter().next() else {
+        return;
+    };
+    let size = Vec2::new(window.width(), window.height());
+    #[cfg(feature = "egui")]
+    let covered = overlay.covered_width().min(0.6 * size.x);
+    #[cfg(not(feature = "egui"))]
+    let covered = 0.0;
+    if !d.is_changed() && *last == Some((size, covered)) {
+        return;
+    }
+    *last = Some((size, covered));
+    // The free part is the window's left `f`; the domain, with a 3 % margin,
+    // fits in it and is centred there.
+    let f = ((size.x - covered) / size.x).max(0.1);
+    let extent = (d.max - d.min) * 1.03;
+    let aspect = size.x / size.y.max(1.0);
+    let visible_w = (extent.x / f).max(extent.y * aspect);
+    for (mut t, mut p) in &mut cams {
+        let centre = (d.min + d.max) * 0.5;
+        t.translation = Vec3::new(centre.x + 0.5 * visible_w * (1.0 - f), centre.y, 10.0);
+        if let Projection::Orthographic(o) = &mut *p {
+            o.scaling_mode = ScalingMode::AutoMin {
+                min_width: visible_w,
+                min_height: extent.y,
+            };
         }
     }
 }

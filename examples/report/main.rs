@@ -8,7 +8,7 @@
 //! cargo run --release --example report -- [--quick] [--threads T] --out DIR
 //! ```
 //!
-//! `--quick` (a few minutes) times 1k and 10k elements with short budgets
+//! `--quick` (a few minutes) times 1k, 10k and 50k elements with short budgets
 //! and small sweeps; the full run (up to an hour) times 1k to 1M.
 
 mod markdown;
@@ -67,10 +67,10 @@ fn main() {
     let start = Instant::now();
     let (sizes, budget, size): (&[usize], Budget, Size) = if args.quick {
         (
-            &[1_000, 10_000],
+            &[1_000, 10_000, 50_000],
             Budget {
                 updates: 20,
-                time: Duration::from_secs(3),
+                time: Duration::from_secs(2),
                 max_ms_per_update: 1_000.0,
             },
             Size::Quick,

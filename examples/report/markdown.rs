@@ -56,7 +56,10 @@ fn best_accuracy(variant: &str, method: &str, rows: &[TradeoffRow]) -> String {
         .filter(|r| r.variant == variant && r.error == error && r.knob != "lattice_mach")
         .min_by(|a, b| a.error_value.total_cmp(&b.error_value))
         .map_or("–".into(), |r| {
-            format!("{error} {:.2e} at {} {} ({:.0} ms/s)", r.error_value, r.knob, r.value, r.cost_ms_per_s)
+            format!(
+                "{error} {:.2e} at {} {} ({:.0} ms/s)",
+                r.error_value, r.knob, r.value, r.cost_ms_per_s
+            )
         })
 }
 
@@ -64,7 +67,10 @@ fn stability(variant: &str, rows: &[TradeoffRow]) -> String {
     rows.iter()
         .find(|r| r.variant == variant && r.knob == "stability")
         .map_or("see docs/stability.md".into(), |r| {
-            format!("ν ≥ {:.2e} m²/s behind a cylinder at lattice speed 0.1", r.error_value)
+            format!(
+                "ν ≥ {:.2e} m²/s behind a cylinder at lattice speed 0.1",
+                r.error_value
+            )
         })
 }
 
@@ -77,7 +83,11 @@ pub fn report(
     took: Duration,
 ) -> String {
     let (cpu, cores, simd) = report::machine();
-    let compiled = if cfg!(target_feature = "avx2") { "AVX2" } else { "the x86-64 baseline (SSE2)" };
+    let compiled = if cfg!(target_feature = "avx2") {
+        "AVX2"
+    } else {
+        "the x86-64 baseline (SSE2)"
+    };
     let mut md = String::new();
     let _ = writeln!(md, "# bevy_fluid method report\n");
     let _ = writeln!(
@@ -158,8 +168,14 @@ pub fn report(
             let _ = writeln!(md, "- {s}");
         }
     }
-    let _ = writeln!(md, "\n## Speed against accuracy\n\n![tradeoff](tradeoff.png)\n");
-    let _ = writeln!(md, "| method | variant | knob | value | cost (ms per simulated s) | error | value |");
+    let _ = writeln!(
+        md,
+        "\n## Speed against accuracy\n\n![tradeoff](tradeoff.png)\n"
+    );
+    let _ = writeln!(
+        md,
+        "| method | variant | knob | value | cost (ms per simulated s) | error | value |"
+    );
     let _ = writeln!(md, "|---|---|---|---:|---:|---|---:|");
     for r in tradeoff {
         let _ = writeln!(

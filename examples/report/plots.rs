@@ -30,7 +30,11 @@ fn colour(name: &str) -> RGBColor {
 }
 
 /// Draws into an RGB buffer of `w × h` and writes it as PNG.
-fn png(path: &Path, (w, h): (u32, u32), draw: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<()>) -> Result<()> {
+fn png(
+    path: &Path,
+    (w, h): (u32, u32),
+    draw: impl FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> Result<()>,
+) -> Result<()> {
     // Registering twice is harmless (the map keeps the first).
     plotters::style::register_font(FONT, FontStyle::Normal, epaint_default_fonts::UBUNTU_LIGHT)
         .map_err(|_| "the embedded font did not load")?;
@@ -82,8 +86,11 @@ fn knob_fmt(v: f64) -> String {
     }
 }
 
-/// The coursework's Fig. 3.8 (Unity, ms per frame with rendering): 1k and 50k elements.
-const COURSEWORK: [(&str, RGBColor, [(f64, f64); 2]); 3] = [
+/// A method's coursework points: (elements, FPS) at 1k and 50k.
+type Points = [(f64, f64); 2];
+
+/// The coursework's Fig. 3.8 (Unity, frames per second with rendering).
+const COURSEWORK: [(&str, RGBColor, Points); 3] = [
     ("SPH", RGBColor(31, 119, 180), [(1e3, 60.0), (5e4, 4.0)]),
     ("FLIP", RGBColor(44, 160, 44), [(1e3, 192.0), (5e4, 95.0)]),
     ("LBM", RGBColor(214, 39, 40), [(1e3, 119.0), (5e4, 42.0)]),
@@ -98,7 +105,11 @@ pub fn scaling(rows: &[ScalingRow], path: &Path) -> Result<()> {
         let (y0, y1) = decades(
             rows.iter()
                 .map(|r| r.ms_per_update)
-                .chain(COURSEWORK.iter().flat_map(|c| c.2.iter().map(|p| 1e3 / p.1)))
+                .chain(
+                    COURSEWORK
+                        .iter()
+                        .flat_map(|c| c.2.iter().map(|p| 1e3 / p.1)),
+                )
                 .chain([1000.0 / 60.0]),
         );
         let mut chart = ChartBuilder::on(&left)
@@ -119,7 +130,12 @@ pub fn scaling(rows: &[ScalingRow], path: &Path) -> Result<()> {
         // Real time at 60 Hz.
         let rt = 1000.0 / 60.0;
         chart
-            .draw_series(DashedLineSeries::new([(x0, rt), (x1, rt)], 6, 4, BLACK.stroke_width(1)))?
+            .draw_series(DashedLineSeries::new(
+                [(x0, rt), (x1, rt)],
+                6,
+                4,
+                BLACK.stroke_width(1),
+            ))?
             .label("real time (16.7 ms)")
             .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], BLACK));
         for v in VARIANTS {
@@ -163,13 +179,10 @@ pub fn scaling(rows: &[ScalingRow], path: &Path) -> Result<()> {
 fn stage_split(rows: &[ScalingRow], area: &DrawingArea<BitMapBackend<'_>, Shift>) -> Result<()> {
     let mut bars: Vec<&ScalingRow> = Vec::new();
     for v in VARIANTS {
-        let near = rows
-            .iter()
-            .filter(|r| r.variant == *v)
-            .min_by(|a, b| {
-                let d = |r: &ScalingRow| ((r.elements as f64).ln() - 50_000f64.ln()).abs();
-                d(a).total_cmp(&d(b))
-            });
+        let near = rows.iter().filter(|r| r.variant == *v).min_by(|a, b| {
+            let d = |r: &ScalingRow| ((r.elements as f64).ln() - 50_000f64.ln()).abs();
+            d(a).total_cmp(&d(b))
+        });
         bars.extend(near);
     }
     let labels: Vec<String> = bars
@@ -231,10 +244,20 @@ fn stage_split(rows: &[ScalingRow], area: &DrawingArea<BitMapBackend<'_>, Shift>
         for (k, (name, ms)) in r.stages.iter().enumerate() {
             let w = 100.0 * ms / total;
             let c = palette[k % palette.len()];
-            chart.draw_series([Rectangle::new([(x, y - 0.38), (x + w, y + 0.38)], c.filled())])?;
-            chart.draw_series([Rectangle::new([(x, y - 0.38), (x + w, y + 0.38)], BLACK.stroke_width(1))])?;
+            chart.draw_series([Rectangle::new(
+                [(x, y - 0.38), (x + w, y + 0.38)],
+                c.filled(),
+            )])?;
+            chart.draw_series([Rectangle::new(
+                [(x, y - 0.38), (x + w, y + 0.38)],
+                BLACK.stroke_width(1),
+            )])?;
             if w >= 9.0 {
-                chart.draw_series([Text::new(name.to_string(), (x + 0.8, y + 0.12), (FONT, 13))])?;
+                chart.draw_series([Text::new(
+                    name.to_string(),
+                    (x + 0.8, y + 0.12),
+                    (FONT, 13),
+                )])?;
             }
             x += w;
         }
@@ -245,20 +268,51 @@ fn stage_split(rows: &[ScalingRow], area: &DrawingArea<BitMapBackend<'_>, Shift>
 /// `tradeoff.png`: one log–log panel per error, cost on x, one curve per
 /// variant and knob (points joined in knob order).
 pub fn tradeoff(rows: &[TradeoffRow], path: &Path) -> Result<()> {
-    let panels: [(&str, &str, &str); 6] = [
-        ("SPH", "compression_mean", "SPH: worst mean compression (dam break)"),
-        ("SPH", "compression_max", "SPH: worst max compression (dam break)"),
-        ("FLIP", "divergence", "FLIP: max relative divergence after projection"),
-        ("FLIP", "volume_drift", "FLIP: |volume drift| after the slosh"),
-        ("LBM", "taylor_green_l2", "LBM: Taylor–Green L2 velocity error"),
+    let panels: [(&str, &str, &str); 8] = [
+        (
+            "SPH",
+            "compression_mean",
+            "SPH: worst mean compression (dam break)",
+        ),
+        (
+            "SPH",
+            "compression_max",
+            "SPH: worst max compression (dam break)",
+        ),
+        (
+            "FLIP",
+            "divergence",
+            "FLIP: max relative divergence after projection",
+        ),
+        (
+            "FLIP",
+            "volume_drift",
+            "FLIP: |volume drift| after the slosh",
+        ),
+        ("FLIP", "wave_period", "FLIP: standing-wave period error"),
+        (
+            "FLIP",
+            "wave_damping",
+            "FLIP: standing-wave amplitude lost per period",
+        ),
+        (
+            "LBM",
+            "taylor_green_l2",
+            "LBM: Taylor–Green L2 velocity error",
+        ),
         ("LBM", "poiseuille_max", "LBM: Poiseuille max error"),
     ];
-    png(path, (1800, 1500), |root| {
-        let areas = root.split_evenly((3, 2));
+    png(path, (1800, 2000), |root| {
+        let areas = root.split_evenly((4, 2));
         for (area, (method, error, title)) in areas.iter().zip(panels) {
             let pts: Vec<&TradeoffRow> = rows
                 .iter()
-                .filter(|r| r.method == method && r.error == error && r.error_value > 0.0 && r.cost_ms_per_s > 0.0)
+                .filter(|r| {
+                    r.method == method
+                        && r.error == error
+                        && r.error_value > 0.0
+                        && r.cost_ms_per_s > 0.0
+                })
                 .collect();
             let (x0, x1) = decades(pts.iter().map(|r| r.cost_ms_per_s));
             let (y0, y1) = decades(pts.iter().map(|r| r.error_value));
@@ -292,11 +346,22 @@ pub fn tradeoff(rows: &[TradeoffRow], path: &Path) -> Result<()> {
                 line.sort_by(|a, b| a.0.total_cmp(&b.0));
                 let xy: Vec<(f64, f64)> = line.iter().map(|p| (p.1, p.2)).collect();
                 let c = colour(variant);
-                let style = if knob == "lattice_mach" { c.mix(0.6).stroke_width(2) } else { c.stroke_width(2) };
-                let (lo, hi) = (line.first().map_or(0.0, |p| p.0), line.last().map_or(0.0, |p| p.0));
+                let style = if matches!(knob, "lattice_mach" | "flipness") {
+                    c.mix(0.6).stroke_width(2)
+                } else {
+                    c.stroke_width(2)
+                };
+                let (lo, hi) = (
+                    line.first().map_or(0.0, |p| p.0),
+                    line.last().map_or(0.0, |p| p.0),
+                );
                 chart
                     .draw_series(LineSeries::new(xy.clone(), style))?
-                    .label(format!("{variant}: {knob} {}–{}", knob_fmt(lo), knob_fmt(hi)))
+                    .label(format!(
+                        "{variant}: {knob} {}–{}",
+                        knob_fmt(lo),
+                        knob_fmt(hi)
+                    ))
                     .legend(move |(x, y)| PathElement::new([(x, y), (x + 20, y)], style));
                 chart.draw_series(xy.iter().map(|&p| Circle::new(p, 4, c.filled())))?;
             }

@@ -27,17 +27,61 @@ pub struct Variant {
 
 /// Every variant the report times, in table order.
 pub const VARIANTS: &[Variant] = &[
-    Variant { method: "SPH", name: "clavet", label: "Clavet double-density relaxation" },
-    Variant { method: "SPH", name: "iisph", label: "IISPH, relaxed Jacobi to 0.1 % mean" },
-    Variant { method: "SPH", name: "pbf", label: "position-based (8 iterations, 1 % max)" },
-    Variant { method: "SPH", name: "dfsph", label: "divergence-free (0.1 % mean, 2 % max)" },
-    Variant { method: "FLIP", name: "multigrid", label: "multigrid-PCG to 1e-4 (default)" },
-    Variant { method: "FLIP", name: "fast", label: "two multigrid-PCG iterations" },
-    Variant { method: "FLIP", name: "mic", label: "MIC(0)-PCG to 1e-4" },
-    Variant { method: "FLIP", name: "jacobi", label: "coursework: Jacobi 15, CFL 1" },
-    Variant { method: "LBM", name: "ns_bgk", label: "Navier–Stokes, BGK" },
-    Variant { method: "LBM", name: "ns_trt", label: "Navier–Stokes, TRT" },
-    Variant { method: "LBM", name: "swe", label: "shallow water, BGK + Smagorinsky" },
+    Variant {
+        method: "SPH",
+        name: "clavet",
+        label: "Clavet double-density relaxation",
+    },
+    Variant {
+        method: "SPH",
+        name: "iisph",
+        label: "IISPH, relaxed Jacobi to 0.1 % mean",
+    },
+    Variant {
+        method: "SPH",
+        name: "pbf",
+        label: "position-based (8 iterations, 1 % max)",
+    },
+    Variant {
+        method: "SPH",
+        name: "dfsph",
+        label: "divergence-free (0.1 % mean, 2 % max)",
+    },
+    Variant {
+        method: "FLIP",
+        name: "multigrid",
+        label: "multigrid-PCG to 1e-4 (default)",
+    },
+    Variant {
+        method: "FLIP",
+        name: "fast",
+        label: "two multigrid-PCG iterations",
+    },
+    Variant {
+        method: "FLIP",
+        name: "mic",
+        label: "MIC(0)-PCG to 1e-4",
+    },
+    Variant {
+        method: "FLIP",
+        name: "jacobi",
+        label: "coursework: Jacobi 15, CFL 1",
+    },
+    Variant {
+        method: "LBM",
+        name: "ns_bgk",
+        label: "Navier–Stokes, BGK",
+    },
+    Variant {
+        method: "LBM",
+        name: "ns_trt",
+        label: "Navier–Stokes, TRT",
+    },
+    Variant {
+        method: "LBM",
+        name: "swe",
+        label: "shallow water, BGK + Smagorinsky",
+    },
 ];
 
 /// What one variant measured at one size.
@@ -84,37 +128,81 @@ pub struct Budget {
 }
 
 /// Times `variant` at ~`n` elements; `Err` names why the case did not run.
-pub fn measure(variant: Variant, n: usize, budget: Budget, threads: usize) -> Result<ScalingRow, String> {
-    let sph = |solver| scenes::sph_dam_break(n, SphParams { solver, ..Default::default() });
+pub fn measure(
+    variant: Variant,
+    n: usize,
+    budget: Budget,
+    threads: usize,
+) -> Result<ScalingRow, String> {
+    let sph = |solver| {
+        scenes::sph_dam_break(
+            n,
+            SphParams {
+                solver,
+                ..Default::default()
+            },
+        )
+    };
     let flip = |params| scenes::flip_slosh(n, params);
     match variant.name {
         "clavet" => run(sph(PressureSolver::Clavet), variant, budget, threads),
-        "iisph" => run(sph(PressureSolver::Incompressible), variant, budget, threads),
+        "iisph" => run(
+            sph(PressureSolver::Incompressible),
+            variant,
+            budget,
+            threads,
+        ),
         "pbf" => run(sph(PressureSolver::PositionBased), variant, budget, threads),
-        "dfsph" => run(sph(PressureSolver::DivergenceFree), variant, budget, threads),
+        "dfsph" => run(
+            sph(PressureSolver::DivergenceFree),
+            variant,
+            budget,
+            threads,
+        ),
         "multigrid" => run(flip(FlipParams::default()), variant, budget, threads),
         "fast" => run(
-            flip(FlipParams { max_iterations: 2, ..Default::default() }),
+            flip(FlipParams {
+                max_iterations: 2,
+                ..Default::default()
+            }),
             variant,
             budget,
             threads,
         ),
         "mic" => run(
-            flip(FlipParams { pressure: FlipPressure::Pcg, ..Default::default() }),
+            flip(FlipParams {
+                pressure: FlipPressure::Pcg,
+                ..Default::default()
+            }),
             variant,
             budget,
             threads,
         ),
         "jacobi" => run(flip(FlipParams::coursework()), variant, budget, threads),
-        "ns_bgk" => run(scenes::lbm_channel(n, Collision::Bgk), variant, budget, threads),
-        "ns_trt" => run(scenes::lbm_channel(n, Collision::TRT), variant, budget, threads),
+        "ns_bgk" => run(
+            scenes::lbm_channel(n, Collision::Bgk),
+            variant,
+            budget,
+            threads,
+        ),
+        "ns_trt" => run(
+            scenes::lbm_channel(n, Collision::TRT),
+            variant,
+            budget,
+            threads,
+        ),
         "swe" => run(scenes::swe_channel(n), variant, budget, threads),
         other => Err(format!("unknown variant {other}")),
     }
 }
 
 /// Times whole updates of `solver` (built on this thread, stepped in the pool).
-fn run<S: FluidSolver>(mut solver: S, variant: Variant, budget: Budget, threads: usize) -> Result<ScalingRow, String> {
+fn run<S: FluidSolver>(
+    mut solver: S,
+    variant: Variant,
+    budget: Budget,
+    threads: usize,
+) -> Result<ScalingRow, String> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()

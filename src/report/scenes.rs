@@ -10,9 +10,7 @@
 
 use crate::core::boundary::{Boundaries, Collider, Contact, DomainBox};
 use crate::core::flip::{Container, FlipParams, FlipSolver};
-use crate::core::lbm::{
-    Collision, LbmEdge, LbmModel, LbmParams, LbmSolver, Profile, ShallowWater,
-};
+use crate::core::lbm::{Collision, LbmEdge, LbmModel, LbmParams, LbmSolver, Profile, ShallowWater};
 use crate::core::solver::FluidSolver;
 use crate::core::sph::{PressureSolver, SphParams, SphSolver};
 use glam::Vec2;

@@ -6,12 +6,13 @@
 //! |---|---|---|
 //! | SPH (PBF, DFSPH, IISPH, Clavet) | iterations / tolerance / substeps on the dam break | mean and max compression (worst sampled update) |
 //! | FLIP multigrid-PCG, Jacobi | tolerance / sweeps on the slosh | mean relative residual, max divergence, \|volume drift\| |
+//! | FLIP multigrid-PCG | resolution, flipness on a standing wave | period error against linear theory, amplitude lost per period |
 //! | LBM BGK, TRT | resolution (diffusive scaling) | Taylor–Green L2 velocity error at a quarter decay time; Poiseuille max error |
 //! | LBM BGK, TRT | lattice Mach number (acoustic scaling, fixed ν) | Taylor–Green L2 error |
 //! | LBM BGK, TRT | τ (bisection) | the lowest stable viscosity behind a cylinder at lattice speed 0.1 |
 
-use super::scenes;
 use super::scaling::UPDATE;
+use super::scenes;
 use crate::core::flip::{FlipParams, FlipSolver};
 use crate::core::lbm::{Collision, LbmEdge, LbmParams, LbmSolver};
 use crate::core::sph::{
@@ -93,19 +94,31 @@ fn sph_run(n: usize, params: SphParams, seconds: f32) -> (f64, f64, f64) {
 }
 
 fn sph(size: Size) -> Vec<TradeoffRow> {
-    let n = size.pick(300, 2_000, 10_000);
+    let n = size.pick(300, 2_000, 5_000);
     let seconds = size.pick(0.25, 0.5, 1.0);
     let mut rows = Vec::new();
     let mut push = |variant, knob, value: f64, (cost, mean, max): (f64, f64, f64)| {
         for (error, e) in [("compression_mean", mean), ("compression_max", max)] {
-            rows.push(TradeoffRow { method: "SPH", variant, knob, value, cost_ms_per_s: cost, error, error_value: e });
+            rows.push(TradeoffRow {
+                method: "SPH",
+                variant,
+                knob,
+                value,
+                cost_ms_per_s: cost,
+                error,
+                error_value: e,
+            });
         }
     };
     for it in [1u32, 2, 4, 8, 16] {
         let p = SphParams {
             solver: PressureSolver::PositionBased,
             // Every iteration runs (no early stop), so the knob is the count.
-            position_based: PositionBasedParams { iterations: it, max_density_error: 0.0, ..Default::default() },
+            position_based: PositionBasedParams {
+                iterations: it,
+                max_density_error: 0.0,
+                ..Default::default()
+            },
             ..Default::default()
         };
         push("pbf", "iterations", it as f64, sph_run(n, p, seconds));
@@ -126,7 +139,10 @@ fn sph(size: Size) -> Vec<TradeoffRow> {
     for tol in [3e-2, 1e-2, 3e-3, 1e-3] {
         let p = SphParams {
             solver: PressureSolver::Incompressible,
-            incompressible: IncompressibleParams { tolerance: tol as f32, ..Default::default() },
+            incompressible: IncompressibleParams {
+                tolerance: tol as f32,
+                ..Default::default()
+            },
             ..Default::default()
         };
         push("iisph", "tolerance", tol, sph_run(n, p, seconds));
@@ -137,7 +153,11 @@ fn sph(size: Size) -> Vec<TradeoffRow> {
         let d = crate::core::sph::ClavetParams::default();
         let p = SphParams {
             solver: PressureSolver::Clavet,
-            clavet: crate::core::sph::ClavetParams { stiffness: k as f32, near_stiffness: k as f32 * d.near_stiffness / d.stiffness, ..d },
+            clavet: crate::core::sph::ClavetParams {
+                stiffness: k as f32,
+                near_stiffness: k as f32 * d.near_stiffness / d.stiffness,
+                ..d
+            },
             ..Default::default()
         };
         push("clavet", "stiffness", k, sph_run(n, p, seconds));
@@ -171,19 +191,132 @@ fn flip(size: Size) -> Vec<TradeoffRow> {
     let seconds = size.pick(0.5, 1.0, 2.0);
     let mut rows = Vec::new();
     let mut push = |variant, knob, value: f64, (cost, res, div, drift): (f64, f64, f64, f64)| {
-        for (error, e) in [("residual", res), ("divergence", div), ("volume_drift", drift)] {
-            rows.push(TradeoffRow { method: "FLIP", variant, knob, value, cost_ms_per_s: cost, error, error_value: e });
+        for (error, e) in [
+            ("residual", res),
+            ("divergence", div),
+            ("volume_drift", drift),
+        ] {
+            rows.push(TradeoffRow {
+                method: "FLIP",
+                variant,
+                knob,
+                value,
+                cost_ms_per_s: cost,
+                error,
+                error_value: e,
+            });
         }
     };
     for tol in [1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6] {
-        let p = FlipParams { tolerance: tol as f32, ..Default::default() };
+        let p = FlipParams {
+            tolerance: tol as f32,
+            ..Default::default()
+        };
         push("multigrid", "tolerance", tol, flip_run(n, p, seconds));
     }
     for sweeps in [5u32, 15, 50, 150] {
-        let p = FlipParams { jacobi_iterations: sweeps, ..FlipParams::coursework() };
+        let p = FlipParams {
+            jacobi_iterations: sweeps,
+            ..FlipParams::coursework()
+        };
         push("jacobi", "sweeps", sweeps as f64, flip_run(n, p, seconds));
     }
+    let mut wave = |knob, value: f64, p: FlipParams| {
+        if let Some((cost, period, damping)) = standing_wave(p) {
+            for (error, e) in [("wave_period", period), ("wave_damping", damping)] {
+                rows.push(TradeoffRow {
+                    method: "FLIP",
+                    variant: "multigrid",
+                    knob,
+                    value,
+                    cost_ms_per_s: cost,
+                    error,
+                    error_value: e,
+                });
+            }
+        }
+    };
+    // The wave's flow is slow: at 60 updates/s the CFL never binds, so
+    // the resolution is the knob (cells per metre).
+    let cells: &[f64] = size.pick(
+        &[16.0, 24.0, 32.0],
+        &[16.0, 32.0, 48.0],
+        &[16.0, 32.0, 48.0, 64.0],
+    );
+    for &n in cells {
+        wave(
+            "resolution",
+            n,
+            FlipParams {
+                cell_size: 1.0 / n as f32,
+                ..Default::default()
+            },
+        );
+    }
+    let h = 1.0 / cells[cells.len() - 1] as f32;
+    for flipness in [0.0, 0.5, 0.9, 0.95, 0.99] {
+        wave(
+            "flipness",
+            flipness,
+            FlipParams {
+                cell_size: h,
+                flipness: flipness as f32,
+                ..Default::default()
+            },
+        );
+    }
     rows
+}
+
+/// A standing wave (1 m tank, 0.5 m deep, η = 5 cm cos πx) for two
+/// periods after its first crossing: (ms per simulated s, relative period
+/// error against ω² = g k tanh kh from the centre of mass's zero crossings,
+/// amplitude lost per period as a fraction of the first full swing). `None`
+/// without 5 crossings.
+fn standing_wave(p: FlipParams) -> Option<(f64, f64, f64)> {
+    let b = crate::core::boundary::Boundaries::new(crate::core::boundary::DomainBox::closed(
+        Vec2::ZERO,
+        Vec2::ONE,
+    ));
+    let mut s = FlipSolver::new(p, b).ok()?;
+    let k = std::f32::consts::PI;
+    s.fill_where(Vec2::ZERO, Vec2::ONE, Vec2::ZERO, |q| {
+        q.y < 0.5 + 0.05 * (k * q.x).cos()
+    });
+    let omega = (9.81f64 * k as f64 * (k as f64 * 0.5).tanh()).sqrt();
+    let period = std::f64::consts::TAU / omega;
+    let centre = |s: &FlipSolver| {
+        let q = &s.particles.pos;
+        q.iter().map(|q| q.x as f64).sum::<f64>() / q.len() as f64 - 0.5
+    };
+    let (mut crossings, mut peaks) = (Vec::new(), vec![0.0f64]);
+    let (mut prev, mut t, mut wall) = (centre(&s), 0.0f64, 0.0f64);
+    while crossings.len() < 5 && t < 4.0 * period {
+        let clock = Instant::now();
+        s.step(UPDATE).ok()?;
+        wall += clock.elapsed().as_secs_f64();
+        t += UPDATE as f64;
+        let x = centre(&s);
+        if (x > 0.0) != (prev > 0.0) {
+            crossings.push(t - UPDATE as f64 * x / (x - prev));
+            peaks.push(0.0);
+        }
+        let last = peaks.last_mut().expect("one swing");
+        *last = last.max(x.abs());
+        prev = x;
+    }
+    if crossings.len() < 5 {
+        return None;
+    }
+    let measured = (crossings[4] - crossings[0]) / 2.0;
+    // Swings 1..=4 between crossings (swing 0 is the release's half swing).
+    let (first, last) = (peaks[1], peaks[4]);
+    let damping = if first > 0.0 {
+        (1.0 - last / first).max(0.0) / 1.5
+    } else {
+        0.0
+    };
+    Some((wall * 1e3 / t, (measured / period - 1.0).abs(), damping))
 }
 
 /// Taylor–Green vortex (1 m periodic box, U₀ = 1 cm/s, ν = 10⁻³ m²/s) on
@@ -253,7 +386,12 @@ fn poiseuille(h: usize, tau: f32, collision: Collision) -> Option<(f64, f64)> {
         tau,
         collision,
         body_force: Vec2::new(a, 0.0),
-        edges: [LbmEdge::Periodic, LbmEdge::Periodic, LbmEdge::WALL, LbmEdge::WALL],
+        edges: [
+            LbmEdge::Periodic,
+            LbmEdge::Periodic,
+            LbmEdge::WALL,
+            LbmEdge::WALL,
+        ],
         ..Default::default()
     };
     let mut s = LbmSolver::new(p, Vec2::ZERO).ok()?;
@@ -285,7 +423,15 @@ fn lbm_accuracy(size: Size) -> Vec<TradeoffRow> {
             let dx = 1.0 / n as f32;
             let dt = 0.05 * dx * dx / 1e-3;
             if let Some((cost, e)) = taylor_green(n, dt, c) {
-                rows.push(TradeoffRow { method: "LBM", variant, knob: "resolution", value: n as f64, cost_ms_per_s: cost, error: "taylor_green_l2", error_value: e });
+                rows.push(TradeoffRow {
+                    method: "LBM",
+                    variant,
+                    knob: "resolution",
+                    value: n as f64,
+                    cost_ms_per_s: cost,
+                    error: "taylor_green_l2",
+                    error_value: e,
+                });
             }
         }
         let n = size.pick(16, 32, 64);
@@ -293,12 +439,28 @@ fn lbm_accuracy(size: Size) -> Vec<TradeoffRow> {
             // The lattice Mach U₀Δt/Δx sets Δt (acoustic scaling at fixed ν).
             let dt = mach as f32 / n as f32 / 0.01;
             if let Some((cost, e)) = taylor_green(n, dt, c) {
-                rows.push(TradeoffRow { method: "LBM", variant, knob: "lattice_mach", value: mach, cost_ms_per_s: cost, error: "taylor_green_l2", error_value: e });
+                rows.push(TradeoffRow {
+                    method: "LBM",
+                    variant,
+                    knob: "lattice_mach",
+                    value: mach,
+                    cost_ms_per_s: cost,
+                    error: "taylor_green_l2",
+                    error_value: e,
+                });
             }
         }
         for &h in size.pick(&[8usize, 16][..], &[8, 16, 32], &[8, 16, 32, 64]) {
             if let Some((cost, e)) = poiseuille(h, 0.8, c) {
-                rows.push(TradeoffRow { method: "LBM", variant, knob: "resolution", value: h as f64, cost_ms_per_s: cost, error: "poiseuille_max", error_value: e });
+                rows.push(TradeoffRow {
+                    method: "LBM",
+                    variant,
+                    knob: "resolution",
+                    value: h as f64,
+                    cost_ms_per_s: cost,
+                    error: "poiseuille_max",
+                    error_value: e,
+                });
             }
         }
     }

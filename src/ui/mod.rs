@@ -28,6 +28,10 @@ use bevy_egui::{EguiContexts, EguiPlugin, EguiPrimaryContextPass, egui};
 use egui_plot::{Legend, Line, Plot, PlotPoints};
 use std::collections::VecDeque;
 
+/// Width (logical px) the overlay's panel takes at the window's right edge
+/// when it opens: a camera can leave that part free ([`OverlayState::covered_width`]).
+pub const PANEL_WIDTH: f32 = 440.0;
+
 /// Overlay state.
 #[derive(Resource, Debug, Clone)]
 pub struct OverlayState {
@@ -35,6 +39,13 @@ pub struct OverlayState {
     pub visible: bool,
     history: VecDeque<Vec<f64>>,
     last_update: u64,
+}
+
+impl OverlayState {
+    /// Logical pixels the overlay covers at the window's right edge (0 when hidden).
+    pub fn covered_width(&self) -> f32 {
+        if self.visible { PANEL_WIDTH } else { 0.0 }
+    }
 }
 
 impl Default for OverlayState {
@@ -109,8 +120,8 @@ fn overlay(
     // scenes put their taps and obstacles) stays visible.
     let right = ctx.content_rect().right();
     egui::Window::new("Fluid profiler")
-        .default_width(360.0)
-        .default_pos(egui::pos2(right - 420.0, 10.0))
+        .default_width(PANEL_WIDTH - 80.0)
+        .default_pos(egui::pos2(right - PANEL_WIDTH + 20.0, 10.0))
         .show(ctx, |ui| {
             let fps = store
                 .get(&FrameTimeDiagnosticsPlugin::FPS)
@@ -219,13 +230,22 @@ fn overlay(
             });
             if let Some(lib) = library.as_mut() {
                 let mut current = lib.current;
-                egui::ComboBox::from_label("scene")
-                    .selected_text(lib.active().map(|s| s.name.clone()).unwrap_or_default())
-                    .show_ui(ui, |ui| {
+                if lib.scenes.len() <= 4 {
+                    // A few scenes: one tab each.
+                    ui.horizontal_wrapped(|ui| {
                         for (i, s) in lib.scenes.iter().enumerate() {
-                            ui.selectable_value(&mut current, i, s.name.clone());
+                            ui.selectable_value(&mut current, i, format!("{} {}", i + 1, s.name));
                         }
                     });
+                } else {
+                    egui::ComboBox::from_label("scene")
+                        .selected_text(lib.active().map(|s| s.name.clone()).unwrap_or_default())
+                        .show_ui(ui, |ui| {
+                            for (i, s) in lib.scenes.iter().enumerate() {
+                                ui.selectable_value(&mut current, i, s.name.clone());
+                            }
+                        });
+                }
                 if current != lib.current {
                     lib.select(current);
                 }

@@ -46,22 +46,12 @@ fn main() {
 fn keys(
     input: Res<ButtonInput<KeyCode>>,
     mut lib: ResMut<SceneLibrary>,
-    mut clock: ResMut<FluidClock>,
     mut coloring: ResMut<ParticleColoring>,
 ) {
     for (k, i) in [(KeyCode::Digit1, 0), (KeyCode::Digit2, 1)] {
         if input.just_pressed(k) {
             lib.select(i);
         }
-    }
-    if input.just_pressed(KeyCode::KeyR) {
-        lib.reload = true;
-    }
-    if input.just_pressed(KeyCode::Space) {
-        clock.paused = !clock.paused;
-    }
-    if input.just_pressed(KeyCode::Enter) {
-        clock.step_once();
     }
     if input.just_pressed(KeyCode::KeyC) {
         *coloring = match *coloring {

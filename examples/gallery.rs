@@ -14,7 +14,7 @@
 
 use bevy::prelude::*;
 use bevy_fluid::prelude::*;
-use bevy_fluid::render::{LbmField, LbmView, ParticleColoring};
+use bevy_fluid::render::ParticleColoring;
 use bevy_fluid::scene::SceneLibrary;
 
 #[path = "common/app.rs"]
@@ -40,9 +40,7 @@ fn main() {
 fn keys(
     input: Res<ButtonInput<KeyCode>>,
     mut lib: ResMut<SceneLibrary>,
-    mut clock: ResMut<FluidClock>,
     mut coloring: ResMut<ParticleColoring>,
-    mut view: ResMut<LbmView>,
 ) {
     for (k, i) in [
         (KeyCode::Digit1, 0),
@@ -58,28 +56,11 @@ fn keys(
         let next = (lib.current + 1) % lib.scenes.len().max(1);
         lib.select(next);
     }
-    if input.just_pressed(KeyCode::KeyR) {
-        lib.reload = true;
-    }
-    if input.just_pressed(KeyCode::Space) {
-        clock.paused = !clock.paused;
-    }
-    if input.just_pressed(KeyCode::Enter) {
-        clock.step_once();
-    }
     if input.just_pressed(KeyCode::KeyC) {
         *coloring = match *coloring {
             ParticleColoring::Speed => ParticleColoring::Density,
             ParticleColoring::Density => ParticleColoring::Water,
             ParticleColoring::Water => ParticleColoring::Speed,
-        };
-    }
-    if input.just_pressed(KeyCode::KeyV) {
-        view.field = match view.field {
-            LbmField::Speed => LbmField::Vorticity,
-            LbmField::Vorticity => LbmField::Density,
-            LbmField::Density => LbmField::Mask,
-            LbmField::Mask => LbmField::Speed,
         };
     }
 }

@@ -1,6 +1,7 @@
 //! Pieces shared by the windowed examples (not an example itself): the
 //! `--screenshot PATH --frames N` option, a camera that fits the domain, and
-//! the keys every example binds (`F1` overlay, `Q`/`E` turn the held wall).
+//! the keys every example binds (`F1` overlay, `Q`/`E` turn the held wall,
+//! `Space` pause, `Enter` step, `R` reset, `V` lattice field).
 
 use bevy::camera::ScalingMode;
 use bevy::prelude::*;
@@ -93,12 +94,37 @@ fn fit_camera(
     }
 }
 
-/// `F1` shows or hides the profiler overlay; `Q`/`E` turn the held wall.
+/// `F1` shows or hides the profiler overlay; `Q`/`E` turn the held wall;
+/// `Space` pauses, `Enter` takes one step, `R` reloads the scene, `V` cycles
+/// the lattice field.
 fn common_keys(
     input: Res<ButtonInput<KeyCode>>,
     #[cfg(feature = "egui")] mut overlay: ResMut<bevy_fluid::ui::OverlayState>,
     mut drag: ResMut<WallDrag>,
+    mut clock: ResMut<FluidClock>,
+    library: Option<ResMut<bevy_fluid::scene::SceneLibrary>>,
+    mut view: ResMut<bevy_fluid::render::LbmView>,
 ) {
+    use bevy_fluid::render::LbmField;
+    if input.just_pressed(KeyCode::Space) {
+        clock.paused = !clock.paused;
+    }
+    if input.just_pressed(KeyCode::Enter) {
+        clock.step_once();
+    }
+    if let Some(mut lib) = library
+        && input.just_pressed(KeyCode::KeyR)
+    {
+        lib.reload = true;
+    }
+    if input.just_pressed(KeyCode::KeyV) {
+        view.field = match view.field {
+            LbmField::Speed => LbmField::Vorticity,
+            LbmField::Vorticity => LbmField::Density,
+            LbmField::Density => LbmField::Mask,
+            LbmField::Mask => LbmField::Speed,
+        };
+    }
     #[cfg(feature = "egui")]
     if input.just_pressed(KeyCode::F1) {
         overlay.visible = !overlay.visible;

@@ -4,7 +4,6 @@ use crate::app::{ExamplePlugin, default_plugins};
 use bevy::prelude::*;
 use bevy_fluid::prelude::*;
 use bevy_fluid::render::{LbmField, LbmView};
-use bevy_fluid::scene::SceneLibrary;
 
 /// Opens a window on scene `assets/scenes/<scene>.ron`.
 pub fn run(title: &str, scene: &'static [&'static str], field: LbmField) {
@@ -19,33 +18,12 @@ pub fn run(title: &str, scene: &'static [&'static str], field: LbmField) {
         .add_systems(Startup, |mut commands: Commands| {
             commands.spawn(Camera2d);
         })
-        .add_systems(Update, keys.run_if(resource_exists::<SceneLibrary>))
+        .add_systems(Update, keys)
         .run();
 }
 
-fn keys(
-    input: Res<ButtonInput<KeyCode>>,
-    mut lib: ResMut<SceneLibrary>,
-    mut clock: ResMut<FluidClock>,
-    mut view: ResMut<LbmView>,
-) {
-    if input.just_pressed(KeyCode::KeyR) {
-        lib.reload = true;
-    }
-    if input.just_pressed(KeyCode::Space) {
-        clock.paused = !clock.paused;
-    }
-    if input.just_pressed(KeyCode::Enter) {
-        clock.step_once();
-    }
-    if input.just_pressed(KeyCode::KeyV) {
-        view.field = match view.field {
-            LbmField::Speed => LbmField::Vorticity,
-            LbmField::Vorticity => LbmField::Density,
-            LbmField::Density => LbmField::Mask,
-            LbmField::Mask => LbmField::Speed,
-        };
-    }
+/// `B` toggles bilinear filtering (the rest are the common keys).
+fn keys(input: Res<ButtonInput<KeyCode>>, mut view: ResMut<LbmView>) {
     if input.just_pressed(KeyCode::KeyB) {
         view.bilinear = !view.bilinear;
     }

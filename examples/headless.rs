@@ -80,7 +80,21 @@ fn main() {
             std::process::exit(1);
         }
     }
-    let run = match HeadlessRun::new(&scene).window(args.window).run(args.steps) {
+    // Each window is printed as it is sampled; the summary follows at the end.
+    let mut run = HeadlessRun::new(&scene).window(args.window);
+    if args.window > 0 {
+        println!(
+            "{:>10} {:>10} {:>12} {:>10} {:>9}",
+            "updates", "ms/update", "memory (B)", "elements", "nonfinite"
+        );
+        run = run.on_window(|w| {
+            println!(
+                "{:>10} {:>10.3} {:>12} {:>10} {:>9}",
+                w.updates, w.ms_per_update, w.memory, w.elements, w.nonfinite
+            );
+        });
+    }
+    let run = match run.run(args.steps) {
         Ok(r) => r,
         Err(e) => {
             eprintln!("error: {}: {e}", args.scene);
@@ -120,27 +134,16 @@ fn main() {
     for (k, v) in &r.diagnostics {
         println!("  {k} = {v}");
     }
-    if !r.windows.is_empty() {
+    if let (Some(a), Some(b)) = (r.windows.get(1), r.windows.last()) {
         println!(
-            "{:>10} {:>10} {:>12} {:>10} {:>9}",
-            "updates", "ms/update", "memory (B)", "elements", "nonfinite"
+            "soak: from update {} to {}: time per update {:+.1} %, memory {:+} B",
+            a.updates,
+            b.updates,
+            100.0 * (b.ms_per_update / a.ms_per_update.max(1e-12) - 1.0),
+            b.memory as i64 - a.memory as i64
         );
-        for w in &r.windows {
-            println!(
-                "{:>10} {:>10.3} {:>12} {:>10} {:>9}",
-                w.updates, w.ms_per_update, w.memory, w.elements, w.nonfinite
-            );
-        }
-        if let (Some(a), Some(b)) = (r.windows.get(1), r.windows.last()) {
-            println!(
-                "soak: from update {} to {}: time per update {:+.1} %, memory {:+} B",
-                a.updates,
-                b.updates,
-                100.0 * (b.ms_per_update / a.ms_per_update.max(1e-12) - 1.0),
-                b.memory as i64 - a.memory as i64
-            );
-        }
     }
+
     for p in &r.problems {
         println!(
             "{}: {} (×{}, first at update {})",

@@ -144,7 +144,11 @@ pub struct HeadlessRun {
     cursor: MessageCursor<FluidEvent>,
     last_failed: u64,
     window: u64,
+    on_window: Option<WindowHook>,
 }
+
+/// What [`HeadlessRun::on_window`] calls with each sampled window.
+type WindowHook = Box<dyn FnMut(&Window)>;
 
 impl HeadlessRun {
     /// An app with the scene loaded and one fixed update per `app.update()`.
@@ -167,7 +171,15 @@ impl HeadlessRun {
             cursor,
             last_failed: 0,
             window: 0,
+            on_window: None,
         }
+    }
+
+    /// Calls `f` with each window as it is sampled (a soak run's live
+    /// output: a run of days shows its progress, not only its end).
+    pub fn on_window(mut self, f: impl FnMut(&Window) + 'static) -> Self {
+        self.on_window = Some(Box::new(f));
+        self
     }
 
     /// Samples time per update, memory and non-finite values every `updates`
@@ -230,13 +242,17 @@ impl HeadlessRun {
                     && done.is_multiple_of(self.window)
                     && let Some((memory, elements, nonfinite)) = self.holdings()
                 {
-                    self.report.windows.push(Window {
+                    let w = Window {
                         updates: done,
                         ms_per_update: window_ms / self.window as f64,
                         memory,
                         elements,
                         nonfinite,
-                    });
+                    };
+                    if let Some(f) = self.on_window.as_mut() {
+                        f(&w);
+                    }
+                    self.report.windows.push(w);
                     window_ms = 0.0;
                 }
             }

@@ -198,12 +198,20 @@ fn a_soak_window_samples_time_and_memory() {
     // allocated in the first update and never grows.
     let scene =
         FluidScene::load(bevy_fluid::scene::scenes_dir().join("lbm_swe_default.ron")).unwrap();
-    let run = HeadlessRun::new(&scene).window(10).run(40).unwrap();
+    // The live callback sees each window as it is sampled.
+    let seen = std::rc::Rc::new(std::cell::RefCell::new(Vec::new()));
+    let live = seen.clone();
+    let run = HeadlessRun::new(&scene)
+        .window(10)
+        .on_window(move |w| live.borrow_mut().push(*w))
+        .run(40)
+        .unwrap();
     let w = &run.report.windows;
     assert_eq!(
         w.iter().map(|w| w.updates).collect::<Vec<_>>(),
         [10, 20, 30, 40]
     );
+    assert_eq!(*seen.borrow(), *w);
     assert!(w.iter().all(|x| x.memory == w[0].memory && x.memory > 0));
     assert!(w.iter().all(|w| w.nonfinite == 0 && w.ms_per_update > 0.0));
 }

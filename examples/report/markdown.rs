@@ -114,10 +114,7 @@ pub fn report(
     );
     let _ = writeln!(md, "|---|---|---:|---:|---:|---:|---:|---:|---|---|---|");
     for v in VARIANTS {
-        let near = rows.iter().filter(|r| r.variant == *v).min_by(|a, b| {
-            let d = |r: &ScalingRow| ((r.elements as f64).ln() - 50_000f64.ln()).abs();
-            d(a).total_cmp(&d(b))
-        });
+        let near = report::scaling::nearest(rows, *v, 50_000);
         let Some(r) = near else { continue };
         let _ = writeln!(
             md,

@@ -1,7 +1,7 @@
 //! The report's charts: PNG through plotters' bitmap backend (egui's
 //! embedded Ubuntu font, so no system font is needed) and the png crate.
 
-use bevy_fluid::report::{ScalingRow, TradeoffRow, VARIANTS};
+use bevy_fluid::report::{self, ScalingRow, TradeoffRow, VARIANTS};
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::error::Error;
@@ -179,10 +179,7 @@ pub fn scaling(rows: &[ScalingRow], path: &Path) -> Result<()> {
 fn stage_split(rows: &[ScalingRow], area: &DrawingArea<BitMapBackend<'_>, Shift>) -> Result<()> {
     let mut bars: Vec<&ScalingRow> = Vec::new();
     for v in VARIANTS {
-        let near = rows.iter().filter(|r| r.variant == *v).min_by(|a, b| {
-            let d = |r: &ScalingRow| ((r.elements as f64).ln() - 50_000f64.ln()).abs();
-            d(a).total_cmp(&d(b))
-        });
+        let near = report::scaling::nearest(rows, *v, 50_000);
         bars.extend(near);
     }
     let labels: Vec<String> = bars

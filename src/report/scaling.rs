@@ -116,6 +116,15 @@ impl ScalingRow {
     }
 }
 
+/// The row of `variant` whose element count is nearest `n` (on a log scale):
+/// the size the report's comparison table and stage split show.
+pub fn nearest(rows: &[ScalingRow], variant: Variant, n: usize) -> Option<&ScalingRow> {
+    let d = |r: &ScalingRow| ((r.elements as f64).ln() - (n as f64).ln()).abs();
+    rows.iter()
+        .filter(|r| r.variant == variant)
+        .min_by(|a, b| d(a).total_cmp(&d(b)))
+}
+
 /// How long one case may run.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Budget {

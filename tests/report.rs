@@ -1,7 +1,9 @@
 //! The method report's measurements at a tiny size: every CSV row is finite
 //! and has the expected columns, and each accuracy knob does what it says
-//! (the PCG residual falls with the tolerance, the Taylor–Green error with
-//! the resolution, the SPH compression with the position-based iterations).
+//! (the PCG residual falls with the tolerance and the iteration cap, the
+//! Taylor–Green error with the resolution, the SPH compression with the
+//! position-based iterations; the tightest divergence-free solve is
+//! hydrostatic).
 
 use bevy_fluid::report::{
     self, Budget, SCALING_COLUMNS, Size, TRADEOFF_COLUMNS, TradeoffRow, VARIANTS,
@@ -80,19 +82,38 @@ fn tradeoff_errors_fall_as_the_knobs_tighten() {
         TRADEOFF_COLUMNS,
         &["method", "variant", "knob", "error"],
     );
-    // Looser tolerance → larger residual: sorted by tolerance, the residual rises.
-    let res = curve(&rows, "multigrid", "tolerance", "residual");
-    println!("multigrid residual by tolerance: {res:?}");
-    for w in res.windows(2) {
-        assert!(w[0].1 < w[1].1, "residual {:?} then {:?}", w[0], w[1]);
-        // Each solve stops at its tolerance.
-        assert!(
-            w[0].1 <= w[0].0,
-            "residual {} above its tolerance {}",
-            w[0].1,
-            w[0].0
-        );
+    // Looser tolerance → larger residual: sorted by tolerance, the residual
+    // rises, for both preconditioners.
+    for variant in ["multigrid", "mic"] {
+        let res = curve(&rows, variant, "tolerance", "residual");
+        println!("{variant} residual by tolerance: {res:?}");
+        for w in res.windows(2) {
+            assert!(w[0].1 < w[1].1, "{variant}: {:?} then {:?}", w[0], w[1]);
+            // Each solve stops at its tolerance.
+            assert!(
+                w[0].1 <= w[0].0,
+                "{variant}: residual {} above its tolerance {}",
+                w[0].1,
+                w[0].0
+            );
+        }
     }
+    // The fast preset's iteration cap: each further iteration lowers the residual.
+    let fast = curve(&rows, "fast", "iterations", "residual");
+    println!("fast residual by iteration cap: {fast:?}");
+    for w in fast.windows(2) {
+        assert!(w[1].1 < w[0].1, "fast: {:?} then {:?}", w[0], w[1]);
+    }
+    // The divergence-free solver at its tightest tolerance holds a hydrostatic
+    // floor pressure within 5 % of ρ₀gH (the bound of the full-size column test).
+    let hydro = curve(&rows, "dfsph", "tolerance", "hydrostatic_pressure");
+    println!("DFSPH floor pressure error by tolerance: {hydro:?}");
+    assert!(
+        hydro[0].1 <= 0.05,
+        "DFSPH at {}: {}",
+        hydro[0].0,
+        hydro[0].1
+    );
     for variant in ["ns_bgk", "ns_trt"] {
         let tg = curve(&rows, variant, "resolution", "taylor_green_l2");
         println!("{variant} Taylor–Green error by resolution: {tg:?}");

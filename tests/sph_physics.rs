@@ -2,6 +2,7 @@
 
 use bevy_fluid::core::boundary::{Boundaries, Collider, Contact, DomainBox};
 use bevy_fluid::core::sph::{PressureLinearSolver, PressureSolver, SphParams, SphSolver};
+use bevy_fluid::report::scenes::pressure_fit;
 use glam::Vec2;
 use parry2d::math::Pose;
 use parry2d::shape::SharedShape;
@@ -402,26 +403,6 @@ fn hydrostatic_column_divergence_free() {
         "max speed {worst_speed} vs 5 % of √(gH) = {}",
         0.05 * cref
     );
-}
-
-/// Least-squares line `p(y)` through the interior of a column (away from the
-/// floor and the free surface): its value at the floor and its slope.
-fn pressure_fit(sph: &SphSolver, w: f32, depth: f32) -> (f64, f64) {
-    let pr = sph.pressures();
-    let h = sph.smoothing_radius();
-    let (mut sx, mut sy, mut sxx, mut sxy, mut c) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
-    for (i, x) in sph.particles.pos.iter().enumerate() {
-        if x.y > h && x.y < depth - 2.0 * h && x.x > h && x.x < w - h {
-            let (a, b) = (x.y as f64, pr[i] as f64);
-            sx += a;
-            sy += b;
-            sxx += a * a;
-            sxy += a * b;
-            c += 1.0;
-        }
-    }
-    let slope = (c * sxy - sx * sy) / (c * sxx - sx * sx);
-    ((sy - slope * sx) / c, slope)
 }
 
 #[test]

@@ -41,26 +41,37 @@ fn good_for(name: &str) -> &'static str {
     }
 }
 
-/// The error each method's accuracy is judged by in the table.
-fn primary_error(method: &str) -> &'static str {
+/// The errors each method's accuracy is judged by in the table.
+fn primary_errors(method: &str) -> &'static [&'static str] {
     match method {
-        "SPH" => "compression_mean",
-        "FLIP" => "divergence",
-        _ => "taylor_green_l2",
+        "SPH" => &["compression_mean", "hydrostatic_pressure"],
+        "FLIP" => &["divergence", "wave_period"],
+        _ => &["taylor_green_l2"],
     }
 }
 
+/// The lowest value of each of the method's errors over the variant's sweeps
+/// (the lattice Mach sweep excluded: it is a stability knob, not accuracy).
 fn best_accuracy(variant: &str, method: &str, rows: &[TradeoffRow]) -> String {
-    let error = primary_error(method);
-    rows.iter()
-        .filter(|r| r.variant == variant && r.error == error && r.knob != "lattice_mach")
-        .min_by(|a, b| a.error_value.total_cmp(&b.error_value))
-        .map_or("–".into(), |r| {
-            format!(
-                "{error} {:.2e} at {} {} ({:.0} ms/s)",
-                r.error_value, r.knob, r.value, r.cost_ms_per_s
-            )
+    let best: Vec<String> = primary_errors(method)
+        .iter()
+        .filter_map(|&error| {
+            rows.iter()
+                .filter(|r| r.variant == variant && r.error == error && r.knob != "lattice_mach")
+                .min_by(|a, b| a.error_value.total_cmp(&b.error_value))
+                .map(|r| {
+                    format!(
+                        "{error} {:.2e} at {} {} ({:.0} ms/s)",
+                        r.error_value, r.knob, r.value, r.cost_ms_per_s
+                    )
+                })
         })
+        .collect();
+    if best.is_empty() {
+        "–".into()
+    } else {
+        best.join("; ")
+    }
 }
 
 fn stability(variant: &str, rows: &[TradeoffRow]) -> String {

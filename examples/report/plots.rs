@@ -265,7 +265,7 @@ fn stage_split(rows: &[ScalingRow], area: &DrawingArea<BitMapBackend<'_>, Shift>
 /// `tradeoff.png`: one log–log panel per error, cost on x, one curve per
 /// variant and knob (points joined in knob order).
 pub fn tradeoff(rows: &[TradeoffRow], path: &Path) -> Result<()> {
-    let panels: [(&str, &str, &str); 8] = [
+    let panels: [(&str, &str, &str); 10] = [
         (
             "SPH",
             "compression_mean",
@@ -275,6 +275,16 @@ pub fn tradeoff(rows: &[TradeoffRow], path: &Path) -> Result<()> {
             "SPH",
             "compression_max",
             "SPH: worst max compression (dam break)",
+        ),
+        (
+            "SPH",
+            "hydrostatic_pressure",
+            "SPH: floor pressure error against ρ₀gH (still column)",
+        ),
+        (
+            "FLIP",
+            "residual",
+            "FLIP: mean relative residual of the pressure solve",
         ),
         (
             "FLIP",
@@ -299,8 +309,8 @@ pub fn tradeoff(rows: &[TradeoffRow], path: &Path) -> Result<()> {
         ),
         ("LBM", "poiseuille_max", "LBM: Poiseuille max error"),
     ];
-    png(path, (1800, 2000), |root| {
-        let areas = root.split_evenly((4, 2));
+    png(path, (1800, 2500), |root| {
+        let areas = root.split_evenly((5, 2));
         for (area, (method, error, title)) in areas.iter().zip(panels) {
             let pts: Vec<&TradeoffRow> = rows
                 .iter()
@@ -343,7 +353,7 @@ pub fn tradeoff(rows: &[TradeoffRow], path: &Path) -> Result<()> {
                 line.sort_by(|a, b| a.0.total_cmp(&b.0));
                 let xy: Vec<(f64, f64)> = line.iter().map(|p| (p.1, p.2)).collect();
                 let c = colour(variant);
-                let style = if matches!(knob, "lattice_mach" | "flipness") {
+                let style = if matches!(knob, "lattice_mach" | "flipness" | "substeps" | "cfl") {
                     c.mix(0.6).stroke_width(2)
                 } else {
                     c.stroke_width(2)

@@ -162,6 +162,23 @@ impl Probe {
     }
 }
 
+/// What a substep tripped, from the count it newly removed as non-finite and
+/// its fastest particle: non-finite first, then a speed over `limit`.
+pub fn trip(nonfinite: u64, fastest: f32, limit: f32) -> Option<BadValue> {
+    if nonfinite > 0 {
+        Some(BadValue::NonFinite {
+            count: nonfinite as usize,
+        })
+    } else if fastest > limit {
+        Some(BadValue::Speed {
+            speed: fastest,
+            limit,
+        })
+    } else {
+        None
+    }
+}
+
 /// Non-finite values first, then the speed limit.
 pub fn check(parts: &Particles, fields: &[&[f32]], limit: f32) -> Option<BadValue> {
     let n = parts.len();

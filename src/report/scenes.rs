@@ -4,6 +4,7 @@
 //! | method | scene | elements |
 //! |---|---|---|
 //! | SPH | dam break: a 2 m × 1 m block released in a closed 4 m × 2 m box | particles |
+//! | SPH | a still column (the hydrostatic pressure reference) | particles |
 //! | FLIP | the round container (r = 1 m) two-thirds full, pushed at 1.5 m/s | particles (4 per cell) |
 //! | LBM Navier–Stokes | a 2 m × 0.8 m channel, inlet 0.15 m/s, a D = 0.1 m cylinder | nodes |
 //! | LBM shallow water | the coursework's 3.25 m × 9.65 m lattice, inflow 0.22 m/s, a pier | nodes |
@@ -38,6 +39,46 @@ pub fn sph_dam_break(n: usize, params: SphParams) -> SphSolver {
     sph
 }
 
+/// A still SPH column `depth` deep in a closed tank `width` wide (1 m
+/// tall), spacing `s`, h = 2.5 s (2 s for IISPH, as the dam break).
+pub fn sph_column(width: f32, depth: f32, s: f32, params: SphParams) -> SphSolver {
+    let ratio = if params.solver == PressureSolver::Incompressible {
+        2.0
+    } else {
+        2.5
+    };
+    let p = SphParams {
+        particle_spacing: s,
+        smoothing_radius: ratio * s,
+        ..params
+    };
+    let domain = DomainBox::closed(Vec2::ZERO, Vec2::new(width, depth.max(0.5) * 2.0));
+    let mut sph = SphSolver::new(p, Boundaries::new(domain)).expect("a valid SPH column");
+    sph.fill_rect(Vec2::ZERO, Vec2::new(width, depth), Vec2::ZERO);
+    sph
+}
+
+/// Least-squares line `p(y)` through the interior of a column `width` wide
+/// and `depth` deep (a kernel radius from the walls and the floor, two from
+/// the free surface): (its value at the floor, its slope), Pa and Pa/m.
+pub fn pressure_fit(sph: &SphSolver, width: f32, depth: f32) -> (f64, f64) {
+    let pr = sph.pressures();
+    let h = sph.smoothing_radius();
+    let (mut sx, mut sy, mut sxx, mut sxy, mut c) = (0.0f64, 0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for (i, x) in sph.particles.pos.iter().enumerate() {
+        if x.y > h && x.y < depth - 2.0 * h && x.x > h && x.x < width - h {
+            let (a, b) = (x.y as f64, pr[i] as f64);
+            sx += a;
+            sy += b;
+            sxx += a * a;
+            sxy += a * b;
+            c += 1.0;
+        }
+    }
+    let slope = (c * sxy - sx * sy) / (c * sxx - sx * sx);
+    ((sy - slope * sx) / c, slope)
+}
+
 /// FLIP slosh of ~`n` particles at 4 per cell.
 pub fn flip_slosh(n: usize, params: FlipParams) -> FlipSolver {
     let area = 2.0 / 3.0 * std::f32::consts::PI;
@@ -61,13 +102,16 @@ pub fn flip_slosh(n: usize, params: FlipParams) -> FlipSolver {
     s
 }
 
+/// Inlet speed of the LBM channel (m/s), lattice speed 0.1.
+pub const LBM_CHANNEL_INLET: f32 = 0.15;
+
 /// Navier–Stokes channel of ~`n` nodes (aspect 2.5 : 1) at lattice speed
 /// 0.1 (Δt ∝ Δx, acoustic scaling) and τ = 0.6, flowing from the start.
 pub fn lbm_channel(n: usize, collision: Collision) -> LbmSolver {
     let width = ((2.5 * n as f32).sqrt().round() as usize).max(10);
     let height = ((width as f32 / 2.5).round() as usize).max(4);
     let dx = 2.0 / width as f32;
-    let speed = 0.15;
+    let speed = LBM_CHANNEL_INLET;
     let dt = 0.1 * dx / speed;
     let mut p = LbmParams::channel(width, height, dx, dt, speed);
     p.collision = collision;

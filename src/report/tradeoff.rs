@@ -4,8 +4,9 @@
 //!
 //! | method | knob | errors |
 //! |---|---|---|
-//! | SPH (PBF, DFSPH, IISPH, Clavet) | iterations / tolerance / substeps on the dam break | mean and max compression (worst sampled update) |
-//! | FLIP multigrid-PCG, Jacobi | tolerance / sweeps on the slosh | mean relative residual, max divergence, \|volume drift\| |
+//! | SPH (PBF, DFSPH, IISPH, Clavet) | iterations / tolerance / stiffness / substeps on the dam break | mean and max compression (worst sampled update) |
+//! | SPH (PBF, DFSPH, IISPH) | iterations / tolerance on a still column | floor pressure against ρ₀ g H |
+//! | FLIP multigrid-PCG, fast, MIC-PCG, Jacobi | tolerance / iterations / CFL / sweeps on the slosh | mean relative residual, max divergence, \|volume drift\| |
 //! | FLIP multigrid-PCG | resolution, flipness on a standing wave | period error against linear theory, amplitude lost per period |
 //! | LBM BGK, TRT | resolution (diffusive scaling) | Taylor–Green L2 velocity error at a quarter decay time; Poiseuille max error |
 //! | LBM BGK, TRT | lattice Mach number (acoustic scaling, fixed ν) | Taylor–Green L2 error |
@@ -13,7 +14,7 @@
 
 use super::scaling::UPDATE;
 use super::scenes;
-use crate::core::flip::{FlipParams, FlipSolver};
+use crate::core::flip::{FlipParams, FlipPressure, FlipSolver};
 use crate::core::lbm::{Collision, LbmEdge, LbmParams, LbmSolver};
 use crate::core::sph::{
     DivergenceFreeParams, IncompressibleParams, PositionBasedParams, PressureSolver, SphParams,
@@ -162,6 +163,92 @@ fn sph(size: Size) -> Vec<TradeoffRow> {
         };
         push("clavet", "stiffness", k, sph_run(n, p, seconds));
     }
+    // Position-based substeps (at the default 8 iterations): the other way
+    // to buy density, Δt² per pass.
+    for sub in [1u32, 2, 4, 8] {
+        let p = SphParams {
+            solver: PressureSolver::PositionBased,
+            min_substeps: sub,
+            ..Default::default()
+        };
+        push("pbf", "substeps", sub as f64, sph_run(n, p, seconds));
+    }
+    rows.extend(sph_hydrostatic(size));
+    rows
+}
+
+/// Settles a still column and fits its pressure: (ms per simulated s, the
+/// floor pressure's relative error against ρ₀ g H, averaged over the last
+/// quarter of the run, since one substep's pressure carries its share of
+/// the correction).
+fn hydrostatic_run(size: Size, params: SphParams) -> (f64, f64) {
+    let (w, depth) = size.pick((0.1, 0.15), (0.2, 0.3), (0.4, 0.5));
+    let (settle, measure) = size.pick((45u32, 15u32), (120, 60), (120, 60));
+    let mut s = scenes::sph_column(w, depth, 0.01, params);
+    let expect = (params.density * -params.gravity.y * depth) as f64;
+    let (mut wall, mut floor) = (0.0f64, 0.0f64);
+    for k in 0..settle + measure {
+        let t = Instant::now();
+        s.step(UPDATE).expect("valid step");
+        wall += t.elapsed().as_secs_f64();
+        if k >= settle {
+            floor += scenes::pressure_fit(&s, w, depth).0 / measure as f64;
+        }
+    }
+    let simulated = (settle + measure) as f64 * UPDATE as f64;
+    (wall * 1e3 / simulated, (floor / expect - 1.0).abs())
+}
+
+/// The hydrostatic pressure error of the solvers whose pressure is in pascals
+/// (Clavet's relaxation has none), as their accuracy knobs sweep.
+fn sph_hydrostatic(size: Size) -> Vec<TradeoffRow> {
+    let mut rows = Vec::new();
+    let mut push = |variant, knob, value: f64, (cost, e): (f64, f64)| {
+        rows.push(TradeoffRow {
+            method: "SPH",
+            variant,
+            knob,
+            value,
+            cost_ms_per_s: cost,
+            error: "hydrostatic_pressure",
+            error_value: e,
+        });
+    };
+    for tol in [3e-2, 1e-2, 3e-3, 1e-3] {
+        let p = SphParams {
+            solver: PressureSolver::DivergenceFree,
+            divergence_free: DivergenceFreeParams {
+                density_error: tol as f32,
+                density_error_max: (20.0 * tol as f32).min(0.5),
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        push("dfsph", "tolerance", tol, hydrostatic_run(size, p));
+    }
+    for tol in [3e-2, 1e-2, 3e-3, 1e-3] {
+        let p = SphParams {
+            solver: PressureSolver::Incompressible,
+            incompressible: IncompressibleParams {
+                tolerance: tol as f32,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        push("iisph", "tolerance", tol, hydrostatic_run(size, p));
+    }
+    for it in [2u32, 4, 8, 16] {
+        let p = SphParams {
+            solver: PressureSolver::PositionBased,
+            position_based: PositionBasedParams {
+                iterations: it,
+                max_density_error: 0.0,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        push("pbf", "iterations", it as f64, hydrostatic_run(size, p));
+    }
     rows
 }
 
@@ -213,6 +300,30 @@ fn flip(size: Size) -> Vec<TradeoffRow> {
             ..Default::default()
         };
         push("multigrid", "tolerance", tol, flip_run(n, p, seconds));
+    }
+    // The fast preset: multigrid-PCG capped at a few iterations.
+    for it in [1u32, 2, 4, 8] {
+        let p = FlipParams {
+            max_iterations: it,
+            ..Default::default()
+        };
+        push("fast", "iterations", it as f64, flip_run(n, p, seconds));
+    }
+    for tol in [1e-1, 1e-2, 1e-3, 1e-4, 1e-5] {
+        let p = FlipParams {
+            pressure: FlipPressure::Pcg,
+            tolerance: tol as f32,
+            ..Default::default()
+        };
+        push("mic", "tolerance", tol, flip_run(n, p, seconds));
+    }
+    // The CFL number sets the substeps: the volume held per substep.
+    for cfl in [0.5, 1.0, 2.0, 5.0] {
+        let p = FlipParams {
+            cfl: cfl as f32,
+            ..Default::default()
+        };
+        push("multigrid", "cfl", cfl, flip_run(n, p, seconds));
     }
     for sweeps in [5u32, 15, 50, 150] {
         let p = FlipParams {
@@ -477,7 +588,7 @@ fn channel_stable(nodes: usize, collision: Collision, tau: f32, steps: u32) -> (
     if s.set_params(p).is_err() {
         return (false, 0.0);
     }
-    let inlet = 0.15;
+    let inlet = scenes::LBM_CHANNEL_INLET;
     let t = Instant::now();
     let mut notices = Vec::new();
     use crate::core::solver::FluidSolver;
@@ -516,9 +627,9 @@ fn lbm_stability(size: Size) -> Vec<TradeoffRow> {
                 lo = mid;
             }
         }
-        let dx = 2.0 / ((2.5 * nodes as f32).sqrt().round());
-        let dt = 0.1 * dx / 0.15;
-        let nu = hi.exp() / 3.0 * dx * dx / dt;
+        // ν = (τ − ½)/3 · Δx²/Δt on the scene's own lattice.
+        let lp = *scenes::lbm_channel(nodes, c).params();
+        let nu = hi.exp() / 3.0 * lp.spacing * lp.spacing / lp.time_step;
         rows.push(TradeoffRow {
             method: "LBM",
             variant,

@@ -470,15 +470,8 @@ impl Guarded for SphSolver {
             n += 1;
             self.stats.last_dt = sub.dt;
             self.stats.max_speed = vmax;
-            let bad = self.stats.nonfinite_removed - removed;
             if tripped.is_none() {
-                if bad > 0 {
-                    tripped = Some(BadValue::NonFinite {
-                        count: bad as usize,
-                    });
-                } else if vmax > limit {
-                    tripped = Some(BadValue::Speed { speed: vmax, limit });
-                }
+                tripped = guard::trip(self.stats.nonfinite_removed - removed, vmax, limit);
             }
             if stop && (tripped.is_some() || self.probe.first.is_some()) {
                 break;

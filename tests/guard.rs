@@ -180,3 +180,47 @@ fn non_finite_input_is_dropped_and_counted_not_taken_for_a_blow_up() {
     assert!(notices.contains(&SolverNotice::NonFiniteRemoved { count: 1 }));
     sound(&f.particles, n - 1, 10.0, "flip");
 }
+
+/// The redo path: a substep count the solver chose (not capped) that still
+/// blows up. Jacobi IISPH at a loose tolerance (1 %) lengthens its substeps
+/// until a still column's floor explodes; the update redone at 4× the
+/// substeps holds, and the column ends sound.
+#[test]
+fn a_blow_up_below_the_substep_cap_is_redone_and_recovers() {
+    let mut s = SphSolver::new(
+        SphParams {
+            solver: PressureSolver::Incompressible,
+            particle_spacing: 0.01,
+            smoothing_radius: 0.02,
+            incompressible: bevy_fluid::core::sph::IncompressibleParams {
+                tolerance: 1e-2,
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+        Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::new(0.2, 1.0))),
+    )
+    .unwrap();
+    s.fill_rect(Vec2::ZERO, Vec2::new(0.2, 0.3), Vec2::ZERO);
+    let n = s.particles.len();
+    let mut all = Vec::new();
+    for _ in 0..180 {
+        let mut notices = Vec::new();
+        s.update(DT, &mut notices).unwrap();
+        all.extend(notices);
+    }
+    let b = blow_ups(&all);
+    println!("{} blow-ups: {b:?}", b.len());
+    assert!(!b.is_empty(), "the loose column no longer trips the guard");
+    assert!(b.iter().any(|b| b.recovered), "no redo recovered: {b:?}");
+    // Every particle kept, inside the tank and under the guard's limit for
+    // it: 4 √(2 g |tank|) + 10 h / Δt = 29.9 m/s.
+    let tank = Vec2::new(0.2, 1.0);
+    let limit = 4.0 * (2.0 * 9.81 * tank.length()).sqrt() + 10.0 * 0.02 / DT;
+    assert_eq!(s.particles.len(), n);
+    for (x, v) in s.particles.pos.iter().zip(&s.particles.vel) {
+        assert!(x.is_finite() && v.is_finite(), "{x} {v}");
+        assert!(x.cmpge(Vec2::ZERO).all() && x.cmple(tank).all(), "{x}");
+        assert!(v.length() < limit, "{} m/s", v.length());
+    }
+}

@@ -18,23 +18,31 @@ use glam::Vec2;
 use parry2d::math::Pose;
 use parry2d::shape::SharedShape;
 
-/// SPH dam break of ~`n` particles (h = 2.5 spacings, 2 for IISPH, whose
-/// solver rejects wider kernels' packing); `params` gives the solver's knobs.
-pub fn sph_dam_break(n: usize, params: SphParams) -> SphSolver {
-    let (block, domain) = (Vec2::new(2.0, 1.0), Vec2::new(4.0, 2.0));
-    let s = (block.x * block.y / n.max(1) as f32).sqrt();
+/// `params` at spacing `s` with h = 2.5 s (2 s for IISPH, whose solver
+/// rejects wider kernels' packing).
+fn at_spacing(params: SphParams, s: f32) -> SphParams {
     let ratio = if params.solver == PressureSolver::Incompressible {
         2.0
     } else {
         2.5
     };
-    let p = SphParams {
+    SphParams {
         particle_spacing: s,
         smoothing_radius: ratio * s,
         ..params
-    };
-    let mut sph = SphSolver::new(p, Boundaries::new(DomainBox::closed(Vec2::ZERO, domain)))
-        .expect("the report's SPH scene is valid");
+    }
+}
+
+/// SPH dam break of ~`n` particles (h = 2.5 spacings, 2 for IISPH, whose
+/// solver rejects wider kernels' packing); `params` gives the solver's knobs.
+pub fn sph_dam_break(n: usize, params: SphParams) -> SphSolver {
+    let (block, domain) = (Vec2::new(2.0, 1.0), Vec2::new(4.0, 2.0));
+    let s = (block.x * block.y / n.max(1) as f32).sqrt();
+    let mut sph = SphSolver::new(
+        at_spacing(params, s),
+        Boundaries::new(DomainBox::closed(Vec2::ZERO, domain)),
+    )
+    .expect("the report's SPH scene is valid");
     sph.fill_rect(Vec2::ZERO, block, Vec2::ZERO);
     sph
 }
@@ -42,16 +50,7 @@ pub fn sph_dam_break(n: usize, params: SphParams) -> SphSolver {
 /// A still SPH column `depth` deep in a closed tank `width` wide (1 m
 /// tall), spacing `s`, h = 2.5 s (2 s for IISPH, as the dam break).
 pub fn sph_column(width: f32, depth: f32, s: f32, params: SphParams) -> SphSolver {
-    let ratio = if params.solver == PressureSolver::Incompressible {
-        2.0
-    } else {
-        2.5
-    };
-    let p = SphParams {
-        particle_spacing: s,
-        smoothing_radius: ratio * s,
-        ..params
-    };
+    let p = at_spacing(params, s);
     let domain = DomainBox::closed(Vec2::ZERO, Vec2::new(width, depth.max(0.5) * 2.0));
     let mut sph = SphSolver::new(p, Boundaries::new(domain)).expect("a valid SPH column");
     sph.fill_rect(Vec2::ZERO, Vec2::new(width, depth), Vec2::ZERO);

@@ -94,6 +94,45 @@ fn sph_run(n: usize, params: SphParams, seconds: f32) -> (f64, f64, f64) {
     (wall * 1e3 / (updates as f64 * UPDATE as f64), mean, max)
 }
 
+/// Position-based with exactly `iterations` per substep (no early stop).
+fn pbf(iterations: u32) -> SphParams {
+    SphParams {
+        solver: PressureSolver::PositionBased,
+        position_based: PositionBasedParams {
+            iterations,
+            max_density_error: 0.0,
+            ..Default::default()
+        },
+        ..Default::default()
+    }
+}
+
+/// Divergence-free to a mean `tol`; the max target follows the mean's (the
+/// default pair is 0.1 % / 2 %).
+fn dfsph(tol: f64) -> SphParams {
+    SphParams {
+        solver: PressureSolver::DivergenceFree,
+        divergence_free: DivergenceFreeParams {
+            density_error: tol as f32,
+            density_error_max: (20.0 * tol as f32).min(0.5),
+            ..Default::default()
+        },
+        ..Default::default()
+    }
+}
+
+/// IISPH (its default Jacobi solve) to a mean `tol`.
+fn iisph(tol: f64) -> SphParams {
+    SphParams {
+        solver: PressureSolver::Incompressible,
+        incompressible: IncompressibleParams {
+            tolerance: tol as f32,
+            ..Default::default()
+        },
+        ..Default::default()
+    }
+}
+
 fn sph(size: Size) -> Vec<TradeoffRow> {
     let n = size.pick(300, 2_000, 5_000);
     let seconds = size.pick(0.25, 0.5, 1.0);
@@ -112,41 +151,13 @@ fn sph(size: Size) -> Vec<TradeoffRow> {
         }
     };
     for it in [1u32, 2, 4, 8, 16] {
-        let p = SphParams {
-            solver: PressureSolver::PositionBased,
-            // Every iteration runs (no early stop), so the knob is the count.
-            position_based: PositionBasedParams {
-                iterations: it,
-                max_density_error: 0.0,
-                ..Default::default()
-            },
-            ..Default::default()
-        };
-        push("pbf", "iterations", it as f64, sph_run(n, p, seconds));
+        push("pbf", "iterations", it as f64, sph_run(n, pbf(it), seconds));
     }
     for tol in [3e-2, 1e-2, 3e-3, 1e-3] {
-        let p = SphParams {
-            solver: PressureSolver::DivergenceFree,
-            divergence_free: DivergenceFreeParams {
-                density_error: tol as f32,
-                // The max target follows the mean's (the default pair is 0.1 % / 2 %).
-                density_error_max: (20.0 * tol as f32).min(0.5),
-                ..Default::default()
-            },
-            ..Default::default()
-        };
-        push("dfsph", "tolerance", tol, sph_run(n, p, seconds));
+        push("dfsph", "tolerance", tol, sph_run(n, dfsph(tol), seconds));
     }
     for tol in [3e-2, 1e-2, 3e-3, 1e-3] {
-        let p = SphParams {
-            solver: PressureSolver::Incompressible,
-            incompressible: IncompressibleParams {
-                tolerance: tol as f32,
-                ..Default::default()
-            },
-            ..Default::default()
-        };
-        push("iisph", "tolerance", tol, sph_run(n, p, seconds));
+        push("iisph", "tolerance", tol, sph_run(n, iisph(tol), seconds));
     }
     // Clavet's density is held by its stiffness (its substeps follow it:
     // the stable step shrinks as 1/√k).
@@ -215,39 +226,18 @@ fn sph_hydrostatic(size: Size) -> Vec<TradeoffRow> {
         });
     };
     for tol in [3e-2, 1e-2, 3e-3, 1e-3] {
-        let p = SphParams {
-            solver: PressureSolver::DivergenceFree,
-            divergence_free: DivergenceFreeParams {
-                density_error: tol as f32,
-                density_error_max: (20.0 * tol as f32).min(0.5),
-                ..Default::default()
-            },
-            ..Default::default()
-        };
-        push("dfsph", "tolerance", tol, hydrostatic_run(size, p));
+        push("dfsph", "tolerance", tol, hydrostatic_run(size, dfsph(tol)));
     }
     for tol in [3e-2, 1e-2, 3e-3, 1e-3] {
-        let p = SphParams {
-            solver: PressureSolver::Incompressible,
-            incompressible: IncompressibleParams {
-                tolerance: tol as f32,
-                ..Default::default()
-            },
-            ..Default::default()
-        };
-        push("iisph", "tolerance", tol, hydrostatic_run(size, p));
+        push("iisph", "tolerance", tol, hydrostatic_run(size, iisph(tol)));
     }
     for it in [2u32, 4, 8, 16] {
-        let p = SphParams {
-            solver: PressureSolver::PositionBased,
-            position_based: PositionBasedParams {
-                iterations: it,
-                max_density_error: 0.0,
-                ..Default::default()
-            },
-            ..Default::default()
-        };
-        push("pbf", "iterations", it as f64, hydrostatic_run(size, p));
+        push(
+            "pbf",
+            "iterations",
+            it as f64,
+            hydrostatic_run(size, pbf(it)),
+        );
     }
     rows
 }

@@ -234,7 +234,6 @@ impl PressureModel for DivergenceFree {
 
         self.density(f);
         probe!(f, SphStage::Density);
-        let df = f.params.divergence_free;
         // The velocities before the solves, for a rejected substep.
         self.saved.clear();
         self.saved.extend_from_slice(&f.particles.vel);
@@ -251,11 +250,11 @@ impl PressureModel for DivergenceFree {
         // missed terms grow like Δt²).
         let err = self.moved_compression(f, dt);
         let fit = if err > 0.0 {
-            0.9 * (df.density_error_max / err).sqrt()
+            0.9 / err.sqrt()
         } else {
             f32::INFINITY
         };
-        if may_reject && err > df.density_error_max {
+        if may_reject && err > 1.0 {
             self.solve_dt = dt * fit.clamp(0.25, 0.5);
             f.particles.vel.copy_from_slice(&self.saved);
             return false;
@@ -561,12 +560,18 @@ impl DivergenceFree {
         apps
     }
 
-    /// Largest compression `max_i (ρ'_i/ρ₀ − 1)` after moving every particle
-    /// by `v Δt`: the fluid sum over the substep's pairs at the moved
-    /// positions, the walls to first order.
+    /// Largest compression `ρ'_i/ρ₀ − 1` after moving every particle by
+    /// `v Δt` (the fluid sum over the substep's pairs at the moved positions,
+    /// the walls to first order), as a fraction of what particle `i` may
+    /// reach: `density_error_max`, or its compression at the substep's start
+    /// if higher. A particle emitted into the water starts compressed; no
+    /// shorter step removes that, and measuring it against the target drove
+    /// every emitter scene to the substep cap.
     fn moved_compression(&mut self, f: &mut Fluid<'_>, dt: f32) -> f32 {
         let p = f.params;
         let (h, rho0, m) = (p.smoothing_radius, p.density, f.mass);
+        let target = p.divergence_free.density_error_max;
+        let dens = &*f.dens;
         let pk = PairKernel::new(h);
         let w0 = pk.w(0.0);
         let (pos, vel) = (&f.particles.pos, &f.particles.vel);
@@ -587,7 +592,8 @@ impl DivergenceFree {
                     }
                 }
                 let wall = wall_rho[i] + dt * (bgrad[i].dot(vel[i]) - flux[i]);
-                (m * sum + wall) / rho0 - 1.0
+                let allowed = target.max(dens[i] / rho0 - 1.0);
+                ((m * sum + wall) / rho0 - 1.0) / allowed
             })
         })
     }

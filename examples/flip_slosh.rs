@@ -43,16 +43,7 @@ fn main() {
         .run();
 }
 
-fn keys(
-    input: Res<ButtonInput<KeyCode>>,
-    mut lib: ResMut<SceneLibrary>,
-    mut coloring: ResMut<ParticleColoring>,
-) {
-    for (k, i) in [(KeyCode::Digit1, 0), (KeyCode::Digit2, 1)] {
-        if input.just_pressed(k) {
-            lib.select(i);
-        }
-    }
+fn keys(input: Res<ButtonInput<KeyCode>>, mut coloring: ResMut<ParticleColoring>) {
     if input.just_pressed(KeyCode::KeyC) {
         *coloring = match *coloring {
             ParticleColoring::Water => ParticleColoring::Speed,

@@ -42,16 +42,6 @@ fn keys(
     mut lib: ResMut<SceneLibrary>,
     mut coloring: ResMut<ParticleColoring>,
 ) {
-    for (k, i) in [
-        (KeyCode::Digit1, 0),
-        (KeyCode::Digit2, 1),
-        (KeyCode::Digit3, 2),
-        (KeyCode::Digit4, 3),
-    ] {
-        if input.just_pressed(k) {
-            lib.select(i);
-        }
-    }
     if input.just_pressed(KeyCode::Tab) {
         let next = (lib.current + 1) % lib.scenes.len().max(1);
         lib.select(next);

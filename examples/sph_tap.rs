@@ -52,21 +52,7 @@ fn camera(mut commands: Commands) {
     ));
 }
 
-fn keys(
-    input: Res<ButtonInput<KeyCode>>,
-    mut lib: ResMut<SceneLibrary>,
-    mut coloring: ResMut<ParticleColoring>,
-) {
-    for (k, i) in [
-        (KeyCode::Digit1, 0),
-        (KeyCode::Digit2, 1),
-        (KeyCode::Digit3, 2),
-        (KeyCode::Digit4, 3),
-    ] {
-        if input.just_pressed(k) {
-            lib.select(i);
-        }
-    }
+fn keys(input: Res<ButtonInput<KeyCode>>, mut coloring: ResMut<ParticleColoring>) {
     if input.just_pressed(KeyCode::KeyC) {
         *coloring = match *coloring {
             ParticleColoring::Speed => ParticleColoring::Density,

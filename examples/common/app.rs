@@ -95,8 +95,8 @@ fn fit_camera(
 }
 
 /// `F1` shows or hides the profiler overlay; `Q`/`E` turn the held wall;
-/// `Space` pauses, `Enter` takes one step, `R` reloads the scene, `V` cycles
-/// the lattice field.
+/// `Space` pauses, `Enter` takes one step, `R` reloads the scene, `1`–`4`
+/// pick a scene (when there are several), `V` cycles the lattice field.
 fn common_keys(
     input: Res<ButtonInput<KeyCode>>,
     #[cfg(feature = "egui")] mut overlay: ResMut<bevy_fluid::ui::OverlayState>,
@@ -112,10 +112,23 @@ fn common_keys(
     if input.just_pressed(KeyCode::Enter) {
         clock.step_once();
     }
-    if let Some(mut lib) = library
-        && input.just_pressed(KeyCode::KeyR)
-    {
-        lib.reload = true;
+    if let Some(mut lib) = library {
+        if input.just_pressed(KeyCode::KeyR) {
+            lib.reload = true;
+        }
+        if lib.scenes.len() > 1 {
+            let digits = [
+                KeyCode::Digit1,
+                KeyCode::Digit2,
+                KeyCode::Digit3,
+                KeyCode::Digit4,
+            ];
+            for (i, k) in digits.into_iter().enumerate() {
+                if input.just_pressed(k) {
+                    lib.select(i);
+                }
+            }
+        }
     }
     if input.just_pressed(KeyCode::KeyV) {
         view.field = match view.field {

@@ -2,89 +2,9 @@
 //! arrays, one accumulator per lane, summed in a fixed order).
 
 use crate::core::grid::NeighbourGrid;
-use crate::core::par;
+use crate::core::sph::lanes::{L, chunk, lane_offsets, live, select};
 use glam::Vec2;
 use std::ops::Range;
-
-/// Lanes per chunk: candidates are processed eight at a time with one
-/// accumulator per lane (summed in a fixed order at the end), so the compiler
-/// vectorises the pair arithmetic without reassociating float sums, and results
-/// stay bit-identical whatever the thread count.
-const L: usize = 8;
-
-/// `lanes[..][i] = f(i)` for the `n` particles, and a chunk of padding.
-pub(super) fn fill_lanes(
-    lanes: &mut [Vec<f32>; 4],
-    f: impl Fn(usize) -> [f32; 4] + Sync,
-    n: usize,
-) {
-    use rayon::prelude::*;
-    for l in lanes.iter_mut() {
-        l.resize(n + L, 0.0);
-    }
-    let [a, b, c, d] = lanes;
-    a[..n]
-        .par_iter_mut()
-        .zip(b[..n].par_iter_mut())
-        .zip(c[..n].par_iter_mut().zip(d[..n].par_iter_mut()))
-        .with_min_len(par::MIN_LEN)
-        .enumerate()
-        .for_each(|(i, ((a, b), (c, d)))| [*a, *b, *c, *d] = f(i));
-}
-
-/// `LIVE[n]`: the first `n` lanes all ones, the rest zero (a bit mask, so
-/// the selects below are exact and vectorise).
-const LIVE: [[u32; L]; L + 1] = {
-    let mut t = [[0u32; L]; L + 1];
-    let mut n = 0;
-    while n <= L {
-        let mut k = 0;
-        while k < n {
-            t[n][k] = u32::MAX;
-            k += 1;
-        }
-        n += 1;
-    }
-    t
-};
-
-/// `a` in the lanes of `m`, `b` elsewhere.
-#[inline(always)]
-fn select(m: u32, a: f32, b: f32) -> f32 {
-    f32::from_bits((a.to_bits() & m) | (b.to_bits() & !m))
-}
-
-/// The live-lane mask of the chunk from `base` of a row ending at `end`.
-#[inline(always)]
-fn live(base: usize, end: usize) -> &'static [u32; L] {
-    &LIVE[(end - base).min(L)]
-}
-
-/// The chunk of `L` lanes from `base` (in bounds: the lanes are padded).
-#[inline(always)]
-fn chunk(v: &[f32], base: usize) -> &[f32; L] {
-    v[base..base + L].try_into().expect("padded lanes")
-}
-
-/// Offsets to the candidates `base..min(base + L, end)`; lanes past `end`
-/// get `(far, 0)`, beyond `h`, so they contribute nothing.
-#[inline(always)]
-fn lane_offsets(
-    lx: &[f32],
-    ly: &[f32],
-    base: usize,
-    end: usize,
-    xi: Vec2,
-    far: f32,
-) -> ([f32; L], [f32; L]) {
-    let (xs, ys, m) = (chunk(lx, base), chunk(ly, base), live(base, end));
-    let (mut dx, mut dy) = ([0.0; L], [0.0; L]);
-    for k in 0..L {
-        dx[k] = select(m[k], xs[k] - xi.x, far);
-        dy[k] = select(m[k], ys[k] - xi.y, 0.0);
-    }
-    (dx, dy)
-}
 
 /// Per-pass constants of the lane kernels.
 #[derive(Clone, Copy)]
@@ -313,6 +233,7 @@ impl Pass2 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::core::sph::lanes::fill_lanes;
 
     /// The lane kernels against a plain pair loop: densities, neighbour counts,
     /// viscosity impulse and relaxation displacement, for a crowd and for fewer

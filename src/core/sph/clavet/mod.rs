@@ -12,12 +12,13 @@
 
 mod lanes;
 
+use super::lanes::fill_lanes;
 use super::model::{Fluid, PressureModel, coincident_dir, density_stats, probe};
 use super::{SphParams, SphStage};
 use crate::core::kernel::{CubicSpline, WallTable};
 use crate::core::par;
 use glam::Vec2;
-use lanes::{Consts, Pass1, Pass2, fill_lanes};
+use lanes::{Consts, Pass1, Pass2};
 
 /// Clavet's own state: the wall table, the lattice constants and the buffers
 /// of its two neighbour passes.

@@ -22,6 +22,8 @@
 //! (close pairs still repel). Every pass is a gather: bit-identical across
 //! thread counts.
 
+mod pairs;
+
 use super::iisph::viscosity_eps;
 use super::model::{Fluid, PairKernel, PressureModel, density_stats, probe};
 use super::{SphParams, SphStage};
@@ -29,6 +31,7 @@ use crate::core::kernel::{CubicSpline, WallVolume, lattice_sum};
 use crate::core::krylov::Gmres;
 use crate::core::par;
 use glam::Vec2;
+use pairs::{BLOCK, PairBlock, PairList};
 use rayon::prelude::*;
 
 /// Walls mirror the particle (pressure mirroring): the wall's ghosts push with
@@ -45,9 +48,6 @@ const GRAVITY_SHIFT: f32 = 0.02;
 const RESTART: usize = 30;
 /// Active-set passes of the constant-density solve.
 const PASSES: usize = 3;
-
-/// Particles per block of the parallel pair-list fill.
-const BLOCK: usize = 512;
 
 /// The divergence-free solver's own state.
 pub(super) struct DivergenceFree {
@@ -612,40 +612,6 @@ impl DivergenceFree {
                 *x += *v * dt;
             });
         });
-    }
-}
-
-/// One block's pairs: neighbour index and `m ∇W_ij` (kg/m⁴).
-#[derive(Default)]
-struct PairBlock {
-    j: Vec<u32>,
-    g: Vec<Vec2>,
-}
-
-/// The substep's pair list, filled block by block in parallel (each block of
-/// [`BLOCK`] particles owns its run): no counting pass, no shared writes.
-#[derive(Default)]
-struct PairList {
-    blocks: Vec<PairBlock>,
-    /// Particle `i`'s pairs: `range[i]` within block `i / BLOCK`.
-    range: Vec<(u32, u32)>,
-}
-
-impl PairList {
-    #[inline(always)]
-    fn of(&self, i: usize) -> (&[u32], &[Vec2]) {
-        let (a, e) = self.range[i];
-        let b = &self.blocks[i / BLOCK];
-        (&b.j[a as usize..e as usize], &b.g[a as usize..e as usize])
-    }
-
-    fn memory_bytes(&self) -> usize {
-        self.range.capacity() * 8
-            + self
-                .blocks
-                .iter()
-                .map(|b| b.j.capacity() * 4 + b.g.capacity() * 8)
-                .sum::<usize>()
     }
 }
 

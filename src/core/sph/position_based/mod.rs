@@ -28,6 +28,9 @@
 //! (no pairing instability), and coincident pairs get a deterministic
 //! direction. Every pass is a gather: bit-identical across thread counts.
 
+mod lanes;
+
+use super::lanes::fill_lanes;
 use super::model::{Fluid, PairKernel, PressureModel, density_stats, probe};
 use super::{SphParams, SphStage};
 use crate::core::kernel::{CubicSpline, WallVolume, lattice_sum};
@@ -66,6 +69,11 @@ pub(super) struct PositionBased {
     vel: Vec<Vec2>,
     /// Vorticity (1/s), when confinement is on.
     omega: Vec<f32>,
+    /// Lane copies of the positions (and Δλ, λ) that the two passes read
+    /// eight candidates at a time.
+    lanes: [Vec<f32>; 4],
+    /// Whether the last `density` pass found a coincident neighbour.
+    coincident: Vec<bool>,
 }
 
 impl PositionBased {
@@ -80,6 +88,8 @@ impl PositionBased {
             accp: Vec::new(),
             vel: Vec::new(),
             omega: Vec::new(),
+            lanes: Default::default(),
+            coincident: Vec::new(),
         };
         m.configure(p, kernel);
         m
@@ -126,7 +136,9 @@ impl PressureModel for PositionBased {
 
     fn memory_bytes(&self) -> usize {
         (self.lambda.capacity() + self.dlambda.capacity() + self.omega.capacity()) * 4
+            + self.lanes.iter().map(|l| l.capacity() * 4).sum::<usize>()
             + (self.bgrad.capacity() + self.accp.capacity() + self.vel.capacity()) * 8
+            + self.coincident.capacity()
     }
 
     fn forget(&mut self) {
@@ -235,39 +247,48 @@ impl PositionBased {
     fn density(&mut self, f: &mut Fluid<'_>) -> f32 {
         let p = f.params;
         let (h, rho0, m) = (p.smoothing_radius, p.density, f.mass);
-        let h2 = h * h;
-        let vol = m / rho0;
+        let c = self.consts(f);
         let pk = PairKernel::new(h);
-        let w0 = pk.w(0.0);
         let cfm = p.position_based.relaxation * self.lattice_d;
         let (grid, b, table) = (&*f.grid, f.boundaries, &self.wall_volume);
         let pos = &f.particles.pos;
         let ids = &f.particles.id;
         let g = p.gravity;
+        let n = pos.len();
         let (dens, nbrs) = (&mut *f.dens, &mut *f.nbrs);
         let (lambda, dlambda, bgrad) = (&mut self.lambda, &mut self.dlambda, &mut self.bgrad);
+        let lanes = &mut self.lanes;
+        let coincident = &mut self.coincident;
+        coincident.resize(n, false);
         f.timers.time(SphStage::Density, || {
+            fill_lanes(lanes, |i| [pos[i].x, pos[i].y, 0.0, 0.0], n);
+            let lanes = &*lanes;
             dens.par_iter_mut()
                 .zip(nbrs.par_iter_mut())
                 .zip(lambda.par_iter_mut())
                 .zip(dlambda.par_iter_mut())
-                .zip(bgrad.par_iter_mut())
+                .zip(bgrad.par_iter_mut().zip(coincident.par_iter_mut()))
                 .with_min_len(par::MIN_LEN)
                 .enumerate()
-                .for_each(|(i, ((((d, nb), lam), dlam), bg))| {
-                    let mut sum = w0;
-                    let mut gi = Vec2::ZERO;
-                    let mut s2 = 0.0f32;
-                    let mut c = 0u16;
-                    grid.for_each_neighbour(pos, i, h2, |j, dx, r2| {
-                        let r = r2.sqrt();
-                        sum += pk.w(r);
-                        let gw = pk.grad(dx, r2, r, (ids[i], ids[j])) * vol;
-                        gi += gw;
-                        s2 += gw.length_squared();
-                        c = c.saturating_add(1);
-                    });
-                    let (vb, gb, _, _) = b.wall_volume(pos[i], table, h, g);
+                .for_each(|(i, ((((d, nb), lam), dlam), (bg, co)))| {
+                    let xi = pos[i];
+                    let l = lanes::gather(grid, lanes, xi, &c, lanes::Density::default());
+                    let (sum, mut gi, mut s2, count, coinc) = l.sum();
+                    // The self pair counts as coincident: more means a coincident neighbour.
+                    *co = coinc > 1;
+                    if *co {
+                        // Rare: coincident pairs get a deterministic direction.
+                        grid.for_each_near(xi, |j| {
+                            let d = xi - pos[j];
+                            let r2 = d.length_squared();
+                            if j != i && r2 <= c.eps2 {
+                                let gw = pk.grad(d, r2, r2.sqrt(), (ids[i], ids[j])) * c.vol;
+                                gi += gw;
+                                s2 += gw.length_squared();
+                            }
+                        });
+                    }
+                    let (vb, gb, _, _) = b.wall_volume(xi, table, h, g);
                     let rho = m * sum + rho0 * vb;
                     // The change of C_i a unit Δλ_i makes: its own move (with
                     // the mirrored wall) and its neighbours'.
@@ -277,7 +298,7 @@ impl PositionBased {
                     *dlam = new - *lam;
                     *lam = new;
                     *d = rho;
-                    *nb = c;
+                    *nb = count.saturating_sub(1).min(u16::MAX as u32) as u16;
                     *bg = gb;
                 });
         });
@@ -285,56 +306,114 @@ impl PositionBased {
         f.stats.density_error_max
     }
 
+    /// The lane kernels' constants.
+    fn consts(&self, f: &Fluid<'_>) -> lanes::Consts {
+        let p = f.params;
+        let h = p.smoothing_radius;
+        lanes::Consts {
+            inv_h: 1.0 / h,
+            h2: h * h,
+            sigma: 40.0 / (7.0 * std::f32::consts::PI * h * h),
+            vol: f.mass / p.density,
+            eps2: (1e-6 * h) * (1e-6 * h),
+            far: 2.0 * h,
+            k_corr: p.position_based.tensile_correction / self.lattice_d.max(1e-12),
+            inv_wdq: 1.0 / self.w_dq,
+        }
+    }
+
     /// `pressure`: the position correction of the multiplier steps, with the
     /// tensile correction; on the `last` iteration also the pressure
     /// acceleration of the accumulated multipliers (the next warm start).
     fn pressure(&mut self, f: &mut Fluid<'_>, dt: f32, last: bool) {
         let p = f.params;
-        let (h, rho0, m) = (p.smoothing_radius, p.density, f.mass);
-        let h2 = h * h;
-        let vol = m / rho0;
-        let pk = PairKernel::new(h);
-        let k_corr = p.position_based.tensile_correction / self.lattice_d.max(1e-12);
-        let tensile = k_corr > 0.0;
-        let inv_wdq = 1.0 / self.w_dq;
+        let c = self.consts(f);
+        let pk = PairKernel::new(p.smoothing_radius);
+        let tensile = c.k_corr > 0.0;
         let inv_dt2 = 1.0 / (dt * dt);
         let grid = &*f.grid;
         let pos = &f.particles.pos;
         let ids = &f.particles.id;
+        let n = pos.len();
         let (lambda, dlambda, bgrad) = (&self.lambda, &self.dlambda, &self.bgrad);
         let out = &mut *f.sv;
-        out.resize(pos.len(), Vec2::ZERO);
+        out.resize(n, Vec2::ZERO);
         let accp = &mut self.accp;
+        let lanes = &mut self.lanes;
+        let coincident = &self.coincident;
         // The pressure acceleration only feeds the next warm start.
         let last = last && p.position_based.warm_start > 0.0;
         f.timers.time(SphStage::Pressure, || {
+            fill_lanes(lanes, |i| [pos[i].x, pos[i].y, dlambda[i], lambda[i]], n);
+            let lanes = &*lanes;
+            let sums = |i: usize| -> (Vec2, Vec2) {
+                let (xi, li, dli) = (pos[i], lambda[i], dlambda[i]);
+                let run = |t: bool, l: bool| match (t, l) {
+                    (false, false) => lanes::gather(
+                        grid,
+                        lanes,
+                        xi,
+                        &c,
+                        lanes::Pressure::<false, false>::new(dli, li),
+                    )
+                    .sum(),
+                    (false, true) => lanes::gather(
+                        grid,
+                        lanes,
+                        xi,
+                        &c,
+                        lanes::Pressure::<false, true>::new(dli, li),
+                    )
+                    .sum(),
+                    (true, false) => lanes::gather(
+                        grid,
+                        lanes,
+                        xi,
+                        &c,
+                        lanes::Pressure::<true, false>::new(dli, li),
+                    )
+                    .sum(),
+                    (true, true) => lanes::gather(
+                        grid,
+                        lanes,
+                        xi,
+                        &c,
+                        lanes::Pressure::<true, true>::new(dli, li),
+                    )
+                    .sum(),
+                };
+                let (mut dx, mut a) = run(tensile, last);
+                if coincident[i] {
+                    grid.for_each_near(xi, |j| {
+                        let d = xi - pos[j];
+                        let r2 = d.length_squared();
+                        if j != i && r2 <= c.eps2 {
+                            let gw = pk.grad(d, r2, r2.sqrt(), (ids[i], ids[j])) * c.vol;
+                            let corr = if tensile {
+                                let q = pk.w(r2.sqrt()) * c.inv_wdq;
+                                let q2 = q * q;
+                                -c.k_corr * q2 * q2
+                            } else {
+                                0.0
+                            };
+                            dx += gw * (dli + dlambda[j] + corr);
+                            if last {
+                                a += gw * (li + lambda[j]);
+                            }
+                        }
+                    });
+                }
+                (dx, a)
+            };
             out.par_iter_mut()
                 .zip(accp.par_iter_mut())
                 .with_min_len(par::MIN_LEN)
                 .enumerate()
                 .for_each(|(i, (o, ap))| {
-                    let (li, dli) = (lambda[i], dlambda[i]);
-                    let mut dx = Vec2::ZERO;
-                    let mut a = Vec2::ZERO;
-                    grid.for_each_neighbour(pos, i, h2, |j, d, r2| {
-                        let r = r2.sqrt();
-                        let gw = pk.grad(d, r2, r, (ids[i], ids[j])) * vol;
-                        let corr = if tensile {
-                            let q = pk.w(r) * inv_wdq;
-                            let q2 = q * q;
-                            -k_corr * q2 * q2
-                        } else {
-                            0.0
-                        };
-                        dx += gw * (dli + dlambda[j] + corr);
-                        if last {
-                            a += gw * (li + lambda[j]);
-                        }
-                    });
-                    dx += bgrad[i] * (MIRROR * dli);
-                    *o = pos[i] + dx;
+                    let (dx, a) = sums(i);
+                    *o = pos[i] + dx + bgrad[i] * (MIRROR * dlambda[i]);
                     if last {
-                        *ap = (a + bgrad[i] * (MIRROR * li)) * inv_dt2;
+                        *ap = (a + bgrad[i] * (MIRROR * lambda[i])) * inv_dt2;
                     }
                 });
         });
@@ -372,9 +451,11 @@ impl PositionBased {
         let pos = &f.particles.pos;
         let ids = &f.particles.id;
         let n = pos.len();
+        let c = self.consts(f);
         let out = &mut self.vel;
         out.resize(n, Vec2::ZERO);
         let omega = &mut self.omega;
+        let lanes = &mut self.lanes;
         let vel = &mut f.particles.vel;
         f.timers.time(SphStage::Viscosity, || {
             if pb.vorticity > 0.0 {
@@ -391,6 +472,16 @@ impl PositionBased {
                 });
             }
             let (v, om) = (&*vel, &*omega);
+            if pb.vorticity <= 0.0 {
+                // XSPH alone: the lane kernel.
+                fill_lanes(lanes, |i| [pos[i].x, pos[i].y, v[i].x, v[i].y], n);
+                let lanes = &*lanes;
+                par::gather(out, |i| {
+                    let dv = lanes::gather(grid, lanes, pos[i], &c, lanes::Xsph::new(v[i])).sum();
+                    v[i] + dv * pb.xsph
+                });
+                return;
+            }
             par::gather(out, |i| {
                 let vi = v[i];
                 let mut dv = Vec2::ZERO;

@@ -1,0 +1,357 @@
+//! The position-based solver's two neighbour passes, eight candidates at a
+//! time over the sorted candidate rows (structs of arrays, one accumulator
+//! per lane, summed in a fixed order: bit-identical for any thread count).
+//!
+//! The lanes hold the current positions (and, for the `pressure` pass, the
+//! multipliers), refilled each iteration. A candidate beyond `h`, a padding
+//! lane and the particle itself contribute no gradient; coincident pairs
+//! (`r² ≤ ε²`) get their deterministic direction from the caller.
+
+use crate::core::grid::NeighbourGrid;
+use crate::core::sph::lanes::{L, chunk, lane_offsets, live, select};
+use glam::Vec2;
+use std::ops::Range;
+
+/// Per-pass constants.
+#[derive(Clone, Copy)]
+pub(super) struct Consts {
+    pub(super) inv_h: f32,
+    pub(super) h2: f32,
+    /// The kernel's normalisation `40 / (7π h²)`.
+    pub(super) sigma: f32,
+    /// `m / ρ₀`.
+    pub(super) vol: f32,
+    pub(super) eps2: f32,
+    /// Offset given to padding lanes: beyond `h`.
+    pub(super) far: f32,
+    /// Tensile correction: `k_corr / W(Δq)⁴` folded into `s_corr = −k W⁴`.
+    pub(super) k_corr: f32,
+    pub(super) inv_wdq: f32,
+}
+
+/// A neighbour pass: lane accumulators fed one candidate row at a time.
+pub(super) trait Pass {
+    fn row(&mut self, lanes: &[Vec<f32>; 4], rg: Range<usize>, xi: Vec2, c: &Consts);
+}
+
+/// Runs `pass` over all candidates of the particle at `xi`.
+pub(super) fn gather<P: Pass>(
+    grid: &NeighbourGrid,
+    lanes: &[Vec<f32>; 4],
+    xi: Vec2,
+    c: &Consts,
+    pass: P,
+) -> P {
+    #[inline(always)]
+    fn body<P: Pass>(
+        g: &NeighbourGrid,
+        lanes: &[Vec<f32>; 4],
+        xi: Vec2,
+        c: &Consts,
+        mut p: P,
+    ) -> P {
+        for rg in g.near_ranges(xi) {
+            p.row(lanes, rg, xi, c);
+        }
+        p
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn wide<P: Pass>(g: &NeighbourGrid, lanes: &[Vec<f32>; 4], xi: Vec2, c: &Consts, p: P) -> P {
+        body(g, lanes, xi, c, p)
+    }
+    #[cfg(target_arch = "x86_64")]
+    if crate::core::par::avx2() {
+        // SAFETY: the CPU supports AVX2 (checked at run time).
+        return unsafe { wide(grid, lanes, xi, c, pass) };
+    }
+    body(grid, lanes, xi, c, pass)
+}
+
+/// The pair geometry of one chunk: offsets `x_i − x_j`, `W`, and the
+/// gradient factor `V W'(r)/r` with the slope floored at its steepest
+/// (zero beyond `h`, for padding, the particle itself and coincident pairs);
+/// `inside` and `coincident` as 1/0.
+#[inline(always)]
+fn geometry(
+    lx: &[f32],
+    ly: &[f32],
+    base: usize,
+    end: usize,
+    xi: Vec2,
+    c: &Consts,
+) -> [[f32; L]; 6] {
+    let (ox, oy) = lane_offsets(lx, ly, base, end, xi, c.far);
+    let mut out = [[0.0f32; L]; 6];
+    for k in 0..L {
+        let (dx, dy) = (-ox[k], -oy[k]);
+        let r2 = dx * dx + dy * dy;
+        let r = r2.sqrt();
+        let inside = r2 < c.h2;
+        let coinc = r2 <= c.eps2;
+        let q = r * c.inv_h;
+        let a = 1.0 - q;
+        let w = if q <= 0.5 {
+            6.0 * (q * q * q - q * q) + 1.0
+        } else {
+            2.0 * a * a * a
+        };
+        let qs = q.max(1.0 / 3.0);
+        let s = 1.0 - qs;
+        let dw = if qs <= 0.5 {
+            6.0 * (3.0 * qs * qs - 2.0 * qs)
+        } else {
+            -6.0 * s * s
+        };
+        let inv_r = if coinc { 0.0 } else { 1.0 / r };
+        let f = c.vol * c.sigma * c.inv_h * dw * inv_r;
+        out[0][k] = dx;
+        out[1][k] = dy;
+        out[2][k] = if inside { c.sigma * w } else { 0.0 };
+        out[3][k] = if inside { f } else { 0.0 };
+        out[4][k] = if inside { 1.0 } else { 0.0 };
+        out[5][k] = if coinc { 1.0 } else { 0.0 };
+    }
+    out
+}
+
+/// `density`: `Σ W`, `Σ V∇W`, `Σ |V∇W|²`, neighbours and coincident pairs.
+#[derive(Default)]
+pub(super) struct Density {
+    w: [f32; L],
+    gx: [f32; L],
+    gy: [f32; L],
+    s2: [f32; L],
+    count: [f32; L],
+    coinc: [f32; L],
+}
+
+impl Pass for Density {
+    #[inline(always)]
+    fn row(&mut self, [lx, ly, _, _]: &[Vec<f32>; 4], rg: Range<usize>, xi: Vec2, c: &Consts) {
+        for base in rg.clone().step_by(L) {
+            let [dx, dy, w, f, inside, coinc] = geometry(lx, ly, base, rg.end, xi, c);
+            for k in 0..L {
+                let (gx, gy) = (dx[k] * f[k], dy[k] * f[k]);
+                self.w[k] += w[k];
+                self.gx[k] += gx;
+                self.gy[k] += gy;
+                self.s2[k] += gx * gx + gy * gy;
+                self.count[k] += inside[k];
+                self.coinc[k] += coinc[k];
+            }
+        }
+    }
+}
+
+impl Density {
+    /// `(Σ W, Σ V∇W, Σ |V∇W|², neighbours, coincident pairs)`, the self
+    /// pair included in the kernel sum, the counts and the coincident pairs.
+    pub(super) fn sum(&self) -> (f32, Vec2, f32, u32, u32) {
+        let s = |a: &[f32; L]| a.iter().fold(0.0f32, |t, &x| t + x);
+        (
+            s(&self.w),
+            Vec2::new(s(&self.gx), s(&self.gy)),
+            s(&self.s2),
+            s(&self.count) as u32,
+            s(&self.coinc) as u32,
+        )
+    }
+}
+
+/// `pressure`: `Σ V∇W (Δλ_i + Δλ_j + s_corr)` and, with `LAST`,
+/// `Σ V∇W (λ_i + λ_j)`. Lanes: x, y, Δλ, λ.
+pub(super) struct Pressure<const TENSILE: bool, const LAST: bool> {
+    dli: f32,
+    li: f32,
+    dx: [f32; L],
+    dy: [f32; L],
+    ax: [f32; L],
+    ay: [f32; L],
+}
+
+impl<const TENSILE: bool, const LAST: bool> Pressure<TENSILE, LAST> {
+    pub(super) fn new(dli: f32, li: f32) -> Self {
+        Self {
+            dli,
+            li,
+            dx: [0.0; L],
+            dy: [0.0; L],
+            ax: [0.0; L],
+            ay: [0.0; L],
+        }
+    }
+
+    /// `(Δx, a)`: the position correction and the multipliers' push.
+    pub(super) fn sum(&self) -> (Vec2, Vec2) {
+        let s = |a: &[f32; L]| a.iter().fold(0.0f32, |t, &x| t + x);
+        (
+            Vec2::new(s(&self.dx), s(&self.dy)),
+            Vec2::new(s(&self.ax), s(&self.ay)),
+        )
+    }
+}
+
+impl<const TENSILE: bool, const LAST: bool> Pass for Pressure<TENSILE, LAST> {
+    #[inline(always)]
+    fn row(&mut self, [lx, ly, ldl, ll]: &[Vec<f32>; 4], rg: Range<usize>, xi: Vec2, c: &Consts) {
+        for base in rg.clone().step_by(L) {
+            let [dx, dy, w, f, _, _] = geometry(lx, ly, base, rg.end, xi, c);
+            let (dls, ls, m) = (chunk(ldl, base), chunk(ll, base), live(base, rg.end));
+            for k in 0..L {
+                let dlj = select(m[k], dls[k], 0.0);
+                let corr = if TENSILE {
+                    let q = w[k] * c.inv_wdq;
+                    let q2 = q * q;
+                    -c.k_corr * q2 * q2
+                } else {
+                    0.0
+                };
+                let s = f[k] * (self.dli + dlj + corr);
+                self.dx[k] += dx[k] * s;
+                self.dy[k] += dy[k] * s;
+                if LAST {
+                    let lj = select(m[k], ls[k], 0.0);
+                    let t = f[k] * (self.li + lj);
+                    self.ax[k] += dx[k] * t;
+                    self.ay[k] += dy[k] * t;
+                }
+            }
+        }
+    }
+}
+
+/// XSPH: `Σ V W (v_j − v_i)`. Lanes: x, y, vx, vy.
+pub(super) struct Xsph {
+    vi: Vec2,
+    dx: [f32; L],
+    dy: [f32; L],
+}
+
+impl Xsph {
+    pub(super) fn new(vi: Vec2) -> Self {
+        Self {
+            vi,
+            dx: [0.0; L],
+            dy: [0.0; L],
+        }
+    }
+
+    pub(super) fn sum(&self) -> Vec2 {
+        let s = |a: &[f32; L]| a.iter().fold(0.0f32, |t, &x| t + x);
+        Vec2::new(s(&self.dx), s(&self.dy))
+    }
+}
+
+impl Pass for Xsph {
+    #[inline(always)]
+    fn row(&mut self, [lx, ly, lvx, lvy]: &[Vec<f32>; 4], rg: Range<usize>, xi: Vec2, c: &Consts) {
+        for base in rg.clone().step_by(L) {
+            let [_, _, w, _, _, _] = geometry(lx, ly, base, rg.end, xi, c);
+            let (vx, vy, m) = (chunk(lvx, base), chunk(lvy, base), live(base, rg.end));
+            for k in 0..L {
+                // The particle itself has v_j − v_i = 0.
+                let ux = select(m[k], vx[k] - self.vi.x, 0.0);
+                let uy = select(m[k], vy[k] - self.vi.y, 0.0);
+                self.dx[k] += ux * (c.vol * w[k]);
+                self.dy[k] += uy * (c.vol * w[k]);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::sph::lanes::fill_lanes;
+    use crate::core::sph::model::PairKernel;
+
+    /// The lane kernels against the plain pair loop they replace: kernel
+    /// sums, gradients, counts, the correction and the push, for a crowd and
+    /// for fewer particles than lanes.
+    #[test]
+    fn lane_kernels_match_pair_loop() {
+        let mut s = 4242u32;
+        let mut rnd = || {
+            s ^= s << 13;
+            s ^= s >> 17;
+            s ^= s << 5;
+            s as f32 / u32::MAX as f32
+        };
+        for n in [5usize, 3000] {
+            let h = 0.05;
+            let raw: Vec<Vec2> = (0..n).map(|_| Vec2::new(rnd(), rnd() * 0.5)).collect();
+            let mut g = NeighbourGrid::default();
+            g.build(Vec2::ZERO, Vec2::new(1.0, 0.5), h, &raw, |_| false);
+            let mut pos = raw.clone();
+            g.permute(&mut pos, &mut Vec::new());
+            let dl: Vec<f32> = (0..n).map(|_| -rnd() * 1e-6).collect();
+            let lam: Vec<f32> = (0..n).map(|_| -rnd() * 1e-5).collect();
+            let vel: Vec<Vec2> = (0..n)
+                .map(|_| Vec2::new(rnd() - 0.5, rnd() - 0.5))
+                .collect();
+            let mut lanes: [Vec<f32>; 4] = Default::default();
+            fill_lanes(&mut lanes, |i| [pos[i].x, pos[i].y, dl[i], lam[i]], n);
+            let mut vlanes: [Vec<f32>; 4] = Default::default();
+            fill_lanes(&mut vlanes, |i| [pos[i].x, pos[i].y, vel[i].x, vel[i].y], n);
+            let pk = PairKernel::new(h);
+            let c = Consts {
+                inv_h: 1.0 / h,
+                h2: h * h,
+                sigma: 40.0 / (7.0 * std::f32::consts::PI * h * h),
+                vol: 2.5e-4,
+                eps2: 1e-12 * h * h,
+                far: 2.0 * h,
+                k_corr: 1e-3,
+                inv_wdq: 1.0 / pk.w(0.2 * h),
+            };
+            for i in 0..n {
+                let xi = pos[i];
+                let (w, gi, s2, count, _) = gather(&g, &lanes, xi, &c, Density::default()).sum();
+                let p = gather(
+                    &g,
+                    &lanes,
+                    xi,
+                    &c,
+                    Pressure::<true, true>::new(dl[i], lam[i]),
+                );
+                let (dx, a) = p.sum();
+                let (mut e_w, mut e_g, mut e_s2, mut e_c) = (pk.w(0.0), Vec2::ZERO, 0.0f32, 1u32);
+                let (mut e_dx, mut e_a, mut e_v) = (Vec2::ZERO, Vec2::ZERO, Vec2::ZERO);
+                for j in (0..n).filter(|&j| j != i) {
+                    let d = xi - pos[j];
+                    let r2 = d.length_squared();
+                    if r2 >= h * h {
+                        continue;
+                    }
+                    let r = r2.sqrt();
+                    let gw = pk.grad(d, r2, r, (0, 1)) * c.vol;
+                    e_w += pk.w(r);
+                    e_g += gw;
+                    e_s2 += gw.length_squared();
+                    e_c += 1;
+                    let q = pk.w(r) * c.inv_wdq;
+                    let corr = -c.k_corr * q.powi(4);
+                    e_dx += gw * (dl[i] + dl[j] + corr);
+                    e_a += gw * (lam[i] + lam[j]);
+                    e_v += (vel[j] - vel[i]) * (c.vol * pk.w(r));
+                }
+                let close = |a: f32, b: f32, scale: f32| (a - b).abs() <= 1e-4 * (scale + b.abs());
+                assert_eq!(count, e_c, "neighbours of {i}");
+                assert!(close(w, e_w, 0.0), "ΣW {i}: {w} vs {e_w}");
+                assert!(
+                    (gi - e_g).length() <= 1e-4 * (1.0 + e_g.length()),
+                    "Σ∇W {i}"
+                );
+                assert!(close(s2, e_s2, 1e-3), "Σ|∇W|² {i}");
+                let sc = 1e-9 + e_dx.length();
+                assert!((dx - e_dx).length() <= 1e-4 * sc, "Δx {i}: {dx} vs {e_dx}");
+                let sa = 1e-8 + e_a.length();
+                assert!((a - e_a).length() <= 1e-4 * sa, "a {i}: {a} vs {e_a}");
+                let v = gather(&g, &vlanes, xi, &c, Xsph::new(vel[i])).sum();
+                let sv = 1e-6 + e_v.length();
+                assert!((v - e_v).length() <= 1e-4 * sv, "XSPH {i}: {v} vs {e_v}");
+            }
+        }
+    }
+}

@@ -13,6 +13,7 @@
 //! | [`kernel`] | SPH smoothing kernels |
 //! | [`krylov`] | restarted GMRES for matrix-free, non-symmetric systems (IISPH's accurate pressure solve) |
 //! | [`grid`] | the uniform neighbour grid (counting sort, cells ≥ h) |
+//! | [`lanes`] | neighbour candidates eight at a time (padded struct-of-arrays copies, masks) for vectorised pair loops |
 //! | [`particles`] | particle state (positions, velocities, stable ids) |
 //! | [`boundary`] | domain box, parry2d colliders with continuous collision, sinks |
 //! | [`emitter`] | exact-rate particle emitters |
@@ -20,7 +21,7 @@
 //! | [`guard`] | the particle solvers' blow-up guard: per-substep check, replay naming the stage, recovery |
 //! | [`timing`] | stage enums and per-stage timers that the Bevy layer turns into diagnostics |
 //! | [`solver`] | [`solver::FluidSolver`], the interface the Bevy layer drives every solver through |
-//! | [`sph`] | the SPH solver: Clavet double-density relaxation and IISPH |
+//! | [`sph`] | the SPH solver: Clavet double-density relaxation, IISPH, position-based and divergence-free |
 //! | [`flip`] | the FLIP/PIC/APIC solver on a staggered grid with a free surface |
 //! | [`lbm`] | the D2Q9 lattice Boltzmann solver: Navier–Stokes and shallow water |
 
@@ -32,6 +33,7 @@ pub mod grid;
 pub mod guard;
 pub mod kernel;
 pub mod krylov;
+pub mod lanes;
 pub mod lbm;
 pub mod limits;
 pub mod par;

@@ -27,7 +27,6 @@
 mod clavet;
 mod divergence_free;
 mod iisph;
-mod lanes;
 mod model;
 pub mod params;
 mod position_based;

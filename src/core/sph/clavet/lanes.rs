@@ -2,7 +2,7 @@
 //! arrays, one accumulator per lane, summed in a fixed order).
 
 use crate::core::grid::NeighbourGrid;
-use crate::core::sph::lanes::{L, chunk, lane_offsets, live, select};
+use crate::core::lanes::{L, chunk, lane_offsets, live, select};
 use glam::Vec2;
 use std::ops::Range;
 
@@ -233,7 +233,7 @@ impl Pass2 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::sph::lanes::fill_lanes;
+    use crate::core::lanes::fill_lanes;
 
     /// The lane kernels against a plain pair loop: densities, neighbour counts,
     /// viscosity impulse and relaxation displacement, for a crowd and for fewer

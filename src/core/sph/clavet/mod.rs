@@ -12,10 +12,10 @@
 
 mod lanes;
 
-use super::lanes::fill_lanes;
 use super::model::{Fluid, PressureModel, coincident_dir, density_stats, probe};
 use super::{SphParams, SphStage};
 use crate::core::kernel::{CubicSpline, WallTable};
+use crate::core::lanes::fill_lanes;
 use crate::core::par;
 use glam::Vec2;
 use lanes::{Consts, Pass1, Pass2};

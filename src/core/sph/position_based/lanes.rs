@@ -8,7 +8,7 @@
 //! (`r² ≤ ε²`) get their deterministic direction from the caller.
 
 use crate::core::grid::NeighbourGrid;
-use crate::core::sph::lanes::{L, chunk, lane_offsets, live, select};
+use crate::core::lanes::{L, chunk, lane_offsets, live, select};
 use glam::Vec2;
 use std::ops::Range;
 
@@ -263,7 +263,7 @@ impl Pass for Xsph {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::sph::lanes::fill_lanes;
+    use crate::core::lanes::fill_lanes;
     use crate::core::sph::model::PairKernel;
 
     /// The lane kernels against the plain pair loop they replace: kernel

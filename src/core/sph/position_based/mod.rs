@@ -30,10 +30,10 @@
 
 mod lanes;
 
-use super::lanes::fill_lanes;
 use super::model::{Fluid, PairKernel, PressureModel, density_stats, probe};
 use super::{SphParams, SphStage};
 use crate::core::kernel::{CubicSpline, WallVolume, lattice_sum};
+use crate::core::lanes::fill_lanes;
 use crate::core::par;
 use glam::Vec2;
 use rayon::prelude::*;

@@ -10,14 +10,10 @@ use glam::Vec2;
 /// accumulator per lane (summed in a fixed order at the end), so the compiler
 /// vectorises the pair arithmetic without reassociating float sums, and results
 /// stay bit-identical whatever the thread count.
-pub(super) const L: usize = 8;
+pub const L: usize = 8;
 
 /// `lanes[..][i] = f(i)` for the `n` particles, and a chunk of padding.
-pub(super) fn fill_lanes(
-    lanes: &mut [Vec<f32>; 4],
-    f: impl Fn(usize) -> [f32; 4] + Sync,
-    n: usize,
-) {
+pub fn fill_lanes(lanes: &mut [Vec<f32>; 4], f: impl Fn(usize) -> [f32; 4] + Sync, n: usize) {
     use rayon::prelude::*;
     for l in lanes.iter_mut() {
         l.resize(n + L, 0.0);
@@ -50,26 +46,26 @@ const LIVE: [[u32; L]; L + 1] = {
 
 /// `a` in the lanes of `m`, `b` elsewhere.
 #[inline(always)]
-pub(super) fn select(m: u32, a: f32, b: f32) -> f32 {
+pub fn select(m: u32, a: f32, b: f32) -> f32 {
     f32::from_bits((a.to_bits() & m) | (b.to_bits() & !m))
 }
 
 /// The live-lane mask of the chunk from `base` of a row ending at `end`.
 #[inline(always)]
-pub(super) fn live(base: usize, end: usize) -> &'static [u32; L] {
+pub fn live(base: usize, end: usize) -> &'static [u32; L] {
     &LIVE[(end - base).min(L)]
 }
 
 /// The chunk of `L` lanes from `base` (in bounds: the lanes are padded).
 #[inline(always)]
-pub(super) fn chunk(v: &[f32], base: usize) -> &[f32; L] {
+pub fn chunk(v: &[f32], base: usize) -> &[f32; L] {
     v[base..base + L].try_into().expect("padded lanes")
 }
 
 /// Offsets to the candidates `base..min(base + L, end)`; lanes past `end`
 /// get `(far, 0)`, beyond `h`, so they contribute nothing.
 #[inline(always)]
-pub(super) fn lane_offsets(
+pub fn lane_offsets(
     lx: &[f32],
     ly: &[f32],
     base: usize,

@@ -182,26 +182,31 @@ fn non_finite_input_is_dropped_and_counted_not_taken_for_a_blow_up() {
 }
 
 /// The redo path: a substep count the solver chose (not capped) that still
-/// blows up. Jacobi IISPH at a loose tolerance (1 %) lengthens its substeps
-/// until a still column's floor explodes; the update redone at 4× the
-/// substeps holds, and the column ends sound.
+/// blows up. Clavet at the largest CFL number the scene allows (1) on a
+/// block packed at half its spacing (four times its rest density) breaks
+/// the stiffness bound, which assumes rest packing; the update redone at
+/// 4× the substeps holds, and the block ends sound.
 #[test]
 fn a_blow_up_below_the_substep_cap_is_redone_and_recovers() {
+    let tank = Vec2::new(0.4, 1.0);
     let mut s = SphSolver::new(
         SphParams {
-            solver: PressureSolver::Incompressible,
+            solver: PressureSolver::Clavet,
             particle_spacing: 0.01,
-            smoothing_radius: 0.02,
-            incompressible: bevy_fluid::core::sph::IncompressibleParams {
-                tolerance: 1e-2,
-                ..Default::default()
-            },
+            smoothing_radius: 0.025,
+            cfl: 1.0,
             ..Default::default()
         },
-        Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::new(0.2, 1.0))),
+        Boundaries::new(DomainBox::closed(Vec2::ZERO, tank)),
     )
     .unwrap();
-    s.fill_rect(Vec2::ZERO, Vec2::new(0.2, 0.3), Vec2::ZERO);
+    let d = 0.005;
+    for j in 0..60 {
+        for i in 0..40 {
+            let x = Vec2::new(i as f32 + 0.5, j as f32 + 0.5) * d;
+            s.spawn(x, Vec2::ZERO);
+        }
+    }
     let n = s.particles.len();
     let mut all = Vec::new();
     for _ in 0..180 {
@@ -211,16 +216,64 @@ fn a_blow_up_below_the_substep_cap_is_redone_and_recovers() {
     }
     let b = blow_ups(&all);
     println!("{} blow-ups: {b:?}", b.len());
-    assert!(!b.is_empty(), "the loose column no longer trips the guard");
+    assert!(!b.is_empty(), "the packed block no longer trips the guard");
     assert!(b.iter().any(|b| b.recovered), "no redo recovered: {b:?}");
     // Every particle kept, inside the tank and under the guard's limit for
-    // it: 4 √(2 g |tank|) + 10 h / Δt = 29.9 m/s.
-    let tank = Vec2::new(0.2, 1.0);
-    let limit = 4.0 * (2.0 * 9.81 * tank.length()).sqrt() + 10.0 * 0.02 / DT;
+    // it: 4 √(2 g |tank|) + 10 h / Δt = 33.9 m/s.
+    let limit = 4.0 * (2.0 * 9.81 * tank.length()).sqrt() + 10.0 * 0.025 / DT;
     assert_eq!(s.particles.len(), n);
     for (x, v) in s.particles.pos.iter().zip(&s.particles.vel) {
         assert!(x.is_finite() && v.is_finite(), "{x} {v}");
         assert!(x.cmpge(Vec2::ZERO).all() && x.cmple(tank).all(), "{x}");
         assert!(v.length() < limit, "{} m/s", v.length());
+    }
+}
+
+/// Jacobi IISPH at loose tolerances (1 %, 0.3 %) used to lengthen its
+/// substeps until a still column's floor exploded (3 and 10 guard trips in
+/// 3 s); its steps are now bounded by `g Δt² ≤ 0.02` spacings, and the
+/// column stays at rest: no trip, every particle slower than 0.1 m/s
+/// (measured 0.050 and 0.029; √(gH) = 1.7 m/s) and the mean compression
+/// within 1.5× the tolerance.
+#[test]
+fn a_loose_jacobi_tolerance_keeps_a_still_column_at_rest() {
+    for tol in [1e-2f32, 3e-3] {
+        let mut s = SphSolver::new(
+            SphParams {
+                solver: PressureSolver::Incompressible,
+                particle_spacing: 0.01,
+                smoothing_radius: 0.02,
+                incompressible: bevy_fluid::core::sph::IncompressibleParams {
+                    tolerance: tol,
+                    ..Default::default()
+                },
+                ..Default::default()
+            },
+            Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::new(0.2, 1.0))),
+        )
+        .unwrap();
+        s.fill_rect(Vec2::ZERO, Vec2::new(0.2, 0.3), Vec2::ZERO);
+        let n = s.particles.len();
+        let mut all = Vec::new();
+        for _ in 0..180 {
+            let mut notices = Vec::new();
+            s.update(DT, &mut notices).unwrap();
+            all.extend(notices);
+        }
+        let b = blow_ups(&all);
+        assert!(b.is_empty(), "tolerance {tol}: {b:?}");
+        assert_eq!(s.particles.len(), n);
+        let vmax = s
+            .particles
+            .vel
+            .iter()
+            .map(|v| v.length())
+            .fold(0.0, f32::max);
+        assert!(vmax < 0.1, "tolerance {tol}: {vmax} m/s");
+        let mean = s.stats.density_error_mean;
+        assert!(
+            mean <= 1.5 * tol,
+            "tolerance {tol}: mean compression {mean}"
+        );
     }
 }

@@ -41,6 +41,12 @@ use rayon::prelude::*;
 const MIRROR: f32 = 2.0;
 /// Jacobi's warm start: this fraction of the last pressure (IISPH's ½).
 const WARM: f32 = 0.5;
+/// Jacobi's largest `g Δt²` per substep, in particle spacings (as the
+/// position-based and divergence-free solvers bound theirs). A loose
+/// tolerance converges in two iterations at any step, so the iteration-count
+/// step control alone grew the steps until a still column's floor collapsed
+/// (tolerance 1 %: three blow-ups in 3 s).
+const JACOBI_GRAVITY_SHIFT: f32 = 0.02;
 /// Regularisation `ε` of the viscosity's `1/(r² + ε)` (a hundredth of (h/2)²).
 pub(super) fn viscosity_eps(h: f32) -> f32 {
     0.01 * (0.5 * h) * (0.5 * h)
@@ -117,6 +123,9 @@ impl PressureModel for Iisph {
         let g = p.gravity.length();
         if g > 0.0 {
             dt = dt.min((p.cfl * h / g).sqrt());
+            if ip.linear_solver == PressureLinearSolver::Jacobi {
+                dt = dt.min((JACOBI_GRAVITY_SHIFT * p.particle_spacing / g).sqrt());
+            }
         }
         dt.min(self.solve_dt)
     }

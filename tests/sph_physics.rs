@@ -227,7 +227,8 @@ fn dam_break(solver: PressureSolver, gmres: bool) {
         // after every update, impacts on the obstacle included: the substeps
         // whose moved particles would exceed the max are redone shorter. That
         // check takes the walls to first order and the walls stage moves
-        // particles after it: the max within 1.25× (measured 0.998×).
+        // particles after it: the max within 1.25× (measured 1.05×; 1.00× before
+        // the check allowed half a compressed neighbour's start).
         let df = p.divergence_free;
         assert!(
             worst_measured.0 <= df.density_error,
@@ -589,4 +590,56 @@ fn bit_identical_with_one_and_two_threads() {
             "{solver:?} (GMRES {gmres}): positions differ between 1 and 2 threads"
         );
     }
+}
+
+/// Particles spawned half a spacing off the lattice into a settled
+/// divergence-free column start compressed, and so do their neighbours once
+/// they spread. No shorter step removes that, so the moved-compression retry
+/// must not chase it: measured against the most compressed start in each
+/// neighbourhood it rejects 6 substeps in 30 updates (79 when each particle
+/// was measured against its own start alone, with 25 updates at the
+/// 64-substep cap and a worst max compression of 5.3 %), never reaches the
+/// cap, and the worst max compression stays within the solver's 2 % target
+/// (measured 1.6 %).
+#[test]
+fn divergence_free_absorbs_particles_spawned_into_a_settled_column() {
+    let s0 = 0.02;
+    let p = SphParams {
+        solver: PressureSolver::DivergenceFree,
+        particle_spacing: s0,
+        smoothing_radius: 2.5 * s0,
+        ..Default::default()
+    };
+    let target = p.divergence_free.density_error_max;
+    let mut s = SphSolver::new(
+        p,
+        Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::new(0.4, 1.0))),
+    )
+    .unwrap();
+    s.fill_rect(Vec2::ZERO, Vec2::new(0.4, 0.3), Vec2::ZERO);
+    for _ in 0..60 {
+        s.step(1.0 / 60.0);
+    }
+    for k in 0..5 {
+        s.spawn(
+            Vec2::new(0.1 + 0.05 * k as f32 + 0.5 * s0, 0.1 + 0.5 * s0),
+            Vec2::ZERO,
+        );
+    }
+    let n = s.particles.len();
+    let r0 = s.stats.rejected_substeps;
+    let mut worst = 0.0f32;
+    for u in 0..30 {
+        s.step(1.0 / 60.0);
+        assert!(!s.stats.substeps_capped, "update {u} at the substep cap");
+        worst = worst.max(s.stats.density_error_max);
+    }
+    let rejected = s.stats.rejected_substeps - r0;
+    println!("after the spawn: {rejected} substeps redone, worst max compression {worst}");
+    assert!(rejected <= 30, "{rejected} substeps rejected in 30 updates");
+    assert!(
+        worst <= target,
+        "max compression {worst} over the {target} target"
+    );
+    assert_eq!(s.particles.len(), n);
 }

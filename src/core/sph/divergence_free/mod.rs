@@ -44,6 +44,14 @@ const MIRROR: f32 = 2.0;
 /// Largest `g Δt²` per substep, in particle spacings.
 const GRAVITY_SHIFT: f32 = 0.02;
 
+/// Share of its most compressed neighbour's starting compression that a
+/// particle may reach in the moved-compression check: a particle spawned
+/// into the water pushes its neighbours together as it spreads, which no
+/// shorter step avoids. At about a third, compressions at the target
+/// (impacts) do not creep upward from neighbour to neighbour (a full share
+/// let the dam break's max compression reach 1.37× the target).
+const NEIGHBOUR_SHARE: f32 = 0.35;
+
 /// GMRES restart length (basis vectors kept).
 const RESTART: usize = 30;
 /// Active-set passes of the constant-density solve.
@@ -563,10 +571,12 @@ impl DivergenceFree {
     /// Largest compression `ρ'_i/ρ₀ − 1` after moving every particle by
     /// `v Δt` (the fluid sum over the substep's pairs at the moved positions,
     /// the walls to first order), as a fraction of what particle `i` may
-    /// reach: `density_error_max`, or its compression at the substep's start
-    /// if higher. A particle emitted into the water starts compressed; no
-    /// shorter step removes that, and measuring it against the target drove
-    /// every emitter scene to the substep cap.
+    /// reach: `density_error_max`, its compression at the substep's start,
+    /// or [`NEIGHBOUR_SHARE`] of its most compressed neighbour's, whichever
+    /// is highest. A particle emitted into the water starts compressed and
+    /// pushes its neighbours together as it spreads; no shorter step removes
+    /// either, and measuring them against the target drove emitter scenes
+    /// and particles spawned into a column to the substep cap.
     fn moved_compression(&mut self, f: &mut Fluid<'_>, dt: f32) -> f32 {
         let p = f.params;
         let (h, rho0, m) = (p.smoothing_radius, p.density, f.mass);
@@ -585,14 +595,18 @@ impl DivergenceFree {
                 let xi = moved[i];
                 let (pj, _) = pairs.of(i);
                 let mut sum = w0;
+                let mut near = 0.0f32;
                 for &j in pj {
                     let r2 = xi.distance_squared(moved[j as usize]);
                     if r2 < h2 {
                         sum += pk.w(r2.sqrt());
                     }
+                    near = near.max(dens[j as usize]);
                 }
                 let wall = wall_rho[i] + dt * (bgrad[i].dot(vel[i]) - flux[i]);
-                let allowed = target.max(dens[i] / rho0 - 1.0);
+                let own = dens[i] / rho0 - 1.0;
+                let spread = NEIGHBOUR_SHARE * (near / rho0 - 1.0);
+                let allowed = target.max(own).max(spread);
                 ((m * sum + wall) / rho0 - 1.0) / allowed
             })
         })

@@ -618,7 +618,7 @@ fn divergence_free_absorbs_particles_spawned_into_a_settled_column() {
     .unwrap();
     s.fill_rect(Vec2::ZERO, Vec2::new(0.4, 0.3), Vec2::ZERO);
     for _ in 0..60 {
-        s.step(1.0 / 60.0);
+        s.step(1.0 / 60.0).unwrap();
     }
     for k in 0..5 {
         s.spawn(
@@ -630,7 +630,7 @@ fn divergence_free_absorbs_particles_spawned_into_a_settled_column() {
     let r0 = s.stats.rejected_substeps;
     let mut worst = 0.0f32;
     for u in 0..30 {
-        s.step(1.0 / 60.0);
+        s.step(1.0 / 60.0).unwrap();
         assert!(!s.stats.substeps_capped, "update {u} at the substep cap");
         worst = worst.max(s.stats.density_error_max);
     }

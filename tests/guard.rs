@@ -32,6 +32,15 @@ fn flip(p: FlipParams) -> FlipSolver {
     s
 }
 
+/// Every notice of `updates` updates of 1/60 s.
+fn notices_of(s: &mut impl FluidSolver, updates: usize) -> Vec<SolverNotice> {
+    let mut all = Vec::new();
+    for _ in 0..updates {
+        s.update(DT, &mut all).unwrap();
+    }
+    all
+}
+
 fn blow_ups(notices: &[SolverNotice]) -> Vec<&BlowUp> {
     notices
         .iter()
@@ -208,12 +217,7 @@ fn a_blow_up_below_the_substep_cap_is_redone_and_recovers() {
         }
     }
     let n = s.particles.len();
-    let mut all = Vec::new();
-    for _ in 0..180 {
-        let mut notices = Vec::new();
-        s.update(DT, &mut notices).unwrap();
-        all.extend(notices);
-    }
+    let all = notices_of(&mut s, 180);
     let b = blow_ups(&all);
     println!("{} blow-ups: {b:?}", b.len());
     assert!(!b.is_empty(), "the packed block no longer trips the guard");
@@ -254,12 +258,7 @@ fn a_loose_jacobi_tolerance_keeps_a_still_column_at_rest() {
         .unwrap();
         s.fill_rect(Vec2::ZERO, Vec2::new(0.2, 0.3), Vec2::ZERO);
         let n = s.particles.len();
-        let mut all = Vec::new();
-        for _ in 0..180 {
-            let mut notices = Vec::new();
-            s.update(DT, &mut notices).unwrap();
-            all.extend(notices);
-        }
+        let all = notices_of(&mut s, 180);
         let b = blow_ups(&all);
         assert!(b.is_empty(), "tolerance {tol}: {b:?}");
         assert_eq!(s.particles.len(), n);

@@ -81,3 +81,36 @@ pub fn lane_offsets(
     }
     (dx, dy)
 }
+
+/// Test fixtures of the lane kernels' checks against plain pair loops.
+#[cfg(test)]
+pub(crate) mod testing {
+    use crate::core::grid::NeighbourGrid;
+    use glam::Vec2;
+
+    /// A xorshift generator of numbers in [0, 1].
+    pub(crate) fn rng(seed: u32) -> impl FnMut() -> f32 {
+        let mut s = seed;
+        move || {
+            s ^= s << 13;
+            s ^= s >> 17;
+            s ^= s << 5;
+            s as f32 / u32::MAX as f32
+        }
+    }
+
+    /// `n` random particles in a 1 m × 0.5 m box, sorted by the grid of
+    /// cell `h` that is returned with them.
+    pub(crate) fn sorted_crowd(
+        n: usize,
+        h: f32,
+        rnd: &mut impl FnMut() -> f32,
+    ) -> (NeighbourGrid, Vec<Vec2>) {
+        let raw: Vec<Vec2> = (0..n).map(|_| Vec2::new(rnd(), rnd() * 0.5)).collect();
+        let mut g = NeighbourGrid::default();
+        g.build(Vec2::ZERO, Vec2::new(1.0, 0.5), h, &raw, |_| false);
+        let mut pos = raw;
+        g.permute(&mut pos, &mut Vec::new());
+        (g, pos)
+    }
+}

@@ -234,30 +234,20 @@ impl Pass2 {
 mod tests {
     use super::*;
     use crate::core::lanes::fill_lanes;
+    use crate::core::lanes::testing::{rng, sorted_crowd};
 
     /// The lane kernels against a plain pair loop: densities, neighbour counts,
     /// viscosity impulse and relaxation displacement, for a crowd and for fewer
     /// particles than lanes.
     #[test]
     fn lane_kernels_match_pair_loop() {
-        let mut s = 777u32;
-        let mut rnd = || {
-            s ^= s << 13;
-            s ^= s >> 17;
-            s ^= s << 5;
-            s as f32 / u32::MAX as f32
-        };
+        let mut rnd = rng(777);
         for n in [5usize, 3000] {
             let h = 0.05;
-            let raw: Vec<Vec2> = (0..n).map(|_| Vec2::new(rnd(), rnd() * 0.5)).collect();
-            let vraw: Vec<Vec2> = (0..n)
+            let (g, pos) = sorted_crowd(n, h, &mut rnd);
+            let vel: Vec<Vec2> = (0..n)
                 .map(|_| Vec2::new(rnd() - 0.5, rnd() - 0.5))
                 .collect();
-            let mut g = NeighbourGrid::default();
-            g.build(Vec2::ZERO, Vec2::new(1.0, 0.5), h, &raw, |_| false);
-            let (mut pos, mut vel) = (raw.clone(), vraw.clone());
-            g.permute(&mut pos, &mut Vec::new());
-            g.permute(&mut vel, &mut Vec::new());
             let press: Vec<f32> = (0..n).map(|_| rnd() * 10.0 - 3.0).collect();
             let near: Vec<f32> = (0..n).map(|_| rnd() * 5.0).collect();
             let mut lanes1: [Vec<f32>; 4] = Default::default();

@@ -264,6 +264,7 @@ impl Pass for Xsph {
 mod tests {
     use super::*;
     use crate::core::lanes::fill_lanes;
+    use crate::core::lanes::testing::{rng, sorted_crowd};
     use crate::core::sph::model::PairKernel;
 
     /// The lane kernels against the plain pair loop they replace: kernel
@@ -271,20 +272,10 @@ mod tests {
     /// for fewer particles than lanes.
     #[test]
     fn lane_kernels_match_pair_loop() {
-        let mut s = 4242u32;
-        let mut rnd = || {
-            s ^= s << 13;
-            s ^= s >> 17;
-            s ^= s << 5;
-            s as f32 / u32::MAX as f32
-        };
+        let mut rnd = rng(4242);
         for n in [5usize, 3000] {
             let h = 0.05;
-            let raw: Vec<Vec2> = (0..n).map(|_| Vec2::new(rnd(), rnd() * 0.5)).collect();
-            let mut g = NeighbourGrid::default();
-            g.build(Vec2::ZERO, Vec2::new(1.0, 0.5), h, &raw, |_| false);
-            let mut pos = raw.clone();
-            g.permute(&mut pos, &mut Vec::new());
+            let (g, pos) = sorted_crowd(n, h, &mut rnd);
             let dl: Vec<f32> = (0..n).map(|_| -rnd() * 1e-6).collect();
             let lam: Vec<f32> = (0..n).map(|_| -rnd() * 1e-5).collect();
             let vel: Vec<Vec2> = (0..n)

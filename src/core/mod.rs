@@ -36,6 +36,7 @@ pub mod krylov;
 pub mod lanes;
 pub mod lbm;
 pub mod limits;
+pub mod neighbour_list;
 pub mod par;
 pub mod particles;
 pub mod solver;

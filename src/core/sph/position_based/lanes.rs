@@ -1,16 +1,19 @@
-//! The position-based solver's two neighbour passes, eight candidates at a
-//! time over the sorted candidate rows (structs of arrays, one accumulator
-//! per lane, summed in a fixed order: bit-identical for any thread count).
+//! The position-based solver's neighbour passes, eight candidates at a
+//! time (structs of arrays, one accumulator per lane, summed in a fixed
+//! order: bit-identical for any thread count).
 //!
-//! The lanes hold the current positions (and, for the `pressure` pass, the
-//! multipliers), refilled each iteration. A candidate beyond `h`, a padding
-//! lane and the particle itself contribute no gradient; coincident pairs
-//! (`r² ≤ ε²`) get their deterministic direction from the caller.
+//! Two drivers feed a pass chunk by chunk: [`gather_list`] over the
+//! substep's [`NeighbourList`] (the `density` and `pressure` iterations:
+//! only the pairs within `h`, their positions and values gathered by index),
+//! and [`gather`] over the sorted candidate rows of the grid (XSPH, once per
+//! substep, from lane copies). A candidate beyond `h`, a masked lane and the
+//! particle itself contribute no gradient; coincident pairs (`r² ≤ ε²`) get
+//! their deterministic direction from the caller.
 
 use crate::core::grid::NeighbourGrid;
 use crate::core::lanes::{L, chunk, lane_offsets, live, select};
+use crate::core::neighbour_list::NeighbourList;
 use glam::Vec2;
-use std::ops::Range;
 
 /// Per-pass constants.
 #[derive(Clone, Copy)]
@@ -22,19 +25,40 @@ pub(super) struct Consts {
     /// `m / ρ₀`.
     pub(super) vol: f32,
     pub(super) eps2: f32,
-    /// Offset given to padding lanes: beyond `h`.
+    /// Offset given to masked lanes: beyond `h`.
     pub(super) far: f32,
     /// Tensile correction: `k_corr / W(Δq)⁴` folded into `s_corr = −k W⁴`.
     pub(super) k_corr: f32,
     pub(super) inv_wdq: f32,
 }
 
-/// A neighbour pass: lane accumulators fed one candidate row at a time.
+/// The pair geometry of one chunk (see [`geometry`]).
+type Geometry = [[f32; L]; 6];
+
+/// A neighbour pass: lane accumulators fed one chunk of candidates at a
+/// time, with their geometry, their two value lanes and the live-lane mask.
 pub(super) trait Pass {
-    fn row(&mut self, lanes: &[Vec<f32>; 4], rg: Range<usize>, xi: Vec2, c: &Consts);
+    /// Whether the pass reads the value lanes (the list driver gathers them
+    /// only then).
+    const VALUES: bool;
+    fn chunk(&mut self, g: &Geometry, v: [&[f32; L]; 2], m: &[u32; L], c: &Consts);
 }
 
-/// Runs `pass` over all candidates of the particle at `xi`.
+/// Runs `body` in an AVX2 build when the CPU has it (the results are the
+/// same: no FMA contraction either way).
+macro_rules! wide {
+    ($body:ident($($arg:expr),*)) => {{
+        #[cfg(target_arch = "x86_64")]
+        if crate::core::par::avx2() {
+            // SAFETY: the CPU supports AVX2 (checked at run time).
+            return unsafe { wide($($arg),*) };
+        }
+        $body($($arg),*)
+    }};
+}
+
+/// Runs `pass` over all candidates of the particle at `xi`, from the grid's
+/// rows and the lane copies (`lanes`: x, y and the two values).
 pub(super) fn gather<P: Pass>(
     grid: &NeighbourGrid,
     lanes: &[Vec<f32>; 4],
@@ -43,45 +67,102 @@ pub(super) fn gather<P: Pass>(
     pass: P,
 ) -> P {
     #[inline(always)]
-    fn body<P: Pass>(
-        g: &NeighbourGrid,
-        lanes: &[Vec<f32>; 4],
-        xi: Vec2,
-        c: &Consts,
-        mut p: P,
-    ) -> P {
+    fn body<P: Pass>(g: &NeighbourGrid, l: &[Vec<f32>; 4], xi: Vec2, c: &Consts, mut p: P) -> P {
+        let [lx, ly, v0, v1] = l;
         for rg in g.near_ranges(xi) {
-            p.row(lanes, rg, xi, c);
+            for base in rg.clone().step_by(L) {
+                let (ox, oy) = lane_offsets(lx, ly, base, rg.end, xi, c.far);
+                let geo = geometry(ox, oy, c);
+                p.chunk(
+                    &geo,
+                    [chunk(v0, base), chunk(v1, base)],
+                    live(base, rg.end),
+                    c,
+                );
+            }
         }
         p
     }
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    fn wide<P: Pass>(g: &NeighbourGrid, lanes: &[Vec<f32>; 4], xi: Vec2, c: &Consts, p: P) -> P {
-        body(g, lanes, xi, c, p)
+    fn wide<P: Pass>(g: &NeighbourGrid, l: &[Vec<f32>; 4], xi: Vec2, c: &Consts, p: P) -> P {
+        body(g, l, xi, c, p)
     }
-    #[cfg(target_arch = "x86_64")]
-    if crate::core::par::avx2() {
-        // SAFETY: the CPU supports AVX2 (checked at run time).
-        return unsafe { wide(grid, lanes, xi, c, pass) };
-    }
-    body(grid, lanes, xi, c, pass)
+    wide!(body(grid, lanes, xi, c, pass))
 }
 
-/// The pair geometry of one chunk: offsets `x_i − x_j`, `W`, and the
-/// gradient factor `V W'(r)/r` with the slope floored at its steepest
-/// (zero beyond `h`, for padding, the particle itself and coincident pairs);
-/// `inside` and `coincident` as 1/0.
-#[inline(always)]
-fn geometry(
-    lx: &[f32],
-    ly: &[f32],
-    base: usize,
-    end: usize,
+/// Runs `pass` over particle `i`'s list (at `xi = pos[i]`), gathering the
+/// listed particles' positions and, when the pass reads them, `v0`, `v1`.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn gather_list<P: Pass>(
+    list: &NeighbourList,
+    i: usize,
+    pos: &[Vec2],
+    v: [&[f32]; 2],
     xi: Vec2,
     c: &Consts,
-) -> [[f32; L]; 6] {
-    let (ox, oy) = lane_offsets(lx, ly, base, end, xi, c.far);
+    pass: P,
+) -> P {
+    #[inline(always)]
+    fn body<P: Pass>(
+        list: &NeighbourList,
+        i: usize,
+        pos: &[Vec2],
+        [v0, v1]: [&[f32]; 2],
+        xi: Vec2,
+        c: &Consts,
+        mut p: P,
+    ) -> P {
+        let (buf, a, b) = list.of(i);
+        // Every listed index is below the particle count of the build.
+        let n = list.particles();
+        assert!(pos.len() >= n && (!P::VALUES || v0.len().min(v1.len()) >= n));
+        for base in (a..b).step_by(L) {
+            let idx: &[u32; L] = buf[base..base + L].try_into().expect("padded list");
+            let m = live(base, b);
+            let (mut ox, mut oy) = ([0.0; L], [0.0; L]);
+            let (mut w0, mut w1) = ([0.0; L], [0.0; L]);
+            for k in 0..L {
+                let j = idx[k] as usize;
+                // SAFETY: `j < n` (asserted above against the slices).
+                let x = unsafe { *pos.get_unchecked(j) };
+                ox[k] = select(m[k], x.x - xi.x, c.far);
+                oy[k] = select(m[k], x.y - xi.y, 0.0);
+                if P::VALUES {
+                    // SAFETY: as above.
+                    unsafe {
+                        w0[k] = *v0.get_unchecked(j);
+                        w1[k] = *v1.get_unchecked(j);
+                    }
+                }
+            }
+            let geo = geometry(ox, oy, c);
+            p.chunk(&geo, [&w0, &w1], m, c);
+        }
+        p
+    }
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    fn wide<P: Pass>(
+        list: &NeighbourList,
+        i: usize,
+        pos: &[Vec2],
+        v: [&[f32]; 2],
+        xi: Vec2,
+        c: &Consts,
+        p: P,
+    ) -> P {
+        body(list, i, pos, v, xi, c, p)
+    }
+    wide!(body(list, i, pos, v, xi, c, pass))
+}
+
+/// The pair geometry of one chunk from the offsets `x_j − x_i`: `x_i − x_j`,
+/// `W`, and the gradient factor `V W'(r)/r` with the slope floored at its
+/// steepest (zero beyond `h`, for masked lanes, the particle itself and
+/// coincident pairs); `inside` and `coincident` as 1/0.
+#[inline(always)]
+fn geometry(ox: [f32; L], oy: [f32; L], c: &Consts) -> Geometry {
     let mut out = [[0.0f32; L]; 6];
     for k in 0..L {
         let (dx, dy) = (-ox[k], -oy[k]);
@@ -127,19 +208,19 @@ pub(super) struct Density {
 }
 
 impl Pass for Density {
+    const VALUES: bool = false;
+
     #[inline(always)]
-    fn row(&mut self, [lx, ly, _, _]: &[Vec<f32>; 4], rg: Range<usize>, xi: Vec2, c: &Consts) {
-        for base in rg.clone().step_by(L) {
-            let [dx, dy, w, f, inside, coinc] = geometry(lx, ly, base, rg.end, xi, c);
-            for k in 0..L {
-                let (gx, gy) = (dx[k] * f[k], dy[k] * f[k]);
-                self.w[k] += w[k];
-                self.gx[k] += gx;
-                self.gy[k] += gy;
-                self.s2[k] += gx * gx + gy * gy;
-                self.count[k] += inside[k];
-                self.coinc[k] += coinc[k];
-            }
+    fn chunk(&mut self, g: &Geometry, _: [&[f32; L]; 2], _: &[u32; L], _: &Consts) {
+        let [dx, dy, w, f, inside, coinc] = g;
+        for k in 0..L {
+            let (gx, gy) = (dx[k] * f[k], dy[k] * f[k]);
+            self.w[k] += w[k];
+            self.gx[k] += gx;
+            self.gy[k] += gy;
+            self.s2[k] += gx * gx + gy * gy;
+            self.count[k] += inside[k];
+            self.coinc[k] += coinc[k];
         }
     }
 }
@@ -160,7 +241,7 @@ impl Density {
 }
 
 /// `pressure`: `Σ V∇W (Δλ_i + Δλ_j + s_corr)` and, with `LAST`,
-/// `Σ V∇W (λ_i + λ_j)`. Lanes: x, y, Δλ, λ.
+/// `Σ V∇W (λ_i + λ_j)`. Values: Δλ, λ.
 pub(super) struct Pressure<const TENSILE: bool, const LAST: bool> {
     dli: f32,
     li: f32,
@@ -193,35 +274,34 @@ impl<const TENSILE: bool, const LAST: bool> Pressure<TENSILE, LAST> {
 }
 
 impl<const TENSILE: bool, const LAST: bool> Pass for Pressure<TENSILE, LAST> {
+    const VALUES: bool = true;
+
     #[inline(always)]
-    fn row(&mut self, [lx, ly, ldl, ll]: &[Vec<f32>; 4], rg: Range<usize>, xi: Vec2, c: &Consts) {
-        for base in rg.clone().step_by(L) {
-            let [dx, dy, w, f, _, _] = geometry(lx, ly, base, rg.end, xi, c);
-            let (dls, ls, m) = (chunk(ldl, base), chunk(ll, base), live(base, rg.end));
-            for k in 0..L {
-                let dlj = select(m[k], dls[k], 0.0);
-                let corr = if TENSILE {
-                    let q = w[k] * c.inv_wdq;
-                    let q2 = q * q;
-                    -c.k_corr * q2 * q2
-                } else {
-                    0.0
-                };
-                let s = f[k] * (self.dli + dlj + corr);
-                self.dx[k] += dx[k] * s;
-                self.dy[k] += dy[k] * s;
-                if LAST {
-                    let lj = select(m[k], ls[k], 0.0);
-                    let t = f[k] * (self.li + lj);
-                    self.ax[k] += dx[k] * t;
-                    self.ay[k] += dy[k] * t;
-                }
+    fn chunk(&mut self, g: &Geometry, [dls, ls]: [&[f32; L]; 2], m: &[u32; L], c: &Consts) {
+        let [dx, dy, w, f, _, _] = g;
+        for k in 0..L {
+            let dlj = select(m[k], dls[k], 0.0);
+            let corr = if TENSILE {
+                let q = w[k] * c.inv_wdq;
+                let q2 = q * q;
+                -c.k_corr * q2 * q2
+            } else {
+                0.0
+            };
+            let s = f[k] * (self.dli + dlj + corr);
+            self.dx[k] += dx[k] * s;
+            self.dy[k] += dy[k] * s;
+            if LAST {
+                let lj = select(m[k], ls[k], 0.0);
+                let t = f[k] * (self.li + lj);
+                self.ax[k] += dx[k] * t;
+                self.ay[k] += dy[k] * t;
             }
         }
     }
 }
 
-/// XSPH: `Σ V W (v_j − v_i)`. Lanes: x, y, vx, vy.
+/// XSPH: `Σ V W (v_j − v_i)`. Values: vx, vy.
 pub(super) struct Xsph {
     vi: Vec2,
     dx: [f32; L],
@@ -244,18 +324,17 @@ impl Xsph {
 }
 
 impl Pass for Xsph {
+    const VALUES: bool = true;
+
     #[inline(always)]
-    fn row(&mut self, [lx, ly, lvx, lvy]: &[Vec<f32>; 4], rg: Range<usize>, xi: Vec2, c: &Consts) {
-        for base in rg.clone().step_by(L) {
-            let [_, _, w, _, _, _] = geometry(lx, ly, base, rg.end, xi, c);
-            let (vx, vy, m) = (chunk(lvx, base), chunk(lvy, base), live(base, rg.end));
-            for k in 0..L {
-                // The particle itself has v_j − v_i = 0.
-                let ux = select(m[k], vx[k] - self.vi.x, 0.0);
-                let uy = select(m[k], vy[k] - self.vi.y, 0.0);
-                self.dx[k] += ux * (c.vol * w[k]);
-                self.dy[k] += uy * (c.vol * w[k]);
-            }
+    fn chunk(&mut self, g: &Geometry, [vx, vy]: [&[f32; L]; 2], m: &[u32; L], c: &Consts) {
+        let w = &g[2];
+        for k in 0..L {
+            // The particle itself has v_j − v_i = 0.
+            let ux = select(m[k], vx[k] - self.vi.x, 0.0);
+            let uy = select(m[k], vy[k] - self.vi.y, 0.0);
+            self.dx[k] += ux * (c.vol * w[k]);
+            self.dy[k] += uy * (c.vol * w[k]);
         }
     }
 }
@@ -267,9 +346,9 @@ mod tests {
     use crate::core::lanes::testing::{rng, sorted_crowd};
     use crate::core::sph::model::PairKernel;
 
-    /// The lane kernels against the plain pair loop they replace: kernel
-    /// sums, gradients, counts, the correction and the push, for a crowd and
-    /// for fewer particles than lanes.
+    /// The lane kernels, by the grid's rows and by the neighbour list,
+    /// against the plain pair loop: kernel sums, gradients, counts, the
+    /// correction and the push, for a crowd and for fewer particles than lanes.
     #[test]
     fn lane_kernels_match_pair_loop() {
         let mut rnd = rng(4242);
@@ -296,16 +375,21 @@ mod tests {
                 k_corr: 1e-3,
                 inv_wdq: 1.0 / pk.w(0.2 * h),
             };
-            for i in 0..n {
+            let mut list = NeighbourList::default();
+            list.build(&g, &pos, h * h);
+            for (i, by_list) in (0..n).flat_map(|i| [(i, false), (i, true)]) {
                 let xi = pos[i];
-                let (w, gi, s2, count, _) = gather(&g, &lanes, xi, &c, Density::default()).sum();
-                let p = gather(
-                    &g,
-                    &lanes,
-                    xi,
-                    &c,
-                    Pressure::<true, true>::new(dl[i], lam[i]),
-                );
+                let pr = Pressure::<true, true>::new(dl[i], lam[i]);
+                let ((w, gi, s2, count, _), p) = if by_list {
+                    let d = gather_list(&list, i, &pos, [&[], &[]], xi, &c, Density::default());
+                    (
+                        d.sum(),
+                        gather_list(&list, i, &pos, [&dl, &lam], xi, &c, pr),
+                    )
+                } else {
+                    let d = gather(&g, &lanes, xi, &c, Density::default());
+                    (d.sum(), gather(&g, &lanes, xi, &c, pr))
+                };
                 let (dx, a) = p.sum();
                 let (mut e_w, mut e_g, mut e_s2, mut e_c) = (pk.w(0.0), Vec2::ZERO, 0.0f32, 1u32);
                 let (mut e_dx, mut e_a, mut e_v) = (Vec2::ZERO, Vec2::ZERO, Vec2::ZERO);

@@ -34,6 +34,7 @@ use super::model::{Fluid, PairKernel, PressureModel, density_stats, probe};
 use super::{SphParams, SphStage};
 use crate::core::kernel::{CubicSpline, WallVolume, lattice_sum};
 use crate::core::lanes::fill_lanes;
+use crate::core::neighbour_list::NeighbourList;
 use crate::core::par;
 use glam::Vec2;
 use rayon::prelude::*;
@@ -69,8 +70,9 @@ pub(super) struct PositionBased {
     vel: Vec<Vec2>,
     /// Vorticity (1/s), when confinement is on.
     omega: Vec<f32>,
-    /// Lane copies of the positions (and Δλ, λ) that the two passes read
-    /// eight candidates at a time.
+    /// The substep's pairs within `h`, which every iteration reads.
+    list: NeighbourList,
+    /// Lane copies of the positions and velocities (XSPH).
     lanes: [Vec<f32>; 4],
     /// Whether the last `density` pass found a coincident neighbour.
     coincident: Vec<bool>,
@@ -88,6 +90,7 @@ impl PositionBased {
             accp: Vec::new(),
             vel: Vec::new(),
             omega: Vec::new(),
+            list: NeighbourList::default(),
             lanes: Default::default(),
             coincident: Vec::new(),
         };
@@ -139,6 +142,7 @@ impl PressureModel for PositionBased {
             + self.lanes.iter().map(|l| l.capacity() * 4).sum::<usize>()
             + (self.bgrad.capacity() + self.accp.capacity() + self.vel.capacity()) * 8
             + self.coincident.capacity()
+            + self.list.memory_bytes()
     }
 
     fn forget(&mut self) {
@@ -149,6 +153,14 @@ impl PressureModel for PositionBased {
         self.predict(f, dt);
         probe!(f, SphStage::Predict);
         f.sort();
+        {
+            let (list, grid, pos) = (&mut self.list, &*f.grid, &f.particles.pos);
+            let h = f.params.smoothing_radius;
+            // Constraint corrections move particles by a small fraction of
+            // `h` within a substep: the pairs within `h` now are its pairs.
+            f.timers
+                .time(SphStage::Neighbours, || list.build(grid, pos, h * h));
+        }
         let n = f.particles.len();
         f.dens.resize(n, 0.0);
         f.nbrs.resize(n, 0);
@@ -257,12 +269,10 @@ impl PositionBased {
         let n = pos.len();
         let (dens, nbrs) = (&mut *f.dens, &mut *f.nbrs);
         let (lambda, dlambda, bgrad) = (&mut self.lambda, &mut self.dlambda, &mut self.bgrad);
-        let lanes = &mut self.lanes;
+        let list = &self.list;
         let coincident = &mut self.coincident;
         coincident.resize(n, false);
         f.timers.time(SphStage::Density, || {
-            fill_lanes(lanes, |i| [pos[i].x, pos[i].y, 0.0, 0.0], n);
-            let lanes = &*lanes;
             dens.par_iter_mut()
                 .zip(nbrs.par_iter_mut())
                 .zip(lambda.par_iter_mut())
@@ -272,7 +282,9 @@ impl PositionBased {
                 .enumerate()
                 .for_each(|(i, ((((d, nb), lam), dlam), (bg, co)))| {
                     let xi = pos[i];
-                    let l = lanes::gather(grid, lanes, xi, &c, lanes::Density::default());
+                    let none: [&[f32]; 2] = [&[], &[]];
+                    let l =
+                        lanes::gather_list(list, i, pos, none, xi, &c, lanes::Density::default());
                     let (sum, mut gi, mut s2, count, coinc) = l.sum();
                     // The self pair counts as coincident: more means a coincident neighbour.
                     *co = coinc > 1;
@@ -339,50 +351,31 @@ impl PositionBased {
         let out = &mut *f.sv;
         out.resize(n, Vec2::ZERO);
         let accp = &mut self.accp;
-        let lanes = &mut self.lanes;
+        let list = &self.list;
         let coincident = &self.coincident;
         // The pressure acceleration only feeds the next warm start.
         let last = last && p.position_based.warm_start > 0.0;
+        /// One pressure pass over particle `i`'s list, for one pair of flags.
+        fn push<const TENSILE: bool, const LAST: bool>(
+            list: &NeighbourList,
+            i: usize,
+            pos: &[Vec2],
+            v: [&[f32]; 2],
+            c: &lanes::Consts,
+        ) -> (Vec2, Vec2) {
+            let pass = lanes::Pressure::<TENSILE, LAST>::new(v[0][i], v[1][i]);
+            lanes::gather_list(list, i, pos, v, pos[i], c, pass).sum()
+        }
         f.timers.time(SphStage::Pressure, || {
-            fill_lanes(lanes, |i| [pos[i].x, pos[i].y, dlambda[i], lambda[i]], n);
-            let lanes = &*lanes;
+            let v: [&[f32]; 2] = [dlambda, lambda];
             let sums = |i: usize| -> (Vec2, Vec2) {
                 let (xi, li, dli) = (pos[i], lambda[i], dlambda[i]);
-                let run = |t: bool, l: bool| match (t, l) {
-                    (false, false) => lanes::gather(
-                        grid,
-                        lanes,
-                        xi,
-                        &c,
-                        lanes::Pressure::<false, false>::new(dli, li),
-                    )
-                    .sum(),
-                    (false, true) => lanes::gather(
-                        grid,
-                        lanes,
-                        xi,
-                        &c,
-                        lanes::Pressure::<false, true>::new(dli, li),
-                    )
-                    .sum(),
-                    (true, false) => lanes::gather(
-                        grid,
-                        lanes,
-                        xi,
-                        &c,
-                        lanes::Pressure::<true, false>::new(dli, li),
-                    )
-                    .sum(),
-                    (true, true) => lanes::gather(
-                        grid,
-                        lanes,
-                        xi,
-                        &c,
-                        lanes::Pressure::<true, true>::new(dli, li),
-                    )
-                    .sum(),
+                let (mut dx, mut a) = match (tensile, last) {
+                    (false, false) => push::<false, false>(list, i, pos, v, &c),
+                    (false, true) => push::<false, true>(list, i, pos, v, &c),
+                    (true, false) => push::<true, false>(list, i, pos, v, &c),
+                    (true, true) => push::<true, true>(list, i, pos, v, &c),
                 };
-                let (mut dx, mut a) = run(tensile, last);
                 if coincident[i] {
                     grid.for_each_near(xi, |j| {
                         let d = xi - pos[j];

@@ -86,6 +86,23 @@ impl NeighbourList {
         )
     }
 
+    /// Calls `f(j, x_i − x_j, r²)` for every other listed particle `j` of
+    /// particle `i`, in the grid's candidate order: with `pos` the positions of
+    /// the build, the calls of [`NeighbourGrid::for_each_neighbour`] at the
+    /// build's reach, bit for bit.
+    #[inline]
+    pub fn for_each_neighbour(&self, pos: &[Vec2], i: usize, mut f: impl FnMut(usize, Vec2, f32)) {
+        let xi = pos[i];
+        let (buf, a, b) = self.of(i);
+        for &j in &buf[a..b] {
+            let j = j as usize;
+            if j != i {
+                let d = xi - pos[j];
+                f(j, d, d.length_squared());
+            }
+        }
+    }
+
     /// Particles of the last build: every listed index is below it.
     pub fn particles(&self) -> usize {
         self.span.len()

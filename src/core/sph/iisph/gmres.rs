@@ -55,7 +55,7 @@ fn apply_pressure(
 ) {
     par::gather(scratch, |i| x[i] as f32);
     pressure_acceleration(
-        acc, scratch, op.pos, op.dens, op.bgrad, op.grid, op.kernel, op.m, op.rho0, op.h2,
+        acc, scratch, op.pos, op.dens, op.bgrad, op.list, op.kernel, op.m, op.rho0,
     );
     let acc = &*acc;
     par::gather(y, |i| {
@@ -81,11 +81,10 @@ impl Iisph {
             pos: &f.particles.pos,
             dens: &*f.dens,
             bgrad: &self.bgrad,
-            grid: &*f.grid,
+            list: &self.list,
             kernel: &f.kernel,
             m: f.mass,
             rho0,
-            h2: p.smoothing_radius * p.smoothing_radius,
             dt2: dt * dt,
         };
         let src = &self.src;
@@ -157,7 +156,7 @@ impl Iisph {
                 }
             }
             pressure_acceleration(
-                accp, press, op.pos, op.dens, op.bgrad, op.grid, op.kernel, op.m, rho0, op.h2,
+                accp, press, op.pos, op.dens, op.bgrad, op.list, op.kernel, op.m, rho0,
             );
         });
         apps

@@ -29,8 +29,8 @@ mod gmres;
 
 use super::model::{Fluid, PressureModel, density_stats, probe};
 use super::{PressureLinearSolver, SphParams, SphStage};
-use crate::core::grid::NeighbourGrid;
 use crate::core::kernel::{CubicSpline, WallVolume};
+use crate::core::neighbour_list::NeighbourList;
 use crate::core::par;
 use glam::Vec2;
 use gmres::PressureKrylov;
@@ -73,6 +73,9 @@ pub(super) struct Iisph {
     /// Wall-volume gradient.
     bgrad: Vec<Vec2>,
     krylov: PressureKrylov,
+    /// The substep's pairs within `h`: every pass reads them (positions do
+    /// not move until the integration).
+    list: NeighbourList,
 }
 
 impl Iisph {
@@ -88,6 +91,7 @@ impl Iisph {
             accp: Vec::new(),
             bgrad: Vec::new(),
             krylov: PressureKrylov::default(),
+            list: NeighbourList::default(),
         };
         m.configure(p, kernel);
         m
@@ -138,6 +142,7 @@ impl PressureModel for Iisph {
         (self.vadv.capacity() + self.accp.capacity() + self.bgrad.capacity()) * 8
             + (self.aii.capacity() + self.src.capacity() + self.ap.capacity()) * 4
             + self.krylov.memory_bytes()
+            + self.list.memory_bytes()
     }
 
     /// One IISPH substep; in GMRES mode, when `may_reject` and the moved
@@ -153,6 +158,11 @@ impl PressureModel for Iisph {
         let m = f.mass;
         let g = p.gravity;
         f.sort();
+        {
+            let (list, grid, pos) = (&mut self.list, &*f.grid, &f.particles.pos);
+            f.timers
+                .time(SphStage::Neighbours, || list.build(grid, pos, h2));
+        }
         let n = f.particles.len();
         for v in [&mut self.vadv, &mut self.accp, &mut self.bgrad] {
             v.resize(n, Vec2::ZERO);
@@ -167,7 +177,7 @@ impl PressureModel for Iisph {
         let wd = if gmres { MIRROR } else { 1.0 };
 
         let w0 = kernel.w(0.0);
-        let grid = &*f.grid;
+        let list = &self.list;
         let b = f.boundaries;
         let table = &self.wall_volume;
         let pos = &f.particles.pos;
@@ -191,7 +201,7 @@ impl PressureModel for Iisph {
                         let xi = pos[i];
                         let mut sum = w0;
                         let mut c = 0u16;
-                        grid.for_each_neighbour(pos, i, h2, |_, _, r2| {
+                        list.for_each_neighbour(pos, i, |_, _, r2| {
                             sum += kernel.w(r2.sqrt());
                             c = c.saturating_add(1);
                         });
@@ -227,7 +237,7 @@ impl PressureModel for Iisph {
                             let vi = vel[i];
                             let mut a = Vec2::ZERO;
                             let mut c = 0.0f32;
-                            grid.for_each_neighbour(pos, i, h2, |j, d, r2| {
+                            list.for_each_neighbour(pos, i, |j, d, r2| {
                                 let r = r2.sqrt();
                                 let vij = vi - vel[j];
                                 a += kernel.grad(d, r) * ((m / dens[j]) * vij.dot(d) / (r2 + eps));
@@ -269,7 +279,7 @@ impl PressureModel for Iisph {
                         let mut div = 0.0f32;
                         let mut gsum = Vec2::ZERO;
                         let mut g2 = 0.0f32;
-                        grid.for_each_neighbour(pos, i, h2, |j, d, r2| {
+                        list.for_each_neighbour(pos, i, |j, d, r2| {
                             let gw = kernel.grad(d, r2.sqrt());
                             div += (vi - vadv[j]).dot(gw);
                             gsum += gw;
@@ -339,18 +349,15 @@ impl PressureModel for Iisph {
                 pos,
                 dens,
                 bgrad,
-                grid,
+                list,
                 kernel: &kernel,
                 m,
                 rho0,
-                h2,
                 dt2,
             };
             f.timers.time(SphStage::Pressure, || {
                 loop {
-                    pressure_acceleration(
-                        accp, press, pos, dens, bgrad, grid, &kernel, m, rho0, h2,
-                    );
+                    pressure_acceleration(accp, press, pos, dens, bgrad, list, &kernel, m, rho0);
                     let acc = &*accp;
                     par::gather(ap, |i| op.divergence(acc, i, 1.0));
                     iters += 1;
@@ -373,7 +380,7 @@ impl PressureModel for Iisph {
                     });
                     std::mem::swap(press, sf);
                 }
-                pressure_acceleration(accp, press, pos, dens, bgrad, grid, &kernel, m, rho0, h2);
+                pressure_acceleration(accp, press, pos, dens, bgrad, list, &kernel, m, rho0);
             });
         }
         probe!(f, SphStage::Pressure);
@@ -427,18 +434,17 @@ impl Iisph {
     /// a particle bound for a wall may sit inside it). Uses `prev` as scratch.
     fn moved_compression(&mut self, f: &mut Fluid<'_>, dt: f32) -> f32 {
         let p = f.params;
-        let (h, rho0, m) = (p.smoothing_radius, p.density, f.mass);
-        let h2 = h * h;
+        let (rho0, m) = (p.density, f.mass);
         let kernel = f.kernel;
         let (pos, vadv, accp) = (&f.particles.pos, &self.vadv, &self.accp);
         let moved = &mut *f.prev;
         par::gather(moved, |i| pos[i] + (vadv[i] + accp[i] * dt) * dt);
         let moved = &*moved;
-        let (grid, dens, bgrad) = (&*f.grid, &*f.dens, &self.bgrad);
+        let (list, dens, bgrad) = (&self.list, &*f.dens, &self.bgrad);
         par::max(pos.len(), |i| {
             let xi = moved[i];
             let mut change = 0.0f32;
-            grid.for_each_neighbour(pos, i, h2, |j, _, r2| {
+            list.for_each_neighbour(pos, i, |j, _, r2| {
                 change += kernel.w(xi.distance(moved[j])) - kernel.w(r2.sqrt());
             });
             let wall = rho0 * dt * bgrad[i].dot(vadv[i] + accp[i] * dt);
@@ -465,16 +471,15 @@ fn pressure_acceleration(
     pos: &[Vec2],
     dens: &[f32],
     bgrad: &[Vec2],
-    grid: &NeighbourGrid,
+    list: &NeighbourList,
     kernel: &CubicSpline,
     m: f32,
     rho0: f32,
-    h2: f32,
 ) {
     par::gather(out, |i| {
         let pi = press[i] / (dens[i] * dens[i]);
         let mut a = Vec2::ZERO;
-        grid.for_each_neighbour(pos, i, h2, |j, d, r2| {
+        list.for_each_neighbour(pos, i, |j, d, r2| {
             a -= kernel.grad(d, r2.sqrt()) * (m * (pi + press[j] / (dens[j] * dens[j])));
         });
         a - bgrad[i] * (MIRROR * pi * rho0)
@@ -486,11 +491,10 @@ pub(super) struct Operator<'a> {
     pos: &'a [Vec2],
     dens: &'a [f32],
     bgrad: &'a [Vec2],
-    grid: &'a NeighbourGrid,
+    list: &'a NeighbourList,
     kernel: &'a CubicSpline,
     m: f32,
     rho0: f32,
-    h2: f32,
     dt2: f32,
 }
 
@@ -502,10 +506,9 @@ impl Operator<'_> {
     pub(super) fn divergence(&self, acc: &[Vec2], i: usize, wd: f32) -> f32 {
         let ai = acc[i];
         let mut s = 0.0f32;
-        self.grid
-            .for_each_neighbour(self.pos, i, self.h2, |j, d, r2| {
-                s += (ai - acc[j]).dot(self.kernel.grad(d, r2.sqrt()));
-            });
+        self.list.for_each_neighbour(self.pos, i, |j, d, r2| {
+            s += (ai - acc[j]).dot(self.kernel.grad(d, r2.sqrt()));
+        });
         self.dt2 * (self.m * s + ai.dot(self.bgrad[i] * self.rho0) * wd)
     }
 }

@@ -91,32 +91,30 @@ pub(super) fn gather<P: Pass>(
     wide!(body(grid, lanes, xi, c, pass))
 }
 
-/// Runs `pass` over particle `i`'s list (at `xi = pos[i]`), gathering the
-/// listed particles' positions and, when the pass reads them, `v0`, `v1`.
-#[allow(clippy::too_many_arguments)]
-pub(super) fn gather_list<P: Pass>(
-    list: &NeighbourList,
-    i: usize,
-    pos: &[Vec2],
-    v: [&[f32]; 2],
-    xi: Vec2,
-    c: &Consts,
-    pass: P,
-) -> P {
+/// What the list driver reads: the substep's lists, the positions they were
+/// built from and the two value arrays (empty when the pass reads none).
+#[derive(Clone, Copy)]
+pub(super) struct Listed<'a> {
+    pub(super) list: &'a NeighbourList,
+    pub(super) pos: &'a [Vec2],
+    pub(super) v: [&'a [f32]; 2],
+}
+
+/// Runs `pass` over particle `i`'s list, gathering the listed particles'
+/// positions and, when the pass reads them, their two values.
+pub(super) fn gather_list<P: Pass>(r: Listed<'_>, i: usize, c: &Consts, pass: P) -> P {
     #[inline(always)]
-    fn body<P: Pass>(
-        list: &NeighbourList,
-        i: usize,
-        pos: &[Vec2],
-        [v0, v1]: [&[f32]; 2],
-        xi: Vec2,
-        c: &Consts,
-        mut p: P,
-    ) -> P {
+    fn body<P: Pass>(r: Listed<'_>, i: usize, c: &Consts, mut p: P) -> P {
+        let Listed {
+            list,
+            pos,
+            v: [v0, v1],
+        } = r;
         let (buf, a, b) = list.of(i);
         // Every listed index is below the particle count of the build.
         let n = list.particles();
         assert!(pos.len() >= n && (!P::VALUES || v0.len().min(v1.len()) >= n));
+        let xi = pos[i];
         for base in (a..b).step_by(L) {
             let idx: &[u32; L] = buf[base..base + L].try_into().expect("padded list");
             let m = live(base, b);
@@ -143,18 +141,10 @@ pub(super) fn gather_list<P: Pass>(
     }
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    fn wide<P: Pass>(
-        list: &NeighbourList,
-        i: usize,
-        pos: &[Vec2],
-        v: [&[f32]; 2],
-        xi: Vec2,
-        c: &Consts,
-        p: P,
-    ) -> P {
-        body(list, i, pos, v, xi, c, p)
+    fn wide<P: Pass>(r: Listed<'_>, i: usize, c: &Consts, p: P) -> P {
+        body(r, i, c, p)
     }
-    wide!(body(list, i, pos, v, xi, c, pass))
+    wide!(body(r, i, c, pass))
 }
 
 /// The pair geometry of one chunk from the offsets `x_j − x_i`: `x_i − x_j`,
@@ -381,11 +371,18 @@ mod tests {
                 let xi = pos[i];
                 let pr = Pressure::<true, true>::new(dl[i], lam[i]);
                 let ((w, gi, s2, count, _), p) = if by_list {
-                    let d = gather_list(&list, i, &pos, [&[], &[]], xi, &c, Density::default());
-                    (
-                        d.sum(),
-                        gather_list(&list, i, &pos, [&dl, &lam], xi, &c, pr),
-                    )
+                    let (list, pos) = (&list, &pos[..]);
+                    let r = Listed {
+                        list,
+                        pos,
+                        v: [&[], &[]],
+                    };
+                    let d = gather_list(r, i, &c, Density::default());
+                    let r = Listed {
+                        v: [&dl, &lam],
+                        ..r
+                    };
+                    (d.sum(), gather_list(r, i, &c, pr))
                 } else {
                     let d = gather(&g, &lanes, xi, &c, Density::default());
                     (d.sum(), gather(&g, &lanes, xi, &c, pr))

@@ -282,9 +282,12 @@ impl PositionBased {
                 .enumerate()
                 .for_each(|(i, ((((d, nb), lam), dlam), (bg, co)))| {
                     let xi = pos[i];
-                    let none: [&[f32]; 2] = [&[], &[]];
-                    let l =
-                        lanes::gather_list(list, i, pos, none, xi, &c, lanes::Density::default());
+                    let r = lanes::Listed {
+                        list,
+                        pos,
+                        v: [&[], &[]],
+                    };
+                    let l = lanes::gather_list(r, i, &c, lanes::Density::default());
                     let (sum, mut gi, mut s2, count, coinc) = l.sum();
                     // The self pair counts as coincident: more means a coincident neighbour.
                     *co = coinc > 1;
@@ -357,24 +360,26 @@ impl PositionBased {
         let last = last && p.position_based.warm_start > 0.0;
         /// One pressure pass over particle `i`'s list, for one pair of flags.
         fn push<const TENSILE: bool, const LAST: bool>(
-            list: &NeighbourList,
+            r: lanes::Listed<'_>,
             i: usize,
-            pos: &[Vec2],
-            v: [&[f32]; 2],
             c: &lanes::Consts,
         ) -> (Vec2, Vec2) {
-            let pass = lanes::Pressure::<TENSILE, LAST>::new(v[0][i], v[1][i]);
-            lanes::gather_list(list, i, pos, v, pos[i], c, pass).sum()
+            let pass = lanes::Pressure::<TENSILE, LAST>::new(r.v[0][i], r.v[1][i]);
+            lanes::gather_list(r, i, c, pass).sum()
         }
         f.timers.time(SphStage::Pressure, || {
-            let v: [&[f32]; 2] = [dlambda, lambda];
+            let r = lanes::Listed {
+                list,
+                pos,
+                v: [dlambda, lambda],
+            };
             let sums = |i: usize| -> (Vec2, Vec2) {
                 let (xi, li, dli) = (pos[i], lambda[i], dlambda[i]);
                 let (mut dx, mut a) = match (tensile, last) {
-                    (false, false) => push::<false, false>(list, i, pos, v, &c),
-                    (false, true) => push::<false, true>(list, i, pos, v, &c),
-                    (true, false) => push::<true, false>(list, i, pos, v, &c),
-                    (true, true) => push::<true, true>(list, i, pos, v, &c),
+                    (false, false) => push::<false, false>(r, i, &c),
+                    (false, true) => push::<false, true>(r, i, &c),
+                    (true, false) => push::<true, false>(r, i, &c),
+                    (true, true) => push::<true, true>(r, i, &c),
                 };
                 if coincident[i] {
                     grid.for_each_near(xi, |j| {

@@ -262,7 +262,7 @@ impl PositionBased {
         let c = self.consts(f);
         let pk = PairKernel::new(h);
         let cfm = p.position_based.relaxation * self.lattice_d;
-        let (grid, b, table) = (&*f.grid, f.boundaries, &self.wall_volume);
+        let (b, table) = (f.boundaries, &self.wall_volume);
         let pos = &f.particles.pos;
         let ids = &f.particles.id;
         let g = p.gravity;
@@ -293,10 +293,8 @@ impl PositionBased {
                     *co = coinc > 1;
                     if *co {
                         // Rare: coincident pairs get a deterministic direction.
-                        grid.for_each_near(xi, |j| {
-                            let d = xi - pos[j];
-                            let r2 = d.length_squared();
-                            if j != i && r2 <= c.eps2 {
+                        list.for_each_neighbour(pos, i, |j, d, r2| {
+                            if r2 <= c.eps2 {
                                 let gw = pk.grad(d, r2, r2.sqrt(), (ids[i], ids[j])) * c.vol;
                                 gi += gw;
                                 s2 += gw.length_squared();
@@ -346,7 +344,6 @@ impl PositionBased {
         let pk = PairKernel::new(p.smoothing_radius);
         let tensile = c.k_corr > 0.0;
         let inv_dt2 = 1.0 / (dt * dt);
-        let grid = &*f.grid;
         let pos = &f.particles.pos;
         let ids = &f.particles.id;
         let n = pos.len();
@@ -374,7 +371,7 @@ impl PositionBased {
                 v: [dlambda, lambda],
             };
             let sums = |i: usize| -> (Vec2, Vec2) {
-                let (xi, li, dli) = (pos[i], lambda[i], dlambda[i]);
+                let (li, dli) = (lambda[i], dlambda[i]);
                 let (mut dx, mut a) = match (tensile, last) {
                     (false, false) => push::<false, false>(r, i, &c),
                     (false, true) => push::<false, true>(r, i, &c),
@@ -382,10 +379,8 @@ impl PositionBased {
                     (true, true) => push::<true, true>(r, i, &c),
                 };
                 if coincident[i] {
-                    grid.for_each_near(xi, |j| {
-                        let d = xi - pos[j];
-                        let r2 = d.length_squared();
-                        if j != i && r2 <= c.eps2 {
+                    list.for_each_neighbour(pos, i, |j, d, r2| {
+                        if r2 <= c.eps2 {
                             let gw = pk.grad(d, r2, r2.sqrt(), (ids[i], ids[j])) * c.vol;
                             let corr = if tensile {
                                 let q = pk.w(r2.sqrt()) * c.inv_wdq;

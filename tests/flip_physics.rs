@@ -1,6 +1,7 @@
 //! FLIP physics: the projection's divergence, volume conservation, the
-//! standing-wave period, a tank at rest, PIC vs FLIP dissipation, fast walls,
-//! determinism and parameter validation. Figures are printed (`--nocapture`).
+//! standing-wave period, a tank at rest, PIC vs FLIP dissipation, the
+//! default CFL on a collapsing column, fast walls, determinism and parameter
+//! validation. Figures are printed (`--nocapture`).
 
 use bevy_fluid::core::boundary::{Boundaries, Collider, Contact, DomainBox};
 use bevy_fluid::core::flip::{
@@ -149,6 +150,61 @@ fn closed_container_keeps_its_volume_over_20_s() {
         off_end * 100.0
     );
     assert!(on <= 0.02, "volume drift {on}");
+}
+
+#[test]
+fn a_collapsing_column_at_the_default_cfl_takes_fewer_substeps_and_keeps_its_volume() {
+    // A 0.6 × 0.8 m column collapsing in a 2 × 1 m tank (h = 1/64 m): the
+    // front reaches √(2gH) ≈ 4 m/s, over 4 cells per 1/60 s update, so the
+    // CFL bound decides the substeps. 3 s at the default against Bridson's
+    // CFL 5: the projection still meets its tolerance after every substep,
+    // no particle is lost or leaves the tank.
+    let run = |cfl: f32| {
+        let p = FlipParams {
+            cell_size: 1.0 / 64.0,
+            separation: 1.0,
+            cfl,
+            ..Default::default()
+        };
+        let mut s = solver(Vec2::ZERO, Vec2::new(2.0, 1.0), p);
+        s.fill_rect(Vec2::ZERO, Vec2::new(0.6, 0.8), Vec2::ZERO);
+        let n = s.particles.len();
+        let (mut worst, mut divergence, mut substeps) = (0.0f64, 0.0f64, 0);
+        for _ in 0..180 {
+            s.step(1.0 / 60.0).unwrap();
+            worst = worst.max(s.stats.volume_drift.abs());
+            divergence = divergence.max(s.stats.divergence);
+            substeps += s.stats.substeps;
+            assert!(s.stats.max_cfl <= cfl + 1e-3, "{} cells", s.stats.max_cfl);
+        }
+        assert_eq!(s.particles.len(), n, "particles lost");
+        assert_eq!(s.particles.nonfinite(), 0);
+        let inside = s
+            .particles
+            .pos
+            .iter()
+            .all(|p| p.x > 0.0 && p.y > 0.0 && p.x < 2.0 && p.y < 1.0);
+        assert!(inside, "a particle left the tank");
+        (worst, divergence, substeps, n)
+    };
+    let default = FlipParams::default().cfl;
+    let (w5, d5, n5, n) = run(5.0);
+    let (w, d, sub, _) = run(default);
+    println!(
+        "collapsing column, {n} particles, 3 s: CFL 5: {n5} substeps, |volume drift| max {:.2}%, divergence ≤ {d5:.1e}; CFL {default}: {sub} substeps, {:.2}%, ≤ {d:.1e}",
+        w5 * 100.0,
+        w * 100.0
+    );
+    assert!(
+        sub * 10 <= n5 * 9,
+        "{sub} substeps at CFL {default} against {n5} at 5"
+    );
+    // What the longer substeps cost: the volume correction runs once per
+    // substep, so the worst drift of the collapse grows (documented bound:
+    // one percentage point over CFL 5).
+    assert!(w <= w5 + 0.01, "volume drift {w} (CFL 5: {w5})");
+    let tol = FlipParams::default().tolerance as f64;
+    assert!(d <= tol && d5 <= tol, "divergence {d} / {d5} over {tol}");
 }
 
 /// Horizontal centre of mass; its zero crossings give the sloshing period.

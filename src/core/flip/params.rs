@@ -137,7 +137,9 @@ pub struct FlipParams {
     pub separation: f32,
     /// Rounds of the separation push per update.
     pub separation_iterations: u32,
-    /// CFL number: a particle moves at most `cfl · h` per substep.
+    /// CFL number: a particle moves at most `cfl · h` per substep (up to
+    /// 20; the default 10 takes the flowing 50k scenes in about one substep
+    /// per 1/60 s update, see `docs/flip.md`).
     pub cfl: f32,
     /// Most substeps per update; reaching it is reported.
     pub max_substeps: u32,
@@ -175,7 +177,7 @@ impl Default for FlipParams {
             reseed: true,
             separation: 0.0,
             separation_iterations: 1,
-            cfl: 5.0,
+            cfl: 10.0,
             max_substeps: 16,
             container: Container::Box,
             pointer_strength: 8.0,
@@ -273,7 +275,7 @@ impl FlipParams {
         )?;
         check_range("separation", self.separation, 0.0, 1.5)?;
         check_count("separation_iterations", self.separation_iterations, 1, 64)?;
-        check_range("cfl", self.cfl, 1e-3, 5.0)?;
+        check_range("cfl", self.cfl, 1e-3, 20.0)?;
         if self.max_substeps == 0 || self.max_substeps > 10_000 {
             return Err(ParamError::new(
                 "max_substeps",

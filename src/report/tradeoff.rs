@@ -308,7 +308,7 @@ fn flip(size: Size) -> Vec<TradeoffRow> {
         push("mic", "tolerance", tol, flip_run(n, p, seconds));
     }
     // The CFL number sets the substeps: the volume held per substep.
-    for cfl in [0.5, 1.0, 2.0, 5.0] {
+    for cfl in [0.5, 1.0, 2.0, 5.0, 10.0] {
         let p = FlipParams {
             cfl: cfl as f32,
             ..Default::default()

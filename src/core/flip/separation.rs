@@ -12,6 +12,29 @@ use super::transfer::cell_index;
 use glam::Vec2;
 use rayon::prelude::*;
 
+/// Candidates listed before their pushes are summed.
+const HITS: usize = 32;
+
+/// Adds to `s` the push on the particle `i` at `p` from the listed
+/// neighbours (half the overlap each, along the line between them).
+#[inline(always)]
+fn push_of(s: &mut Vec2, p: Vec2, i: usize, hits: &[u32], pos: &[Vec2], d0: f32) {
+    for &k in hits {
+        let k = k as usize;
+        let d = p - pos[k];
+        let r = d.length_squared().sqrt();
+        // Coincident particles part along x, the lower index left.
+        let dir = if r > 1e-6 * d0 {
+            d / r
+        } else if i < k {
+            Vec2::NEG_X
+        } else {
+            Vec2::X
+        };
+        *s += dir * (0.5 * (d0 - r));
+    }
+}
+
 impl FlipSolver {
     /// `separation_iterations` rounds of push, the first on the
     /// measurement's sort, each further one on a fresh sort.
@@ -48,27 +71,26 @@ impl FlipSolver {
                 let hi = (p - origin + d0) * inv;
                 let (a, b) = (cell_index(lo.x, nx - 1), cell_index(hi.x, nx - 1));
                 let (c, e) = (cell_index(lo.y, ny - 1), cell_index(hi.y, ny - 1));
+                // Candidates within d0 are listed without a branch, then
+                // pushed in the same order: the 1-in-5 hit test would
+                // mispredict, and the square root is only taken for hits.
+                let mut hits = [0u32; HITS];
+                let mut n_hits = 0;
                 let mut s = Vec2::ZERO;
                 for j in c..=e {
-                    let range = start[j * nx + a] as usize..start[j * nx + b + 1] as usize;
-                    for k in range {
-                        let d = p - pos[k];
-                        let r2 = d.length_squared();
-                        if r2 >= d2 || k == i {
-                            continue;
+                    let first = start[j * nx + a] as usize;
+                    let row = &pos[first..start[j * nx + b + 1] as usize];
+                    for (o, &q) in row.iter().enumerate() {
+                        let k = first + o;
+                        hits[n_hits] = k as u32;
+                        n_hits += ((p - q).length_squared() < d2) as usize & (k != i) as usize;
+                        if n_hits == HITS {
+                            push_of(&mut s, p, i, &hits, pos, d0);
+                            n_hits = 0;
                         }
-                        let r = r2.sqrt();
-                        // Coincident particles part along x, the lower index left.
-                        let dir = if r > 1e-6 * d0 {
-                            d / r
-                        } else if i < k {
-                            Vec2::NEG_X
-                        } else {
-                            Vec2::X
-                        };
-                        s += dir * (0.5 * (d0 - r));
                     }
                 }
+                push_of(&mut s, p, i, &hits[..n_hits], pos, d0);
                 *out = s;
             });
         let (walls, container, skin) = (&self.boundaries, self.params.container, self.skin());

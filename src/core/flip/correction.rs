@@ -20,6 +20,10 @@ pub(super) struct VolumeCorrection {
     pub(super) weight: Vec<f32>,
     /// What solid neighbours would add to a cell's weight if full of fluid.
     pub(super) ghost: Vec<f32>,
+    /// The solid cells and the rows `ghost` was computed for (solids only
+    /// change with moving colliders: a still scene computes it once).
+    ghost_solids: Vec<bool>,
+    ghost_rows: (usize, usize),
     /// The displacement (in cells) on the faces.
     pub(super) du: Vec<f32>,
     pub(super) dv: Vec<f32>,
@@ -39,6 +43,8 @@ impl VolumeCorrection {
             psi: vec![0.0; cells],
             weight: vec![0.0; cells],
             ghost: vec![0.0; cells],
+            ghost_solids: Vec::new(),
+            ghost_rows: (0, 0),
             du: Vec::new(),
             dv: Vec::new(),
             sd: Vec::new(),
@@ -55,6 +61,17 @@ impl VolumeCorrection {
     pub(super) fn ghost_weights(&mut self, grid: &MacGrid) {
         let (nx, ny, out) = (grid.nx, grid.ny, grid.outside);
         let kind = &grid.kind;
+        let (lo, hi) = grid.rows;
+        let same_solids = super::grid::same_solids(&self.ghost_solids, kind);
+        let covered = self.ghost_rows.0 <= lo && hi <= self.ghost_rows.1;
+        if same_solids && (covered || lo >= hi) {
+            return;
+        }
+        if !same_solids {
+            self.ghost_solids.clear();
+            self.ghost_solids.extend(kind.iter().map(|&k| k == SOLID));
+        }
+        self.ghost_rows = grid.rows;
         let (gf, gc) = (self.ghost_face, self.ghost_corner);
         rows_mut(&mut self.ghost, nx, grid.rows).for_each(|(j, row)| {
             let jj = j as isize;
@@ -79,6 +96,7 @@ impl VolumeCorrection {
     /// Bytes held by the correction's grid buffers (`sd` is per particle).
     pub(super) fn memory_bytes(&self) -> usize {
         self.psi.capacity() * 8
+            + self.ghost_solids.capacity()
             + (self.weight.capacity()
                 + self.ghost.capacity()
                 + self.du.capacity()

@@ -49,6 +49,42 @@ pub(super) struct MacGrid {
     pub(super) vvalid: Vec<u8>,
     pub(super) tmp: Vec<f64>,
     pub(super) tmp_valid: Vec<u8>,
+    /// The faces touching a solid cell, listed once per set of solids.
+    solid_faces: SolidFaces,
+}
+
+/// A face's solid neighbour that is not a cell of the grid (velocity 0).
+const OUT: u32 = u32::MAX - 1;
+/// No solid neighbour on that side.
+const NONE: u32 = u32::MAX;
+
+/// The faces touching a solid cell, each with the solid cells on its two
+/// sides (`NONE`, `OUT` or the cell), for the face rows they were listed
+/// for: the solid-face passes then visit a few hundred faces instead of
+/// the whole grid, and a still scene lists them once.
+#[derive(Debug, Default)]
+struct SolidFaces {
+    /// The solid cells the lists were made for.
+    solids: Vec<bool>,
+    /// Face rows of `u` and of `v` the lists cover.
+    rows: ((usize, usize), (usize, usize)),
+    u: Vec<[u32; 3]>,
+    v: Vec<[u32; 3]>,
+}
+
+/// `true` when `saved` holds exactly the solid cells of `kind`.
+pub(super) fn same_solids(saved: &[bool], kind: &[u8]) -> bool {
+    saved.len() == kind.len()
+        && saved
+            .par_iter()
+            .zip(kind.par_iter())
+            .with_min_len(4096)
+            .all(|(&s, &k)| s == (k == SOLID))
+}
+
+/// `inner` lies within `outer` (an empty range lies in any).
+fn within(inner: (usize, usize), outer: (usize, usize)) -> bool {
+    inner.0 >= inner.1 || (outer.0 <= inner.0 && inner.1 <= outer.1)
 }
 
 impl MacGrid {
@@ -82,6 +118,7 @@ impl MacGrid {
             vvalid: vec![0; nx * (ny + 1)],
             tmp: Vec::new(),
             tmp_valid: Vec::new(),
+            solid_faces: SolidFaces::default(),
         };
         // Solid cells of the container and of the box (cells past the
         // domain's edge when the grid overhangs it).
@@ -113,6 +150,8 @@ impl MacGrid {
             + self.vvalid.capacity()
             + self.tmp_valid.capacity()
             + self.solid_vel.capacity() * 8
+            + self.solid_faces.solids.capacity()
+            + (self.solid_faces.u.capacity() + self.solid_faces.v.capacity()) * 12
     }
 
     /// Classifies the cells from the sorted particles (`start`: each cell's
@@ -247,76 +286,86 @@ impl MacGrid {
         }
     }
 
+    /// Lists the faces touching a solid cell again when the solids changed
+    /// or the face rows grew past the lists.
+    fn refresh_solid_faces(&mut self) {
+        let (ur, vr) = self.face_rows();
+        let sf = &mut self.solid_faces;
+        let same = same_solids(&sf.solids, &self.kind);
+        if same && within(ur, sf.rows.0) && within(vr, sf.rows.1) {
+            return;
+        }
+        if !same {
+            sf.solids.clear();
+            sf.solids.extend(self.kind.iter().map(|&k| k == SOLID));
+        }
+        sf.rows = (ur, vr);
+        let (nx, ny, out, kind) = (self.nx, self.ny, self.outside, &self.kind);
+        // The solid cell at (i, j), if it is one.
+        let solid = |i: isize, j: isize| -> u32 {
+            if kind_at(kind, nx, ny, out, i, j) != SOLID {
+                NONE
+            } else if i < 0 || j < 0 || i >= nx as isize || j >= ny as isize {
+                OUT
+            } else {
+                (j as usize * nx + i as usize) as u32
+            }
+        };
+        let list = |(lo, hi): (usize, usize), fx: usize, step: (isize, isize)| -> Vec<[u32; 3]> {
+            (lo..hi)
+                .into_par_iter()
+                .flat_map_iter(|j| {
+                    (0..fx).filter_map(move |i| {
+                        let (i, jj) = (i as isize, j as isize);
+                        let (a, b) = (solid(i - step.0, jj - step.1), solid(i, jj));
+                        (a != NONE || b != NONE).then(|| [(j * fx + i as usize) as u32, a, b])
+                    })
+                })
+                .collect()
+        };
+        sf.u = list(ur, nx + 1, (1, 0));
+        sf.v = list(vr, nx, (0, 1));
+    }
+
     /// Faces touching a solid cell take the solid's normal velocity
     /// (free slip, no penetration; moving walls push the fluid).
     pub(super) fn enforce_solids(&mut self) {
-        let (nx, ny) = (self.nx, self.ny);
-        let out = self.outside;
-        let kind = &self.kind;
+        self.refresh_solid_faces();
         let sv = &self.solid_vel;
-        let ks = |i: isize, j: isize| kind_at(kind, nx, ny, out, i, j);
-        let vel = |i: isize, j: isize| -> Vec2 {
-            if i < 0 || j < 0 || i >= nx as isize || j >= ny as isize {
-                Vec2::ZERO
-            } else {
-                sv[j as usize * nx + i as usize]
+        let vel = |c: u32| if c == OUT { Vec2::ZERO } else { sv[c as usize] };
+        let (ur, vr) = self.face_rows();
+        let set = |field: &mut [f64], list: &[[u32; 3]], fx: usize, (lo, hi), axis: usize| {
+            for &[f, a, b] in list {
+                let j = f as usize / fx;
+                if j < lo || j >= hi {
+                    continue;
+                }
+                field[f as usize] = match (a != NONE, b != NONE) {
+                    (true, true) => 0.5 * (vel(a)[axis] + vel(b)[axis]) as f64,
+                    (true, false) => vel(a)[axis] as f64,
+                    _ => vel(b)[axis] as f64,
+                };
             }
         };
-        let (ur, vr) = self.face_rows();
-        rows_mut(&mut self.u, nx + 1, ur).for_each(|(j, row)| {
-            let j = j as isize;
-            for (i, u) in row.iter_mut().enumerate() {
-                let i = i as isize;
-                let (l, r) = (ks(i - 1, j) == SOLID, ks(i, j) == SOLID);
-                if l && r {
-                    *u = 0.5 * (vel(i - 1, j).x + vel(i, j).x) as f64;
-                } else if l {
-                    *u = vel(i - 1, j).x as f64;
-                } else if r {
-                    *u = vel(i, j).x as f64;
-                }
-            }
-        });
-        rows_mut(&mut self.v, nx, vr).for_each(|(j, row)| {
-            let j = j as isize;
-            for (i, v) in row.iter_mut().enumerate() {
-                let i = i as isize;
-                let (b, t) = (ks(i, j - 1) == SOLID, ks(i, j) == SOLID);
-                if b && t {
-                    *v = 0.5 * (vel(i, j - 1).y + vel(i, j).y) as f64;
-                } else if b {
-                    *v = vel(i, j - 1).y as f64;
-                } else if t {
-                    *v = vel(i, j).y as f64;
-                }
-            }
-        });
+        let nx = self.nx;
+        set(&mut self.u, &self.solid_faces.u, nx + 1, ur, 0);
+        set(&mut self.v, &self.solid_faces.v, nx, vr, 1);
     }
 
     pub(super) fn mark_solid_faces_valid(&mut self) {
-        let (nx, ny) = (self.nx, self.ny);
-        let out = self.outside;
-        let kind = &self.kind;
-        let ks = |i: isize, j: isize| kind_at(kind, nx, ny, out, i, j);
+        self.refresh_solid_faces();
         let (ur, vr) = self.face_rows();
-        rows_mut(&mut self.uvalid, nx + 1, ur).for_each(|(j, row)| {
-            let j = j as isize;
-            for (i, f) in row.iter_mut().enumerate() {
-                let i = i as isize;
-                if ks(i - 1, j) == SOLID || ks(i, j) == SOLID {
-                    *f = 1;
+        let mark = |valid: &mut [u8], list: &[[u32; 3]], fx: usize, (lo, hi)| {
+            for &[f, _, _] in list {
+                let j = f as usize / fx;
+                if j >= lo && j < hi {
+                    valid[f as usize] = 1;
                 }
             }
-        });
-        rows_mut(&mut self.vvalid, nx, vr).for_each(|(j, row)| {
-            let j = j as isize;
-            for (i, f) in row.iter_mut().enumerate() {
-                let i = i as isize;
-                if ks(i, j - 1) == SOLID || ks(i, j) == SOLID {
-                    *f = 1;
-                }
-            }
-        });
+        };
+        let nx = self.nx;
+        mark(&mut self.uvalid, &self.solid_faces.u, nx + 1, ur);
+        mark(&mut self.vvalid, &self.solid_faces.v, nx, vr);
     }
 
     /// Fills faces without a value from their valid neighbours, two layers
@@ -474,5 +523,87 @@ impl MacGrid {
             self.u_grid().value::<false, f64>(&self.u, g),
             self.v_grid().value::<false, f64>(&self.v, g),
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The full scan the solid-face lists replace.
+    fn enforce_by_scan(g: &mut MacGrid) {
+        let (nx, ny, out) = (g.nx, g.ny, g.outside);
+        let (kind, sv) = (&g.kind, &g.solid_vel);
+        let solid = |i: isize, j: isize| kind_at(kind, nx, ny, out, i, j) == SOLID;
+        let vel = |i: isize, j: isize| {
+            if i < 0 || j < 0 || i >= nx as isize || j >= ny as isize {
+                Vec2::ZERO
+            } else {
+                sv[j as usize * nx + i as usize]
+            }
+        };
+        let (ur, vr) = g.face_rows();
+        for (field, fx, (lo, hi), (di, dj), axis) in [
+            (&mut g.u, nx + 1, ur, (1, 0), 0),
+            (&mut g.v, nx, vr, (0, 1), 1),
+        ] {
+            for j in lo..hi {
+                for i in 0..fx {
+                    let (ii, jj) = (i as isize, j as isize);
+                    let (a, b) = (solid(ii - di, jj - dj), solid(ii, jj));
+                    let (va, vb) = (vel(ii - di, jj - dj)[axis], vel(ii, jj)[axis]);
+                    let f = &mut field[j * fx + i];
+                    if a && b {
+                        *f = 0.5 * (va + vb) as f64;
+                    } else if a {
+                        *f = va as f64;
+                    } else if b {
+                        *f = vb as f64;
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn solid_face_lists_match_a_full_scan_as_solids_and_rows_change() {
+        let domain = DomainBox::closed(Vec2::ZERO, Vec2::new(1.0, 0.8));
+        let mut g = MacGrid::new(Vec2::ZERO, (20, 16), 0.05, &domain, Container::Box);
+        let mut reference = MacGrid::new(Vec2::ZERO, (20, 16), 0.05, &domain, Container::Box);
+        // A moving square wall, the rows growing and shrinking.
+        for step in 0..12usize {
+            let (x0, y0) = (2 + step, 3 + step % 5);
+            for j in 0..g.ny {
+                for i in 0..g.nx {
+                    let c = j * g.nx + i;
+                    let wall = (x0..x0 + 4).contains(&i) && (y0..y0 + 3).contains(&j);
+                    g.kind[c] = if wall {
+                        SOLID
+                    } else {
+                        [AIR, FLUID][(i + j + step) % 2]
+                    };
+                    g.solid_vel[c] = Vec2::new(0.1 * step as f32 + i as f32, -(j as f32));
+                }
+            }
+            // Same solids, rows shrinking, growing past the lists, emptying.
+            for rows in [(2, 9), (3, 7), (0, 16), (5, 16), (0, 0)] {
+                g.rows = rows;
+                for (k, u) in g.u.iter_mut().enumerate() {
+                    *u = k as f64 * 0.25;
+                }
+                for (k, v) in g.v.iter_mut().enumerate() {
+                    *v = -(k as f64);
+                }
+                reference.kind.clone_from(&g.kind);
+                reference.solid_vel.clone_from(&g.solid_vel);
+                reference.rows = g.rows;
+                reference.u.clone_from(&g.u);
+                reference.v.clone_from(&g.v);
+                g.enforce_solids();
+                enforce_by_scan(&mut reference);
+                assert_eq!(g.u, reference.u, "u at step {step}, rows {rows:?}");
+                assert_eq!(g.v, reference.v, "v at step {step}, rows {rows:?}");
+            }
+        }
     }
 }

@@ -3,7 +3,7 @@
 //! Jacobi solve of `∇²ψ = e` gives displacements `∇ψ` out of over-dense
 //! cells, applied with this substep's advection.
 
-use super::grid::MacGrid;
+use super::grid::{MacGrid, SolidsKey};
 use super::grid::{kind_at, rows_mut, zero_outside};
 use super::p2g::{bands, split_lens};
 use super::params::FlipPressure;
@@ -20,10 +20,9 @@ pub(super) struct VolumeCorrection {
     pub(super) weight: Vec<f32>,
     /// What solid neighbours would add to a cell's weight if full of fluid.
     pub(super) ghost: Vec<f32>,
-    /// The solid cells and the rows `ghost` was computed for (solids only
-    /// change with moving colliders: a still scene computes it once).
-    ghost_solids: Vec<bool>,
-    ghost_rows: (usize, usize),
+    /// What `ghost` was computed for (solids only change with moving
+    /// colliders: a still scene computes it once).
+    ghost_key: SolidsKey,
     /// The displacement (in cells) on the faces.
     pub(super) du: Vec<f32>,
     pub(super) dv: Vec<f32>,
@@ -43,8 +42,7 @@ impl VolumeCorrection {
             psi: vec![0.0; cells],
             weight: vec![0.0; cells],
             ghost: vec![0.0; cells],
-            ghost_solids: Vec::new(),
-            ghost_rows: (0, 0),
+            ghost_key: SolidsKey::default(),
             du: Vec::new(),
             dv: Vec::new(),
             sd: Vec::new(),
@@ -61,17 +59,9 @@ impl VolumeCorrection {
     pub(super) fn ghost_weights(&mut self, grid: &MacGrid) {
         let (nx, ny, out) = (grid.nx, grid.ny, grid.outside);
         let kind = &grid.kind;
-        let (lo, hi) = grid.rows;
-        let same_solids = super::grid::same_solids(&self.ghost_solids, kind);
-        let covered = self.ghost_rows.0 <= lo && hi <= self.ghost_rows.1;
-        if same_solids && (covered || lo >= hi) {
+        if !self.ghost_key.stale(grid) {
             return;
         }
-        if !same_solids {
-            self.ghost_solids.clear();
-            self.ghost_solids.extend(kind.iter().map(|&k| k == SOLID));
-        }
-        self.ghost_rows = grid.rows;
         let (gf, gc) = (self.ghost_face, self.ghost_corner);
         rows_mut(&mut self.ghost, nx, grid.rows).for_each(|(j, row)| {
             let jj = j as isize;
@@ -96,7 +86,6 @@ impl VolumeCorrection {
     /// Bytes held by the correction's grid buffers (`sd` is per particle).
     pub(super) fn memory_bytes(&self) -> usize {
         self.psi.capacity() * 8
-            + self.ghost_solids.capacity()
             + (self.weight.capacity()
                 + self.ghost.capacity()
                 + self.du.capacity()

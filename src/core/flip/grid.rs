@@ -49,8 +49,37 @@ pub(super) struct MacGrid {
     pub(super) vvalid: Vec<u8>,
     pub(super) tmp: Vec<f64>,
     pub(super) tmp_valid: Vec<u8>,
+    /// The solid cells of the last classification, and how many times they
+    /// changed: what depends on the solids only is redone when it changes.
+    solids: Vec<bool>,
+    pub(super) solid_epoch: u64,
     /// The faces touching a solid cell, listed once per set of solids.
     solid_faces: SolidFaces,
+}
+
+/// What a cache of solid-only data was made for: the solids' epoch and the
+/// cell rows it covers.
+#[derive(Debug, Default, Clone, Copy)]
+pub(super) struct SolidsKey {
+    epoch: u64,
+    rows: (usize, usize),
+}
+
+impl SolidsKey {
+    /// `true` (and the key updated) when the cache must be made again for
+    /// the grid's solids and rows: they changed, or the rows grew past it.
+    pub(super) fn stale(&mut self, grid: &MacGrid) -> bool {
+        let (lo, hi) = grid.rows;
+        let covered = lo >= hi || (self.rows.0 <= lo && hi <= self.rows.1);
+        if self.epoch == grid.solid_epoch && covered {
+            return false;
+        }
+        *self = Self {
+            epoch: grid.solid_epoch,
+            rows: grid.rows,
+        };
+        true
+    }
 }
 
 /// A face's solid neighbour that is not a cell of the grid (velocity 0).
@@ -59,32 +88,14 @@ const OUT: u32 = u32::MAX - 1;
 const NONE: u32 = u32::MAX;
 
 /// The faces touching a solid cell, each with the solid cells on its two
-/// sides (`NONE`, `OUT` or the cell), for the face rows they were listed
-/// for: the solid-face passes then visit a few hundred faces instead of
-/// the whole grid, and a still scene lists them once.
+/// sides (`NONE`, `OUT` or the cell), for the face rows of its key: the
+/// solid-face passes then visit a few hundred faces instead of the whole
+/// grid, and a still scene lists them once.
 #[derive(Debug, Default)]
 struct SolidFaces {
-    /// The solid cells the lists were made for.
-    solids: Vec<bool>,
-    /// Face rows of `u` and of `v` the lists cover.
-    rows: ((usize, usize), (usize, usize)),
+    key: SolidsKey,
     u: Vec<[u32; 3]>,
     v: Vec<[u32; 3]>,
-}
-
-/// `true` when `saved` holds exactly the solid cells of `kind`.
-pub(super) fn same_solids(saved: &[bool], kind: &[u8]) -> bool {
-    saved.len() == kind.len()
-        && saved
-            .par_iter()
-            .zip(kind.par_iter())
-            .with_min_len(4096)
-            .all(|(&s, &k)| s == (k == SOLID))
-}
-
-/// `inner` lies within `outer` (an empty range lies in any).
-fn within(inner: (usize, usize), outer: (usize, usize)) -> bool {
-    inner.0 >= inner.1 || (outer.0 <= inner.0 && inner.1 <= outer.1)
 }
 
 impl MacGrid {
@@ -118,6 +129,8 @@ impl MacGrid {
             vvalid: vec![0; nx * (ny + 1)],
             tmp: Vec::new(),
             tmp_valid: Vec::new(),
+            solids: Vec::new(),
+            solid_epoch: 0,
             solid_faces: SolidFaces::default(),
         };
         // Solid cells of the container and of the box (cells past the
@@ -150,7 +163,7 @@ impl MacGrid {
             + self.vvalid.capacity()
             + self.tmp_valid.capacity()
             + self.solid_vel.capacity() * 8
-            + self.solid_faces.solids.capacity()
+            + self.solids.capacity()
             + (self.solid_faces.u.capacity() + self.solid_faces.v.capacity()) * 12
     }
 
@@ -230,7 +243,25 @@ impl MacGrid {
             (Some(a), Some(b)) => (a.saturating_sub(margin), (b + 1 + margin).min(ny)),
             _ => (0, 0),
         };
+        self.note_solids();
         fluid
+    }
+
+    /// Counts a change of the solid cells (classification is where they
+    /// change; a caller that sets kinds directly calls this after).
+    pub(super) fn note_solids(&mut self) {
+        let same = self.solids.len() == self.kind.len()
+            && self
+                .solids
+                .par_iter()
+                .zip(self.kind.par_iter())
+                .with_min_len(4096)
+                .all(|(&s, &k)| s == (k == SOLID));
+        if !same {
+            self.solids.clear();
+            self.solids.extend(self.kind.iter().map(|&k| k == SOLID));
+            self.solid_epoch += 1;
+        }
     }
 
     /// `u −= ∂φ` on the faces between two non-solid cells with fluid on one side.
@@ -289,17 +320,12 @@ impl MacGrid {
     /// Lists the faces touching a solid cell again when the solids changed
     /// or the face rows grew past the lists.
     fn refresh_solid_faces(&mut self) {
-        let (ur, vr) = self.face_rows();
-        let sf = &mut self.solid_faces;
-        let same = same_solids(&sf.solids, &self.kind);
-        if same && within(ur, sf.rows.0) && within(vr, sf.rows.1) {
+        let mut key = self.solid_faces.key;
+        if !key.stale(self) {
             return;
         }
-        if !same {
-            sf.solids.clear();
-            sf.solids.extend(self.kind.iter().map(|&k| k == SOLID));
-        }
-        sf.rows = (ur, vr);
+        self.solid_faces.key = key;
+        let (ur, vr) = self.face_rows();
         let (nx, ny, out, kind) = (self.nx, self.ny, self.outside, &self.kind);
         // The solid cell at (i, j), if it is one.
         let solid = |i: isize, j: isize| -> u32 {
@@ -323,8 +349,8 @@ impl MacGrid {
                 })
                 .collect()
         };
-        sf.u = list(ur, nx + 1, (1, 0));
-        sf.v = list(vr, nx, (0, 1));
+        self.solid_faces.u = list(ur, nx + 1, (1, 0));
+        self.solid_faces.v = list(vr, nx, (0, 1));
     }
 
     /// Faces touching a solid cell take the solid's normal velocity
@@ -599,6 +625,7 @@ mod tests {
                 reference.rows = g.rows;
                 reference.u.clone_from(&g.u);
                 reference.v.clone_from(&g.v);
+                g.note_solids();
                 g.enforce_solids();
                 enforce_by_scan(&mut reference);
                 assert_eq!(g.u, reference.u, "u at step {step}, rows {rows:?}");

@@ -72,7 +72,7 @@ impl FlipSolver {
                 let (a, b) = (cell_index(lo.x, nx - 1), cell_index(hi.x, nx - 1));
                 let (c, e) = (cell_index(lo.y, ny - 1), cell_index(hi.y, ny - 1));
                 // Candidates within d0 are listed without a branch, then
-                // pushed in the same order: the 1-in-5 hit test would
+                // pushed in the same order: the 1-in-7 hit test would
                 // mispredict, and the square root is only taken for hits.
                 let mut hits = [0u32; HITS];
                 let mut n_hits = 0;

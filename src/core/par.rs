@@ -13,6 +13,23 @@ pub const CHUNK: usize = 2048;
 /// Smallest number of items handed to one rayon task in `for_each` loops.
 pub const MIN_LEN: usize = 256;
 
+/// Tasks per thread of the small passes (grid rows, reductions): a pass of
+/// a few microseconds loses more to forking many tasks than it gains in
+/// balance.
+pub const TASKS_PER_THREAD: usize = 2;
+
+/// Items per task when `n` items are split for the pool: at least `min`,
+/// and about [`TASKS_PER_THREAD`] tasks per thread (all of them in one task
+/// on one thread). Only the split changes: results do not depend on it.
+#[inline]
+pub fn task_len(n: usize, min: usize) -> usize {
+    let threads = rayon::current_num_threads();
+    if threads == 1 {
+        return n.max(1);
+    }
+    n.div_ceil(threads * TASKS_PER_THREAD).max(min)
+}
+
 /// Runs `f` on a worker of the rayon pool. A solver step issues many small
 /// parallel loops; called from a thread outside the pool (a Bevy task, a test),
 /// each would be injected into the pool and wait for a wake-up (tens of µs);
@@ -50,8 +67,10 @@ pub fn for_each2<A: Send, B: Send, F: Fn(usize, &mut A, &mut B) + Sync + Send>(
 /// and the chunks combined in order: bit-identical for any thread count.
 pub fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
-    let chunks: Vec<f64> = (0..n.div_ceil(CHUNK))
+    let m = n.div_ceil(CHUNK);
+    let chunks: Vec<f64> = (0..m)
         .into_par_iter()
+        .with_min_len(task_len(m, 1))
         .map(|c| {
             let (lo, hi) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
             let (a, b) = (&a[lo..hi], &b[lo..hi]);
@@ -74,8 +93,10 @@ pub fn dot(a: &[f64], b: &[f64]) -> f64 {
 
 /// Fixed-chunk sum of `f(i)` over `0..n`, in f64.
 pub fn sum(n: usize, f: impl Fn(usize) -> f64 + Sync + Send) -> f64 {
-    let chunks: Vec<f64> = (0..n.div_ceil(CHUNK))
+    let m = n.div_ceil(CHUNK);
+    let chunks: Vec<f64> = (0..m)
         .into_par_iter()
+        .with_min_len(task_len(m, 1))
         .map(|c| {
             let mut s = 0.0;
             for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
@@ -91,7 +112,7 @@ pub fn sum(n: usize, f: impl Fn(usize) -> f64 + Sync + Send) -> f64 {
 pub fn max(n: usize, f: impl Fn(usize) -> f32 + Sync + Send) -> f32 {
     (0..n)
         .into_par_iter()
-        .with_min_len(CHUNK)
+        .with_min_len(task_len(n, CHUNK))
         .map(f)
         .reduce(|| 0.0, f32::max)
 }
@@ -100,7 +121,7 @@ pub fn max(n: usize, f: impl Fn(usize) -> f32 + Sync + Send) -> f32 {
 pub fn count(n: usize, f: impl Fn(usize) -> bool + Sync + Send) -> usize {
     (0..n)
         .into_par_iter()
-        .with_min_len(CHUNK)
+        .with_min_len(task_len(n, CHUNK))
         .filter(|&i| f(i))
         .count()
 }

@@ -8,6 +8,7 @@ use super::pressure::Real;
 use super::transfer::Staggered;
 use super::{AIR, FLUID, SOLID};
 use crate::core::boundary::{Collider, DomainBox, EdgeKind};
+use crate::core::par;
 use glam::Vec2;
 use rayon::prelude::*;
 
@@ -183,7 +184,7 @@ impl MacGrid {
         self.kind
             .par_chunks_mut(nx)
             .zip(self.solid_vel.par_chunks_mut(nx))
-            .with_min_len(ROWS_PER_TASK)
+            .with_min_len(par::task_len(self.ny, ROWS_PER_TASK))
             .enumerate()
             .for_each(|(j, (krow, vrow))| {
                 if colliders.is_empty() {

@@ -201,7 +201,7 @@ impl Coefs {
         let cost = |j: usize| (span[j].1 - span[j].0) as usize + 8;
         let total: usize = (0..span.len()).map(cost).sum();
         self.tasks =
-            super::p2g::balanced_rows(span.len(), (total / MAX_TASKS).max(CELLS_PER_TASK), 1, cost);
+            super::p2g::balanced_rows(span.len(), par::task_len(total, CELLS_PER_TASK), 1, cost);
         let Coefs {
             w64, w32, dg, span, ..
         } = self;
@@ -225,9 +225,8 @@ impl Coefs {
 
 /// Cells per rayon task in the grid loops (keeps task overhead below the work).
 const ROWS_MIN: usize = 4096;
-/// Span cells per task of the operator's passes, and about the most tasks.
+/// Fewest span cells per task of the operator's passes.
 const CELLS_PER_TASK: usize = 2048;
-const MAX_TASKS: usize = 16;
 
 /// Per-cell operator flags: bits 0–3 = left/right/down/up neighbour is
 /// fluid, bits 4–6 = the diagonal (non-solid neighbours), bit 7 = fluid.

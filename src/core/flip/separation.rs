@@ -11,9 +11,34 @@ use super::advection::contain;
 use super::transfer::cell_index;
 use glam::Vec2;
 use rayon::prelude::*;
+use wide::{CmpLt, f32x4};
 
 /// Candidates listed before their pushes are summed.
 const HITS: usize = 32;
+/// Set bits of each 4-bit mask.
+const HITS_IN: [u8; 16] = [0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4];
+/// Candidates tested at once (one SSE register of each coordinate).
+const LANES: usize = 4;
+
+/// For each 4-bit hit mask, the lanes of its set bits in order (padded):
+/// the compaction of a chunk's hits is one store of these plus the chunk's
+/// first index, whatever the mask.
+const COMPACT: [[u32; LANES]; 16] = {
+    let mut t = [[0u32; LANES]; 16];
+    let mut m = 0;
+    while m < 16 {
+        let (mut n, mut l) = (0, 0);
+        while l < LANES {
+            if m & (1 << l) != 0 {
+                t[m][n] = l as u32;
+                n += 1;
+            }
+            l += 1;
+        }
+        m += 1;
+    }
+    t
+};
 
 /// Adds to `s` the push on the particle `i` at `p` from the listed
 /// neighbours (half the overlap each, along the line between them).
@@ -71,21 +96,39 @@ impl FlipSolver {
                 let hi = (p - origin + d0) * inv;
                 let (a, b) = (cell_index(lo.x, nx - 1), cell_index(hi.x, nx - 1));
                 let (c, e) = (cell_index(lo.y, ny - 1), cell_index(hi.y, ny - 1));
-                // Candidates within d0 are listed without a branch, then
-                // pushed in the same order: the 1-in-7 hit test would
-                // mispredict, and the square root is only taken for hits.
-                let mut hits = [0u32; HITS];
+                // Candidates within d0 are listed without a branch, LANES
+                // at a time (a packed distance test, then its hit lanes
+                // stored through `COMPACT`), then pushed in the same order:
+                // the 1-in-7 hit test would mispredict, and the square root
+                // is only taken for hits.
+                let mut hits = [0u32; HITS + LANES];
                 let mut n_hits = 0;
                 let mut s = Vec2::ZERO;
+                let (px, py, r2) = (f32x4::splat(p.x), f32x4::splat(p.y), f32x4::splat(d2));
                 for j in c..=e {
                     let first = start[j * nx + a] as usize;
                     let row = &pos[first..start[j * nx + b + 1] as usize];
-                    for (o, &q) in row.iter().enumerate() {
-                        let k = first + o;
-                        hits[n_hits] = k as u32;
-                        n_hits += ((p - q).length_squared() < d2) as usize & (k != i) as usize;
-                        if n_hits == HITS {
-                            push_of(&mut s, p, i, &hits, pos, d0);
+                    for (t, q) in row.chunks(LANES).enumerate() {
+                        let k0 = first + t * LANES;
+                        let mut qx = [p.x; LANES];
+                        let mut qy = [p.y; LANES];
+                        for (l, q) in q.iter().enumerate() {
+                            (qx[l], qy[l]) = (q.x, q.y);
+                        }
+                        let (dx, dy) = (px - f32x4::from(qx), py - f32x4::from(qy));
+                        // As `(p - q).length_squared() < d2`: x² + y², in that order.
+                        let near = (dx * dx + dy * dy).cmp_lt(r2).move_mask() as usize;
+                        let me = i.wrapping_sub(k0);
+                        let own = ((me < LANES) as usize) << (me & (LANES - 1));
+                        let m = near & ((1 << q.len()) - 1) & !own;
+                        let lanes = &COMPACT[m];
+                        for (h, &l) in hits[n_hits..n_hits + LANES].iter_mut().zip(lanes) {
+                            *h = k0 as u32 + l;
+                        }
+                        // (A table: the baseline x86-64 has no popcount.)
+                        n_hits += HITS_IN[m] as usize;
+                        if n_hits >= HITS {
+                            push_of(&mut s, p, i, &hits[..n_hits], pos, d0);
                             n_hits = 0;
                         }
                     }

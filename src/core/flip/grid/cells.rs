@@ -12,7 +12,7 @@ pub(in crate::core::flip) fn rows_mut<T: Send>(
 ) -> impl IndexedParallelIterator<Item = (usize, &mut [T])> {
     buf[lo * width..hi * width]
         .par_chunks_mut(width)
-        .with_min_len(ROWS_PER_TASK)
+        .with_min_len(par::task_len(hi - lo, ROWS_PER_TASK))
         .enumerate()
         .map(move |(k, row)| (lo + k, row))
 }
@@ -125,7 +125,7 @@ pub(in crate::core::flip) fn extrapolate_layer(
     tmp[lo * fx..hi * fx]
         .par_chunks_mut(fx)
         .zip(tmp_valid[lo * fx..hi * fx].par_chunks_mut(fx))
-        .with_min_len(ROWS_PER_TASK)
+        .with_min_len(par::task_len(hi - lo, ROWS_PER_TASK))
         .enumerate()
         .map(|(k, r)| (lo + k, r))
         .for_each(|(j, (row, vrow))| {

@@ -18,7 +18,7 @@ use super::*;
 /// Cells of a level below which its passes run on one thread (forking costs
 /// more than the work).
 const SERIAL_CELLS: usize = 8192;
-/// Rows per task of a parallel pass.
+/// Fewest rows per task of a parallel pass.
 const ROWS_PER_TASK: usize = 8;
 /// Coarsening stops once both sides are at most this many cells.
 const COARSEST_SIDE: usize = 8;
@@ -61,15 +61,14 @@ pub(crate) struct Multigrid {
 /// Runs `f(j)` for the interior rows `[lo, hi)`, in parallel bands when the
 /// level is large.
 fn for_rows(cells: usize, (lo, hi): (usize, usize), f: impl Fn(usize) + Sync + Send) {
-    if cells < SERIAL_CELLS {
+    let rows = crate::core::par::task_len(hi - lo, ROWS_PER_TASK);
+    if cells < SERIAL_CELLS || rows >= hi - lo {
         (lo..hi).for_each(f);
     } else {
-        (0..(hi - lo).div_ceil(ROWS_PER_TASK))
-            .into_par_iter()
-            .for_each(|t| {
-                let a = lo + t * ROWS_PER_TASK;
-                (a..(a + ROWS_PER_TASK).min(hi)).for_each(&f)
-            });
+        (0..(hi - lo).div_ceil(rows)).into_par_iter().for_each(|t| {
+            let a = lo + t * rows;
+            (a..(a + rows).min(hi)).for_each(&f)
+        });
     }
 }
 

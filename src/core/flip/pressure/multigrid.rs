@@ -155,11 +155,16 @@ impl Level {
         for_rows(self.cells(), self.rows, |j| {
             let p = &ptr;
             let (lo, hi) = self.span[j];
-            let base = self.at(0, j);
-            for c in base + lo as usize..base + hi as usize {
-                let s = x[c - 1] + x[c + 1] + x[c - w] + x[c + w];
-                // SAFETY: row `j`'s cells are written by this task only.
-                unsafe { *p.0.add(c) = self.m[c] * (b[c] - self.dg[c] * x[c] + s) };
+            let (a, n) = (self.at(lo as usize, j), (hi - lo) as usize);
+            // SAFETY: row `j`'s cells are written by this task only, and `r`
+            // is none of the slices read. As slices, the pass vectorises.
+            let out = unsafe { std::slice::from_raw_parts_mut(p.0.add(a), n) };
+            let (xl, xc, xr) = (&x[a - 1..][..n], &x[a..][..n], &x[a + 1..][..n]);
+            let (xd, xu) = (&x[a - w..][..n], &x[a + w..][..n]);
+            let (bc, m, dg) = (&b[a..][..n], &self.m[a..][..n], &self.dg[a..][..n]);
+            for k in 0..n {
+                let s = xl[k] + xr[k] + xd[k] + xu[k];
+                out[k] = m[k] * (bc[k] - dg[k] * xc[k] + s);
             }
         });
     }

@@ -214,16 +214,17 @@ impl FlipSolver {
             coefs: &pr.coefs,
             nx,
         };
-        // Warm start from the last correction: a broad compression persists
-        // over many steps, and a few cold sweeps would only ever fix its edges.
-        op.cold_if_worse_than_zero(&pr.rhs, &mut self.volume.psi, &mut pr.scratch);
-        // A cheap solve: the correction only removes the drift the projection
-        // leaves, and the warm start carries it over steps. One V-cycle when
-        // the hierarchy is built (it reaches the broad compressions that a
-        // few Jacobi sweeps spread too slowly), else Jacobi sweeps.
+        // Warm start from the last correction (unless worse than zero): a
+        // broad compression persists over many steps, and a few cold sweeps
+        // would only ever fix its edges. A cheap solve: the correction only
+        // removes the drift the projection leaves, and the warm start carries
+        // it over steps. One V-cycle when the hierarchy is built (it reaches
+        // the broad compressions that a few Jacobi sweeps spread too slowly;
+        // it tests the warm start on its own residual), else Jacobi sweeps.
         if self.params.pressure == FlipPressure::Multigrid {
             op.vcycle(&pr.rhs, &mut self.volume.psi, &mut pr.scratch);
         } else {
+            op.cold_if_worse_than_zero(&pr.rhs, &mut self.volume.psi, &mut pr.scratch);
             op.jacobi_sweeps(
                 &pr.rhs,
                 &mut self.volume.psi,

@@ -89,8 +89,11 @@ impl FlipSolver {
             nx: grid.nx,
         };
         // A warm start worse than zero (the flow changed a lot since the last
-        // step) would make a few Jacobi sweeps add divergence: start cold then.
-        op.cold_if_worse_than_zero(&pr.rhs, &mut pr.phi, &mut pr.scratch);
+        // step) would make a few Jacobi sweeps add divergence: start cold then
+        // (the PCGs test it on their own first residual).
+        if matches!(p.pressure, FlipPressure::Jacobi | FlipPressure::Sor) {
+            op.cold_if_worse_than_zero(&pr.rhs, &mut pr.phi, &mut pr.scratch);
+        }
         let report = match p.pressure {
             FlipPressure::Jacobi => {
                 op.jacobi(&pr.rhs, &mut pr.phi, p.jacobi_iterations, &mut pr.scratch)

@@ -438,4 +438,78 @@ mod tests {
         assert!((l - r).abs() <= 1e-5 * l.abs().max(r.abs()), "{l} vs {r}");
         assert!(dot(&ma, &a) > 0.0, "positive");
     }
+
+    #[test]
+    fn a_warm_start_worse_than_zero_restarts_cold() {
+        // The PCG and the single V-cycle test the warm start on their own
+        // first residual: a start far worse than zero must give exactly the
+        // cold result, a good one must be kept (fewer iterations).
+        let (nx, ny) = (37, 29);
+        let (kind, flags) = tank(nx, ny, 21);
+        let fine = Poisson {
+            kind: &kind,
+            nx,
+            ny,
+            outside: [SOLID, SOLID, SOLID, AIR],
+            rows: (0, ny),
+        };
+        let mut coefs = Coefs::default();
+        coefs.build(&flags, nx);
+        let mut scratch = PoissonScratch::default();
+        scratch.build_multigrid(&fine, &flags, 2);
+        let op = Op {
+            flags: &flags,
+            coefs: &coefs,
+            nx,
+        };
+        let b: Vec<f64> = (0..nx * ny)
+            .map(|c| {
+                if flags[c] & SELF != 0 {
+                    (c as f64 * 0.61).sin()
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let bad: Vec<f64> = (0..nx * ny)
+            .map(|c| 1e6 * (c as f64 * 0.23).cos())
+            .collect();
+        let solve = |start: &[f64], scratch: &mut PoissonScratch| {
+            let mut phi = start.to_vec();
+            let report = op.pcg(&b, &mut phi, 1e-8, 200, true, scratch);
+            (phi, report.iterations)
+        };
+        let (cold, cold_iters) = solve(&vec![0.0; nx * ny], &mut scratch);
+        let (from_bad, bad_iters) = solve(&bad, &mut scratch);
+        assert_eq!(bad_iters, cold_iters);
+        assert!(
+            cold.iter()
+                .zip(&from_bad)
+                .all(|(a, b)| a.to_bits() == b.to_bits())
+        );
+        // Near the solution the warm start is kept: it converges sooner.
+        let near: Vec<f64> = cold.iter().map(|p| p * (1.0 + 1e-5)).collect();
+        let (_, near_iters) = solve(&near, &mut scratch);
+        assert!(near_iters < cold_iters, "{near_iters} vs {cold_iters}");
+
+        let cycle = |start: &[f64], scratch: &mut PoissonScratch| {
+            let mut phi = start.to_vec();
+            op.vcycle(&b, &mut phi, scratch);
+            phi
+        };
+        let (cold, from_bad) = (
+            cycle(&vec![0.0; nx * ny], &mut scratch),
+            cycle(&bad, &mut scratch),
+        );
+        assert!(
+            cold.iter()
+                .zip(&from_bad)
+                .all(|(a, b)| a.to_bits() == b.to_bits())
+        );
+        let near = cycle(&cold, &mut scratch);
+        assert!(
+            near.iter().zip(&cold).any(|(a, b)| a != b),
+            "a good start is kept"
+        );
+    }
 }

@@ -76,7 +76,8 @@ impl Op<'_> {
     }
 
     /// One multigrid V-cycle on `Aφ = b` from the given `φ` (built by
-    /// [`PoissonScratch::build_multigrid`]): `φ += M⁻¹(b − Aφ)`.
+    /// [`PoissonScratch::build_multigrid`]): `φ += M⁻¹(b − Aφ)`, from zero
+    /// when `φ`'s residual is not below zero's.
     pub fn vcycle(&self, b: &[f64], phi: &mut [f64], scratch: &mut PoissonScratch) {
         let n = self.flags.len();
         let PoissonScratch { r, z, mg, .. } = scratch;
@@ -87,6 +88,13 @@ impl Op<'_> {
             .zip(b.par_iter())
             .with_min_len(ROWS_MIN)
             .for_each(|(r, b)| *r = b - *r);
+        // A warm start worse than zero restarts cold (this residual is the
+        // test's, so the test costs no pass of its own).
+        let bb = self.dot(b, b);
+        if bb > 0.0 && self.dot(r, r) >= bb {
+            phi.fill(0.0);
+            r.copy_from_slice(b);
+        }
         z.fill(0.0);
         mg.apply(r, z);
         phi.par_iter_mut()
@@ -95,8 +103,8 @@ impl Op<'_> {
             .for_each(|(p, z)| *p += z);
     }
 
-    /// Preconditioned conjugate gradient on `Aφ = b` from the given `φ`
-    /// until `‖r‖/‖b‖ ≤ tol` or `max_iter` iterations; `multigrid` selects
+    /// Preconditioned conjugate gradient on `Aφ = b` from the given `φ` (or
+    /// from zero when `φ`'s residual is not below zero's) until `‖r‖/‖b‖ ≤ tol` or `max_iter` iterations; `multigrid` selects
     /// the V-cycle (built by [`PoissonScratch::build_multigrid`]) over MIC(0).
     pub fn pcg(
         &self,
@@ -144,6 +152,13 @@ impl Op<'_> {
             .with_min_len(ROWS_MIN)
             .for_each(|(r, (b, a))| *r = b - a);
         let mut rel = self.dot(r, r).sqrt() / bnorm;
+        // A warm start worse than zero (the flow changed a lot since the
+        // last step) restarts cold: φ = 0, r = b.
+        if rel >= 1.0 {
+            phi.fill(0.0);
+            r.copy_from_slice(b);
+            rel = 1.0;
+        }
         if rel <= tol {
             return SolveReport {
                 iterations: 0,

@@ -113,9 +113,11 @@ pub fn speed_limit(gravity: Vec2, l: f32, inflow: f32, wall_speed: f32, h: f32, 
 pub fn finite_speed(parts: &Particles) -> (f32, usize) {
     let (pos, vel) = (&parts.pos, &parts.vel);
     let n = parts.len();
-    let ok = |i: usize| pos[i].is_finite() && vel[i].is_finite();
-    let speed = par::max(n, |i| if ok(i) { vel[i].length() } else { 0.0 });
-    (speed, par::count(n, |i| !ok(i)))
+    let (bad, speed) = par::count_max(n, |i| {
+        let ok = pos[i].is_finite() && vel[i].is_finite();
+        (!ok, if ok { vel[i].length() } else { 0.0 })
+    });
+    (speed, bad)
 }
 
 /// The per-stage check of a replay.
@@ -183,14 +185,15 @@ pub fn trip(nonfinite: u64, fastest: f32, limit: f32) -> Option<BadValue> {
 pub fn check(parts: &Particles, fields: &[&[f32]], limit: f32) -> Option<BadValue> {
     let n = parts.len();
     let (pos, vel) = (&parts.pos, &parts.vel);
-    let count = par::count(n, |i| {
-        !(pos[i].is_finite() && vel[i].is_finite())
-            || fields.iter().any(|f| f.len() == n && !f[i].is_finite())
+    // One pass: the speed is only read when every value is finite.
+    let (count, speed) = par::count_max(n, |i| {
+        let bad = !(pos[i].is_finite() && vel[i].is_finite())
+            || fields.iter().any(|f| f.len() == n && !f[i].is_finite());
+        (bad, if bad { 0.0 } else { vel[i].length() })
     });
     if count > 0 {
         return Some(BadValue::NonFinite { count });
     }
-    let speed = par::max(n, |i| vel[i].length());
     (speed > limit).then_some(BadValue::Speed { speed, limit })
 }
 

@@ -117,6 +117,19 @@ pub fn max(n: usize, f: impl Fn(usize) -> f32 + Sync + Send) -> f32 {
         .reduce(|| 0.0, f32::max)
 }
 
+/// How many `i` in `0..n` have `f(i).0`, and the maximum of `f(i).1` (0
+/// for an empty range), in one pass. Count and max are order-independent.
+pub fn count_max(n: usize, f: impl Fn(usize) -> (bool, f32) + Sync + Send) -> (usize, f32) {
+    (0..n)
+        .into_par_iter()
+        .with_min_len(task_len(n, CHUNK))
+        .map(|i| {
+            let (hit, v) = f(i);
+            (hit as usize, v)
+        })
+        .reduce(|| (0, 0.0), |a, b| (a.0 + b.0, a.1.max(b.1)))
+}
+
 /// Counts `i` in `0..n` with `f(i)`.
 pub fn count(n: usize, f: impl Fn(usize) -> bool + Sync + Send) -> usize {
     (0..n)

@@ -4,7 +4,6 @@
 use super::FlipSolver;
 use super::transfer::cell_index;
 use crate::core::grid::{CellSort, DEAD, permute};
-use crate::core::par;
 use glam::Vec2;
 use rayon::prelude::*;
 
@@ -56,14 +55,17 @@ impl FlipSolver {
         let vel = &self.particles.vel;
         let b = &self.boundaries;
         self.cells.of.resize(n, 0);
-        self.cells
+        // The cell of each particle, counting the non-finite ones on the way.
+        let nonfinite: usize = self
+            .cells
             .of
             .par_iter_mut()
             .with_min_len(1024)
             .enumerate()
-            .for_each(|(i, c)| {
+            .map(|(i, c)| {
                 let p = pos[i];
-                *c = if !p.is_finite() || !vel[i].is_finite() || b.is_dead(p) {
+                let bad = !p.is_finite() || !vel[i].is_finite();
+                *c = if bad || b.is_dead(p) {
                     DEAD
                 } else {
                     let g = (p - origin) * inv;
@@ -71,9 +73,10 @@ impl FlipSolver {
                     let y = cell_index(g.y, ny - 1);
                     (y * nx + x) as u32
                 };
-            });
-        self.stats.nonfinite_removed +=
-            par::count(n, |i| !(pos[i].is_finite() && vel[i].is_finite())) as u64;
+                bad as usize
+            })
+            .sum();
+        self.stats.nonfinite_removed += nonfinite as u64;
         self.cells.alive = self
             .cells
             .sorter

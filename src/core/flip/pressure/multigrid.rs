@@ -383,20 +383,24 @@ fn prolong_add(coarse: &Level, cx: &[f32], fine: &Level, x: &mut [f32]) {
 mod tests {
     use super::*;
 
+    /// The Poisson problem of a tank's kinds: solid walls, open top.
+    fn tank_poisson(kind: &[u8], nx: usize, ny: usize) -> Poisson<'_> {
+        Poisson {
+            kind,
+            nx,
+            ny,
+            outside: [SOLID, SOLID, SOLID, AIR],
+            rows: (0, ny),
+        }
+    }
+
     /// A `nx × ny` box, fluid below row `depth`, air above, solid walls.
     fn tank(nx: usize, ny: usize, depth: usize) -> (Vec<u8>, Vec<u8>) {
         let kind: Vec<u8> = (0..nx * ny)
             .map(|c| if c / nx < depth { FLUID } else { AIR })
             .collect();
         let mut flags = Vec::new();
-        Poisson {
-            kind: &kind,
-            nx,
-            ny,
-            outside: [SOLID, SOLID, SOLID, AIR],
-            rows: (0, ny),
-        }
-        .flags(&mut flags);
+        tank_poisson(&kind, nx, ny).flags(&mut flags);
         (kind, flags)
     }
 
@@ -409,14 +413,7 @@ mod tests {
             sweeps: 2,
             ..Default::default()
         };
-        let p = Poisson {
-            kind: &kind,
-            nx,
-            ny,
-            outside: [SOLID, SOLID, SOLID, AIR],
-            rows: (0, ny),
-        };
-        mg.build(&p, &flags);
+        mg.build(&tank_poisson(&kind, nx, ny), &flags);
         let field = |seed: f64| -> Vec<f64> {
             (0..nx * ny)
                 .map(|c| {
@@ -446,13 +443,7 @@ mod tests {
         // cold result, a good one must be kept (fewer iterations).
         let (nx, ny) = (37, 29);
         let (kind, flags) = tank(nx, ny, 21);
-        let fine = Poisson {
-            kind: &kind,
-            nx,
-            ny,
-            outside: [SOLID, SOLID, SOLID, AIR],
-            rows: (0, ny),
-        };
+        let fine = tank_poisson(&kind, nx, ny);
         let mut coefs = Coefs::default();
         coefs.build(&flags, nx);
         let mut scratch = PoissonScratch::default();

@@ -219,12 +219,11 @@ impl FlipSolver {
         // would only ever fix its edges. A cheap solve: the correction only
         // removes the drift the projection leaves, and the warm start carries
         // it over steps. One V-cycle when the hierarchy is built (it reaches
-        // the broad compressions that a few Jacobi sweeps spread too slowly;
-        // it tests the warm start on its own residual), else Jacobi sweeps.
+        // the broad compressions that a few Jacobi sweeps spread too slowly),
+        // else Jacobi sweeps.
         if self.params.pressure == FlipPressure::Multigrid {
             op.vcycle(&pr.rhs, &mut self.volume.psi, &mut pr.scratch);
         } else {
-            op.cold_if_worse_than_zero(&pr.rhs, &mut self.volume.psi, &mut pr.scratch);
             op.jacobi_sweeps(
                 &pr.rhs,
                 &mut self.volume.psi,

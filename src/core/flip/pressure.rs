@@ -380,7 +380,8 @@ impl Op<'_> {
             .flat_map(move |(j, &(lo, hi))| j * nx + lo as usize..j * nx + hi as usize)
     }
 
-    /// Fixed sweeps of Jacobi on `Aφ = b` from the given `φ`, in f32: a
+    /// Fixed sweeps of Jacobi on `Aφ = b` from the given `φ` (or from zero
+    /// when `φ`'s residual is not below zero's), in f32: a
     /// fixed sweep count leaves errors far above f32 rounding, and half the
     /// bytes per sweep is what bounds the sweeps' speed.
     pub fn jacobi(
@@ -405,6 +406,7 @@ impl Op<'_> {
         sweeps: u32,
         scratch: &mut PoissonScratch,
     ) {
+        self.cold_if_worse_than_zero(b, phi, scratch);
         let n = self.flags.len();
         let w = &self.coefs.w32;
         let PoissonScratch { x32, z32, b32, .. } = scratch;
@@ -434,8 +436,9 @@ impl Op<'_> {
             .for_each(|(p, x)| *p = *x as f64);
     }
 
-    /// Red-black SOR sweeps on `Aφ = b` from the given `φ`: cells with
-    /// `i + j` even, then odd, each updated from the other colour only.
+    /// Red-black SOR sweeps on `Aφ = b` from the given `φ` (or from zero
+    /// when `φ`'s residual is not below zero's): cells with `i + j` even,
+    /// then odd, each updated from the other colour only.
     pub fn sor(
         &self,
         b: &[f64],
@@ -444,6 +447,7 @@ impl Op<'_> {
         omega: f64,
         scratch: &mut PoissonScratch,
     ) -> SolveReport {
+        self.cold_if_worse_than_zero(b, phi, scratch);
         let (nx, flags, inv) = (self.nx, self.flags, &self.coefs.w64.inv);
         let n = flags.len();
         let rows = n / nx;
@@ -501,13 +505,10 @@ impl Op<'_> {
         }
     }
 
-    /// Zeroes a warm start `φ` whose residual is not below that of zero.
-    pub fn cold_if_worse_than_zero(
-        &self,
-        b: &[f64],
-        phi: &mut [f64],
-        scratch: &mut PoissonScratch,
-    ) {
+    /// Zeroes a warm start `φ` whose residual is not below that of zero: a
+    /// few sweeps from it would add divergence. (The PCGs and the V-cycle
+    /// test their own first residual instead.)
+    fn cold_if_worse_than_zero(&self, b: &[f64], phi: &mut [f64], scratch: &mut PoissonScratch) {
         if self.residual(b, phi, scratch) >= 1.0 {
             phi.fill(0.0);
         }

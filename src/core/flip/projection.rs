@@ -88,12 +88,8 @@ impl FlipSolver {
             coefs: &pr.coefs,
             nx: grid.nx,
         };
-        // A warm start worse than zero (the flow changed a lot since the last
-        // step) would make a few Jacobi sweeps add divergence: start cold then
-        // (the PCGs test it on their own first residual).
-        if matches!(p.pressure, FlipPressure::Jacobi | FlipPressure::Sor) {
-            op.cold_if_worse_than_zero(&pr.rhs, &mut pr.phi, &mut pr.scratch);
-        }
+        // Every solver starts cold from a warm start worse than zero (the
+        // flow changed a lot since the last step).
         let report = match p.pressure {
             FlipPressure::Jacobi => {
                 op.jacobi(&pr.rhs, &mut pr.phi, p.jacobi_iterations, &mut pr.scratch)

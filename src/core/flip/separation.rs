@@ -15,23 +15,22 @@ use wide::{CmpLt, f32x4};
 
 /// Candidates listed before their pushes are summed.
 const HITS: usize = 32;
-/// Set bits of each 4-bit mask.
-const HITS_IN: [u8; 16] = [0, 1, 1, 2, 1, 2, 2, 3, 1, 2, 2, 3, 2, 3, 3, 4];
 /// Candidates tested at once (one SSE register of each coordinate).
 const LANES: usize = 4;
 
-/// For each 4-bit hit mask, the lanes of its set bits in order (padded):
-/// the compaction of a chunk's hits is one store of these plus the chunk's
-/// first index, whatever the mask.
-const COMPACT: [[u32; LANES]; 16] = {
-    let mut t = [[0u32; LANES]; 16];
+/// For each 4-bit hit mask, the lanes of its set bits in order (padded)
+/// and their count: the compaction of a chunk's hits is one store of these
+/// plus the chunk's first index, whatever the mask (and the count needs no
+/// popcount, which the baseline x86-64 lacks).
+const COMPACT: [([u32; LANES], u8); 16] = {
+    let mut t = [([0u32; LANES], 0u8); 16];
     let mut m = 0;
     while m < 16 {
-        let (mut n, mut l) = (0, 0);
+        let mut l = 0;
         while l < LANES {
             if m & (1 << l) != 0 {
-                t[m][n] = l as u32;
-                n += 1;
+                t[m].0[t[m].1 as usize] = l as u32;
+                t[m].1 += 1;
             }
             l += 1;
         }
@@ -121,12 +120,11 @@ impl FlipSolver {
                         let me = i.wrapping_sub(k0);
                         let own = ((me < LANES) as usize) << (me & (LANES - 1));
                         let m = near & ((1 << q.len()) - 1) & !own;
-                        let lanes = &COMPACT[m];
+                        let (lanes, count) = &COMPACT[m];
                         for (h, &l) in hits[n_hits..n_hits + LANES].iter_mut().zip(lanes) {
                             *h = k0 as u32 + l;
                         }
-                        // (A table: the baseline x86-64 has no popcount.)
-                        n_hits += HITS_IN[m] as usize;
+                        n_hits += *count as usize;
                         if n_hits >= HITS {
                             push_of(&mut s, p, i, &hits[..n_hits], pos, d0);
                             n_hits = 0;

@@ -104,8 +104,9 @@ impl Op<'_> {
     }
 
     /// Preconditioned conjugate gradient on `Aφ = b` from the given `φ` (or
-    /// from zero when `φ`'s residual is not below zero's) until `‖r‖/‖b‖ ≤ tol` or `max_iter` iterations; `multigrid` selects
-    /// the V-cycle (built by [`PoissonScratch::build_multigrid`]) over MIC(0).
+    /// from zero when `φ`'s residual is not below zero's) until
+    /// `‖r‖/‖b‖ ≤ tol` or `max_iter` iterations; `multigrid` selects the
+    /// V-cycle (built by [`PoissonScratch::build_multigrid`]) over MIC(0).
     pub fn pcg(
         &self,
         b: &[f64],

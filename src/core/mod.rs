@@ -10,6 +10,7 @@
 //! |---|---|
 //! | [`error`] | parameter validation errors naming the field and its valid range |
 //! | [`par`] | deterministic parallel helpers (gather, fixed-chunk reductions) |
+//! | [`crew`] | the pool's threads through a sequence of short passes, without a fork-join per pass |
 //! | [`kernel`] | SPH smoothing kernels |
 //! | [`krylov`] | restarted GMRES for matrix-free, non-symmetric systems (IISPH's accurate pressure solve) |
 //! | [`grid`] | the uniform neighbour grid (counting sort, cells ≥ h) |
@@ -37,6 +38,7 @@ pub mod lanes;
 pub mod lbm;
 pub mod limits;
 pub mod neighbour_list;
+pub mod crew;
 pub mod par;
 pub mod particles;
 pub mod solver;

@@ -14,6 +14,7 @@
 //! bit-identical for any thread count.
 
 use super::*;
+use crate::core::crew::{self, Member};
 
 /// Cells of a level below which its passes run on one thread (forking costs
 /// more than the work).
@@ -58,26 +59,64 @@ pub(crate) struct Multigrid {
     pub sweeps: u32,
 }
 
-/// Runs `f(j)` for the interior rows `[lo, hi)`, in parallel bands when the
-/// level is large.
-fn for_rows(cells: usize, (lo, hi): (usize, usize), f: impl Fn(usize) + Sync + Send) {
+/// Runs `f(j)` for the interior rows `[lo, hi)`: on the crew `m` in bands
+/// of rows when the level is large, else as one serial pass (or inline, off
+/// the crew).
+fn for_rows(m: Option<&Member<'_>>, cells: usize, (lo, hi): (usize, usize), f: impl Fn(usize)) {
+    let Some(m) = m else {
+        return (lo..hi).for_each(f);
+    };
     let rows = crate::core::par::task_len(hi - lo, ROWS_PER_TASK);
     if cells < SERIAL_CELLS || rows >= hi - lo {
-        (lo..hi).for_each(f);
+        m.single(|| (lo..hi).for_each(&f));
     } else {
-        (0..(hi - lo).div_ceil(rows)).into_par_iter().for_each(|t| {
+        m.pass((hi - lo).div_ceil(rows), |t| {
             let a = lo + t * rows;
             (a..(a + rows).min(hi)).for_each(&f)
         });
     }
 }
 
-/// A raw pointer for passes whose tasks write disjoint elements.
-struct Shared(*mut f32);
-// SAFETY: every use writes each element from one task only and reads no
-// element another task writes (see the passes); the pointer outlives them.
-unsafe impl Sync for Shared {}
-unsafe impl Send for Shared {}
+/// A level's vectors as raw pointers: the crew's members share them, each
+/// pass writing disjoint elements of one and reading others.
+#[derive(Clone, Copy)]
+struct Bufs {
+    b: *mut f32,
+    x: *mut f32,
+    r: *mut f32,
+    len: usize,
+}
+// SAFETY: every pass writes each element from one chunk only and reads no
+// element another chunk of the pass writes (see the passes); the vectors
+// outlive the crew.
+unsafe impl Sync for Bufs {}
+unsafe impl Send for Bufs {}
+
+// Accessors, so closures capture the whole (`Sync`) struct, not a raw field.
+impl Bufs {
+    fn b(self) -> *mut f32 {
+        self.b
+    }
+    fn x(self) -> *mut f32 {
+        self.x
+    }
+    fn r(self) -> *mut f32 {
+        self.r
+    }
+    fn len(self) -> usize {
+        self.len
+    }
+}
+
+/// The whole of a vector, read in a pass that does not write it.
+///
+/// # Safety
+/// No chunk of the current pass writes `p[..len]`, and the slice does not
+/// outlive the chunk.
+#[inline(always)]
+unsafe fn view<'a>(p: *const f32, len: usize) -> &'a [f32] {
+    unsafe { std::slice::from_raw_parts(p, len) }
+}
 
 impl Level {
     fn memory_bytes(&self) -> usize {
@@ -148,17 +187,31 @@ impl Level {
         self.nx * self.ny
     }
 
+    fn bufs(&mut self) -> Bufs {
+        Bufs {
+            b: self.b.as_mut_ptr(),
+            x: self.x.as_mut_ptr(),
+            r: self.r.as_mut_ptr(),
+            len: self.b.len(),
+        }
+    }
+
     /// `r = b − A x` on the fluid cells (0 elsewhere stays 0).
-    fn residual(&self, b: &[f32], x: &[f32], r: &mut [f32]) {
+    fn residual(&self, m: Option<&Member<'_>>, v: Bufs) {
         let w = self.w;
-        let ptr = Shared(r.as_mut_ptr());
-        for_rows(self.cells(), self.rows, |j| {
-            let p = &ptr;
+        for_rows(m, self.cells(), self.rows, |j| {
             let (lo, hi) = self.span[j];
             let (a, n) = (self.at(lo as usize, j), (hi - lo) as usize);
-            // SAFETY: row `j`'s cells are written by this task only, and `r`
-            // is none of the slices read. As slices, the pass vectorises.
-            let out = unsafe { std::slice::from_raw_parts_mut(p.0.add(a), n) };
+            // SAFETY: row `j`'s cells of `r` are written by this chunk only;
+            // `b` and `x` are not written in this pass. As slices, the pass
+            // vectorises.
+            let (out, b, x) = unsafe {
+                (
+                    std::slice::from_raw_parts_mut(v.r().add(a), n),
+                    view(v.b(), v.len()),
+                    view(v.x(), v.len()),
+                )
+            };
             let (xl, xc, xr) = (&x[a - 1..][..n], &x[a..][..n], &x[a + 1..][..n]);
             let (xd, xu) = (&x[a - w..][..n], &x[a + w..][..n]);
             let (bc, m, dg) = (&b[a..][..n], &self.m[a..][..n], &self.dg[a..][..n]);
@@ -173,19 +226,19 @@ impl Level {
     /// `(b + Σ x_n) / d`, reading only the other colour (0 off the fluid);
     /// `from_zero`: as if the other colour were 0 (the cycle's first sweep,
     /// so `x` needs no clearing: every span cell is written before it is read).
-    fn half_sweep(&self, b: &[f32], x: &mut [f32], colour: usize, from_zero: bool) {
+    fn half_sweep(&self, m: Option<&Member<'_>>, v: Bufs, colour: usize, from_zero: bool) {
         let w = self.w;
-        let ptr = Shared(x.as_mut_ptr());
-        for_rows(self.cells(), self.rows, |j| {
-            let p = &ptr;
+        for_rows(m, self.cells(), self.rows, |j| {
             let (lo, hi) = (self.span[j].0 as usize, self.span[j].1 as usize);
             let base = self.at(0, j);
             let mut c = base + lo + (lo + j + colour) % 2;
+            // SAFETY: `b` is not written in this pass.
+            let b = unsafe { view(v.b(), v.len()) };
             while c < base + hi {
                 // SAFETY: this half-sweep writes only cells of one colour, each
-                // in one task's row, and reads only the other colour.
+                // in one chunk's row, and reads only the other colour.
                 unsafe {
-                    let x = p.0;
+                    let x = v.x();
                     let s = if from_zero {
                         0.0
                     } else {
@@ -246,34 +299,49 @@ impl Multigrid {
 
     /// `z = M⁻¹ r`: one V-cycle from zero, in f32 (a preconditioner needs
     /// no more; half the bytes per pass). `r` and `z` are the fine grid's
-    /// (unpadded, f64); `z` is written on the fluid spans only.
+    /// (unpadded, f64); `z` is written on the fluid spans only. The cycle's
+    /// passes run on one [`crew`] (a fork-join each would cost about what
+    /// a fine pass computes).
     pub fn apply(&mut self, r: &[f64], z: &mut [f64]) {
-        let l0 = &mut self.levels[0];
+        let bufs: Vec<Bufs> = self.levels.iter_mut().map(Level::bufs).collect();
+        let (levels, sweeps) = (&self.levels, self.sweeps.max(1));
+        let (l0, v0) = (&levels[0], bufs[0]);
         let (nx, w) = (l0.nx, l0.w);
-        let (mut b, mut x) = (std::mem::take(&mut l0.b), std::mem::take(&mut l0.x));
-        for j in l0.rows.0..l0.rows.1 {
-            let (lo, hi) = (l0.span[j].0 as usize, l0.span[j].1 as usize);
-            for (o, &v) in b[(j + 1) * w + 1 + lo..][..hi - lo]
-                .iter_mut()
-                .zip(&r[j * nx + lo..][..hi - lo])
-            {
-                *o = v as f32;
-            }
-        }
-        cycle(&mut self.levels, &b, &mut x, self.sweeps.max(1));
-        let l0 = &mut self.levels[0];
-        for j in l0.rows.0..l0.rows.1 {
-            let (lo, hi) = (l0.span[j].0 as usize, l0.span[j].1 as usize);
-            for (o, &v) in z[j * nx + lo..][..hi - lo]
-                .iter_mut()
-                .zip(&x[(j + 1) * w + 1 + lo..][..hi - lo])
-            {
-                *o = v as f64;
-            }
-        }
-        (l0.b, l0.x) = (b, x);
+        let zp = Zs(z.as_mut_ptr());
+        crew::run(|m| {
+            let m = Some(m);
+            for_rows(m, l0.cells(), l0.rows, |j| {
+                let (lo, hi) = (l0.span[j].0 as usize, l0.span[j].1 as usize);
+                // SAFETY: row `j` of level 0's `b` is written by this chunk only.
+                let b = unsafe { std::slice::from_raw_parts_mut(v0.b().add((j + 1) * w + 1 + lo), hi - lo) };
+                for (o, &v) in b.iter_mut().zip(&r[j * nx + lo..][..hi - lo]) {
+                    *o = v as f32;
+                }
+            });
+            cycle(m, levels, &bufs, 0, sweeps);
+            for_rows(m, l0.cells(), l0.rows, |j| {
+                let (lo, hi) = (l0.span[j].0 as usize, l0.span[j].1 as usize);
+                let z = &zp;
+                // SAFETY: row `j` of `z` is written by this chunk only; `x`
+                // is not written in this pass.
+                let (z, x) = unsafe {
+                    (
+                        std::slice::from_raw_parts_mut(z.0.add(j * nx + lo), hi - lo),
+                        view(v0.x(), v0.len()),
+                    )
+                };
+                for (o, &v) in z.iter_mut().zip(&x[(j + 1) * w + 1 + lo..][..hi - lo]) {
+                    *o = v as f64;
+                }
+            });
+        });
     }
 }
+
+/// `z`'s rows, written by the crew's chunks.
+struct Zs(*mut f64);
+// SAFETY: each row of `z` is written by one chunk only; `z` outlives the crew.
+unsafe impl Sync for Zs {}
 
 /// A coarse cell is air if any child is, else fluid if any child is, else solid.
 fn coarsen(fine: &[u8], fx: usize, fy: usize, out: &mut Vec<u8>, nx: usize, ny: usize) {
@@ -302,46 +370,48 @@ fn coarsen(fine: &[u8], fx: usize, fy: usize, out: &mut Vec<u8>, nx: usize, ny: 
     }
 }
 
-/// `x` on `this` solved approximately for `b` by a V-cycle from zero.
-fn cycle(levels: &mut [Level], b: &[f32], x: &mut [f32], sweeps: u32) {
-    let (this, rest) = levels.split_first_mut().expect("at least one level");
+/// Level `k`'s `x` solved approximately for its `b` by a V-cycle from zero.
+/// Once the levels are small, the rest of the cycle is one serial pass.
+fn cycle(m: Option<&Member<'_>>, levels: &[Level], bufs: &[Bufs], k: usize, sweeps: u32) {
+    let (this, v) = (&levels[k], bufs[k]);
+    if let Some(crew) = m {
+        if this.cells() < SERIAL_CELLS {
+            return crew.single(|| cycle(None, levels, bufs, k, sweeps));
+        }
+    }
     // From x = 0: the first red half-sweep reads no neighbour.
-    if rest.is_empty() {
-        for k in 0..COARSEST_PAIRS {
-            for (n, colour) in [0, 1, 1, 0].into_iter().enumerate() {
-                this.half_sweep(b, x, colour, k == 0 && n == 0);
+    if k + 1 == levels.len() {
+        for n in 0..COARSEST_PAIRS {
+            for (s, colour) in [0, 1, 1, 0].into_iter().enumerate() {
+                this.half_sweep(m, v, colour, n == 0 && s == 0);
             }
         }
         return;
     }
-    for k in 0..sweeps {
-        this.half_sweep(b, x, 0, k == 0);
-        this.half_sweep(b, x, 1, false);
+    for s in 0..sweeps {
+        this.half_sweep(m, v, 0, s == 0);
+        this.half_sweep(m, v, 1, false);
     }
-    let mut r = std::mem::take(&mut this.r);
-    this.residual(b, x, &mut r);
-    let next = &mut rest[0];
-    let (mut cb, mut cx) = (std::mem::take(&mut next.b), std::mem::take(&mut next.x));
-    restrict(this, &r, next, &mut cb);
-    this.r = r;
-    cycle(rest, &cb, &mut cx, sweeps);
-    let next = &mut rest[0];
-    prolong_add(next, &cx, this, x);
-    (next.b, next.x) = (cb, cx);
+    this.residual(m, v);
+    let (next, cv) = (&levels[k + 1], bufs[k + 1]);
+    restrict(m, this, v, next, cv);
+    cycle(m, levels, bufs, k + 1, sweeps);
+    prolong_add(m, next, cv, this, v);
     for _ in 0..sweeps {
-        this.half_sweep(b, x, 1, false);
-        this.half_sweep(b, x, 0, false);
+        this.half_sweep(m, v, 1, false);
+        this.half_sweep(m, v, 0, false);
     }
 }
 
-/// `cb = Pᵀ r` on the coarse fluid cells: fine cells `2I − 1 ..= 2I + 2`
-/// a side with weights ¼ ¾ ¾ ¼.
-fn restrict(fine: &Level, r: &[f32], coarse: &Level, cb: &mut [f32]) {
+/// `b = Pᵀ r` on the coarse fluid cells (the fine level's `r` into the
+/// coarse one's `b`): fine cells `2I − 1 ..= 2I + 2` a side with weights
+/// ¼ ¾ ¾ ¼.
+fn restrict(m: Option<&Member<'_>>, fine: &Level, fv: Bufs, coarse: &Level, cv: Bufs) {
     let fw = fine.w;
-    let ptr = Shared(cb.as_mut_ptr());
-    for_rows(coarse.cells(), coarse.rows, |jj| {
-        let p = &ptr;
+    for_rows(m, coarse.cells(), coarse.rows, |jj| {
         let (lo, hi) = coarse.span[jj];
+        // SAFETY: the fine `r` is not written in this pass.
+        let r = unsafe { view(fv.r(), fv.len()) };
         for ii in lo as usize..hi as usize {
             let c = coarse.at(ii, jj);
             // Fine (2ii − 1, 2jj − 1) is padded (2ii, 2jj): in range.
@@ -351,21 +421,22 @@ fn restrict(fine: &Level, r: &[f32], coarse: &Level, cb: &mut [f32]) {
                 0.25 * (row[0] + row[3]) + 0.75 * (row[1] + row[2])
             };
             let s = 0.25 * (tap(0) + tap(3)) + 0.75 * (tap(1) + tap(2));
-            // SAFETY: row `jj`'s cells are written by this task only.
-            unsafe { *p.0.add(c) = coarse.m[c] * s };
+            // SAFETY: row `jj`'s cells are written by this chunk only.
+            unsafe { *cv.b().add(c) = coarse.m[c] * s };
         }
     });
 }
 
-/// `x += P cx` on the fine fluid cells: each takes ¾ of its parent and ¼
-/// of the parent's neighbour on its side, per axis (`cx` is 0 off the
-/// coarse fluid and in the padding).
-fn prolong_add(coarse: &Level, cx: &[f32], fine: &Level, x: &mut [f32]) {
+/// `x += P cx` on the fine fluid cells (the coarse level's `x` added to
+/// the fine one's): each takes ¾ of its parent and ¼ of the parent's
+/// neighbour on its side, per axis (`cx` is 0 off the coarse fluid and in
+/// the padding).
+fn prolong_add(m: Option<&Member<'_>>, coarse: &Level, cv: Bufs, fine: &Level, fv: Bufs) {
     let cw = coarse.w;
-    let ptr = Shared(x.as_mut_ptr());
-    for_rows(fine.cells(), fine.rows, |j| {
-        let p = &ptr;
+    for_rows(m, fine.cells(), fine.rows, |j| {
         let (lo, hi) = fine.span[j];
+        // SAFETY: the coarse `x` is not written in this pass.
+        let cx = unsafe { view(cv.x(), cv.len()) };
         // Padded coarse rows of the parent and of its neighbour on j's side.
         let (pj, oj) = (j / 2 + 1, if j % 2 == 0 { j / 2 } else { j / 2 + 2 });
         for i in lo as usize..hi as usize {
@@ -373,8 +444,8 @@ fn prolong_add(coarse: &Level, cx: &[f32], fine: &Level, x: &mut [f32]) {
             let (a, b) = (&cx[pj * cw..], &cx[oj * cw..]);
             let s = 0.75 * (0.75 * a[pi] + 0.25 * a[oi]) + 0.25 * (0.75 * b[pi] + 0.25 * b[oi]);
             let c = fine.at(i, j);
-            // SAFETY: row `j`'s cells are written by this task only.
-            unsafe { *p.0.add(c) += fine.m[c] * s };
+            // SAFETY: row `j`'s cells are written by this chunk only.
+            unsafe { *fv.x().add(c) += fine.m[c] * s };
         }
     });
 }

@@ -139,7 +139,11 @@ mod tests {
         pool.install(|| {
             run(|m| {
                 for step in 0..50 {
-                    let (src, dst) = if step % 2 == 0 { (&pa, &pb) } else { (&pb, &pa) };
+                    let (src, dst) = if step % 2 == 0 {
+                        (&pa, &pb)
+                    } else {
+                        (&pb, &pa)
+                    };
                     m.pass(chunks, |k| {
                         let len = n.div_ceil(chunks);
                         for i in k * len..((k + 1) * len).min(n) {
@@ -185,7 +189,11 @@ mod tests {
                 assert_eq!(hits.load(Ordering::Relaxed), 1);
                 continue;
             }
-            assert_eq!(chained(threads, chunks), serial, "{threads} threads, {chunks} chunks");
+            assert_eq!(
+                chained(threads, chunks),
+                serial,
+                "{threads} threads, {chunks} chunks"
+            );
         }
     }
 

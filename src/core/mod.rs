@@ -27,6 +27,7 @@
 //! | [`lbm`] | the D2Q9 lattice Boltzmann solver: Navier–Stokes and shallow water |
 
 pub mod boundary;
+pub mod crew;
 pub mod emitter;
 pub mod error;
 pub mod flip;
@@ -38,7 +39,6 @@ pub mod lanes;
 pub mod lbm;
 pub mod limits;
 pub mod neighbour_list;
-pub mod crew;
 pub mod par;
 pub mod particles;
 pub mod solver;

@@ -1,6 +1,6 @@
 //! The `advection` stage: particles move through the grid velocity (Euler,
-//! RK2, RK3) plus the volume correction's displacement, then continuous
-//! collision with the walls and the round container.
+//! RK2, RK3) plus the volume correction's displacement and the separation's
+//! push, then continuous collision with the walls and the round container.
 
 use super::FlipSolver;
 use super::params::{Advection, Container};
@@ -12,7 +12,8 @@ const MAX_PARTS: u32 = 8;
 
 impl FlipSolver {
     /// Moves the particles through the grid velocity, plus the correction's
-    /// displacement (at most half a cell) when it is on.
+    /// displacement (at most half a cell) when it is on and the separation's
+    /// push on an update's first substep.
     pub(super) fn advection(&mut self, dt: f32) {
         if self.params.density_correction {
             self.advect_k::<true>(dt);
@@ -36,6 +37,8 @@ impl FlipSolver {
         for part in 0..parts {
             if part == 0 {
                 self.advect_part::<SHIFT>(h, dt);
+                // The separation's push is taken once, with the first part.
+                self.volume.sep.clear();
             } else {
                 self.transfer.k1_ready = false;
                 self.advect_part::<false>(h, dt);
@@ -50,6 +53,10 @@ impl FlipSolver {
         let ready = self.transfer.k1_ready;
         self.transfer.k1_ready = false;
         let (grid, k1s, sd) = (&self.grid, &self.cells.sv, &self.volume.sd);
+        // The separation's push (an update's first substep; cleared after
+        // the first part).
+        let sep = &self.volume.sep;
+        let push = sep.len() == self.particles.len();
         let target = |i: usize, x0: Vec2| {
             let dt = h;
             let k1 = if ready { k1s[i] } else { grid.velocity_at(x0) };
@@ -65,7 +72,8 @@ impl FlipSolver {
                     x0 + (k1 * (2.0 / 9.0) + k2 * (1.0 / 3.0) + k3 * (4.0 / 9.0)) * dt
                 }
             };
-            if SHIFT { x + sd[i] } else { x }
+            let x = if SHIFT { x + sd[i] } else { x };
+            if push { x + sep[i] } else { x }
         };
         // Continuous collision with the walls, then the container.
         let (walls, container, skin) = (&self.boundaries, self.params.container, self.skin());

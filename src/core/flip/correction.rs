@@ -28,6 +28,9 @@ pub(super) struct VolumeCorrection {
     pub(super) dv: Vec<f32>,
     /// The displacement per particle (set by `g2p`, used by the advection).
     pub(super) sd: Vec<glam::Vec2>,
+    /// The separation's push per particle (set on an update's first
+    /// substep, taken by its advection; empty otherwise).
+    pub(super) sep: Vec<glam::Vec2>,
     /// Weight of a cell at rest and what a full face / corner neighbour adds.
     pub(super) rest_weight: f32,
     pub(super) ghost_face: f32,
@@ -46,6 +49,7 @@ impl VolumeCorrection {
             du: Vec::new(),
             dv: Vec::new(),
             sd: Vec::new(),
+            sep: Vec::new(),
             rest_weight,
             ghost_face,
             ghost_corner,
@@ -83,7 +87,7 @@ impl VolumeCorrection {
         });
     }
 
-    /// Bytes held by the correction's grid buffers (`sd` is per particle).
+    /// Bytes held by the correction's grid buffers (`sd` and `sep` are per particle).
     pub(super) fn memory_bytes(&self) -> usize {
         self.psi.capacity() * 8
             + (self.weight.capacity()

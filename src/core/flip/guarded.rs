@@ -1,7 +1,8 @@
 //! The update under the guard: `step` saves the particles, runs the
-//! substeps (CFL-bounded, at least one), measures, separates and reseeds
-//! once, and on a blow-up hands the update to [`guard::recover`] (restore,
-//! replay with probes between the stages, redo at more substeps or bound).
+//! substeps (CFL-bounded, at least one; the first also measures the
+//! volume, separates and reseeds), measures the energies, and on a
+//! blow-up hands the update to [`guard::recover`] (restore, replay with
+//! probes between the stages, redo at more substeps or bound).
 
 use super::{FlipSolver, FlipStage};
 use crate::core::error::ParamError;
@@ -87,6 +88,7 @@ impl Guarded for FlipSolver {
         self.stats.nonfinite_removed = self.snapshot.counter;
         self.pressure.phi.fill(0.0);
         self.volume.psi.fill(0.0);
+        self.volume.sep.clear();
         self.transfer.k1_ready = false;
     }
 
@@ -113,15 +115,16 @@ impl Guarded for FlipSolver {
         // The fastest particle's acceleration over the last substep: where a
         // collapse or an impact builds pressure, more than gravity's.
         let mut accel = 0.0f32;
+        let mut fastest = 0.0f32;
         while steps.remaining() {
             let sub = steps.next(self.stable_dt(vmax, accel));
             self.boundaries.set_substep(sub.from, sub.to, sub.dt);
             self.probe.substep = n;
             self.probe.dt = sub.dt;
-            self.substep(sub.dt);
+            self.substep(sub.dt, n == 0);
             steps.take(&sub);
             let before = vmax;
-            let fastest = self.max_particle_speed();
+            fastest = self.max_particle_speed();
             vmax = fastest.max(wall);
             accel = ((vmax - before) / sub.dt).max(0.0);
             max_cfl = max_cfl.max(self.stats.advection_cfl);
@@ -136,23 +139,19 @@ impl Guarded for FlipSolver {
                 break;
             }
         }
-        // What the last substep left non-finite, before the measurement's sort drops it.
+        // What the last substep left non-finite (the next sort drops it).
         if tripped.is_none() {
             tripped = guard::check(&self.particles, &[], f32::INFINITY);
         }
+        self.stats.max_speed = fastest;
         if !(stop && tripped.is_some()) {
             self.boundaries.set_substep(0.0, 1.0, 0.0);
-            self.timed(FlipStage::Measure, Self::measure);
-            // On the measurement's fresh sort.
-            if p.separation > 0.0 {
-                self.timed(FlipStage::Separation, Self::separation);
-            }
-            // Once per update, on the measurement's fresh sort.
-            if p.reseed {
-                self.timed(FlipStage::Reseed, Self::reseed);
-            }
-            if tripped.is_none() {
-                tripped = guard::check(&self.particles, &[], limit);
+            self.timed(FlipStage::Measure, Self::measure_energies);
+            if p.separation > 0.0 && p.separation_iterations > 1 {
+                self.timed(FlipStage::Separation, Self::separation_rounds);
+                if tripped.is_none() {
+                    tripped = guard::check(&self.particles, &[], limit);
+                }
             }
         }
         self.stats.substeps_capped = steps.capped();
@@ -180,6 +179,7 @@ impl Guarded for FlipSolver {
         self.stats.substeps = self.result.counter as u32;
         self.pressure.phi.fill(0.0);
         self.volume.psi.fill(0.0);
+        self.volume.sep.clear();
         self.transfer.k1_ready = false;
     }
 

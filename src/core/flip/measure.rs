@@ -1,29 +1,32 @@
-//! The once-per-update stages: `measure` (fluid volume, energies, speeds on a
-//! fresh sort) and `reseed` (particles move from crowded cells into empty
-//! interior ones; the count is conserved).
+//! The once-per-update stages but separation: `measure` (the fluid volume
+//! on the first substep's sort, energies at the end) and `reseed`
+//! (particles move from crowded cells into empty interior ones on the
+//! first substep's sort, which stays valid; the count is conserved).
 
 use super::grid::kind_at;
-use super::{AIR, FLUID, FlipSolver, SOLID};
+use super::{AIR, FLUID, FlipSolver};
 use crate::core::par;
 use glam::Vec2;
-use rayon::prelude::*;
 
 impl FlipSolver {
-    /// Moves particles from cells holding more than twice the seeding count
+    /// On the update's first substep's fresh sort and classification:
+    /// moves particles from cells holding more than twice the seeding count
     /// into interior fluid cells holding less than half of it (serial, in
-    /// cell order: deterministic). The count is conserved.
+    /// cell order: deterministic), each to the end of its new cell's range
+    /// so the sort stays valid. The count is conserved, and so are the
+    /// cell kinds (both cells hold fluid before and after).
     pub(super) fn reseed(&mut self) {
         let ppc = self.params.particles_per_cell as usize;
         let (nx, ny, out) = (self.grid.nx, self.grid.ny, self.grid.outside);
         let kind = &self.grid.kind;
         let start = &self.cells.start;
         let count = |c: usize| (start[c + 1] - start[c]) as usize;
-        let mut donors: Vec<usize> = Vec::new(); // sorted particle indices to move
+        let mut donors: Vec<(usize, usize)> = Vec::new(); // (cell, how many to give)
         let mut need: Vec<(usize, usize)> = Vec::new(); // (cell, how many)
         for c in 0..nx * ny {
             let n = count(c);
             if kind[c] == FLUID && n > 2 * ppc {
-                donors.extend(start[c] as usize + 2 * ppc..start[c + 1] as usize);
+                donors.push((c, n - 2 * ppc));
             }
             if kind[c] == FLUID && n < ppc.div_ceil(2) {
                 let (i, j) = ((c % nx) as isize, (c / nx) as isize);
@@ -34,15 +37,16 @@ impl FlipSolver {
                 }
             }
         }
-        let mut di = 0;
+        let mut donors = donors
+            .into_iter()
+            .flat_map(|(c, k)| std::iter::repeat_n(c, k));
         let mut moved = 0u32;
         'outer: for (c, k) in need {
             let (i, j) = (c % nx, c / nx);
             for m in 0..k {
-                let Some(&p) = donors.get(di) else {
+                let Some(from) = donors.next() else {
                     break 'outer;
                 };
-                di += 1;
                 // A deterministic spot in the cell (hashed from cell and slot).
                 let r = hash2(c as u32, m as u32);
                 let x = self.grid.origin
@@ -50,39 +54,38 @@ impl FlipSolver {
                 if !self.free(x) {
                     continue;
                 }
+                // The donor cell's last particle.
+                let p = self.cells.start[from + 1] as usize - 1;
                 self.particles.pos[p] = x;
                 self.particles.vel[p] = self.grid.velocity_at(x);
                 if !self.transfer.cx.is_empty() {
                     self.transfer.cx[p] = Vec2::ZERO;
                     self.transfer.cy[p] = Vec2::ZERO;
                 }
+                self.relocate(p, from, c);
                 moved += 1;
             }
         }
         self.stats.reseeded += moved;
     }
 
-    pub(super) fn measure(&mut self) {
-        self.sort();
-        // Fluid cells from this sort (solids as classified).
-        let start = &self.cells.start;
-        self.grid
-            .kind
-            .par_iter_mut()
-            .with_min_len(4096)
-            .enumerate()
-            .for_each(|(c, k)| {
-                if *k != SOLID {
-                    *k = if start[c + 1] > start[c] { FLUID } else { AIR };
-                }
-            });
-        self.cell_weights();
+    /// The fluid volume from the cell weights of this substep's sort (the
+    /// update's first substep: the state the last update left).
+    pub(super) fn measure_volume(&mut self) {
+        if !self.params.density_correction {
+            // Else the correction has just computed them.
+            self.cell_weights();
+        }
         let (w, rest) = (&self.volume.weight, self.volume.rest_weight as f64);
         let h2 = (self.grid.h * self.grid.h) as f64;
         let volume = par::sum(w.len(), |c| (w[c] as f64 / rest).min(1.0)) * h2;
         self.stats.volume = volume;
         let v0 = *self.initial_volume.get_or_insert(volume);
         self.stats.volume_drift = if v0 > 0.0 { volume / v0 - 1.0 } else { 0.0 };
+    }
+
+    /// Kinetic and potential energy at the update's end.
+    pub(super) fn measure_energies(&mut self) {
         let m = self.particle_mass() as f64;
         let (pos, vel, g) = (
             &self.particles.pos,
@@ -92,7 +95,6 @@ impl FlipSolver {
         self.stats.kinetic_energy =
             0.5 * m * par::sum(vel.len(), |i| vel[i].length_squared() as f64);
         self.stats.potential_energy = -m * par::sum(pos.len(), |i| g.dot(pos[i]) as f64);
-        self.stats.max_speed = self.max_particle_speed();
     }
 }
 

@@ -1,22 +1,27 @@
 //! The FLIP solver: particles carry the fluid, a staggered (MAC) grid makes
 //! it incompressible.
 //!
-//! Each substep, in order (the [`FlipStage`]s):
+//! Each substep, in order (the [`FlipStage`]s; the update's first substep
+//! also runs the three marked *first*, on its sort: the state the last
+//! update left):
 //!
 //! | stage | what it does |
 //! |---|---|
 //! | `sort` | counting sort of the particles by cell (cell ranges are contiguous) |
 //! | `classify` | cells become solid (box, container, colliders with their velocity), fluid (hold a particle) or air |
-//! | `correction` | volume preservation: a second Poisson solve on the particle density (of the last advection's positions) gives displacements out of over-dense cells, applied with this substep's advection |
+//! | `reseed` | *first*: particles move from crowded cells into empty interior ones (count conserved; each moved within the sort, which stays valid) |
+//! | `separation` | *first*: particles closer than the seeding spacing pushed apart (half the overlap each), the push taken by this substep's advection (further rounds at the update's end) |
+//! | `correction` | volume preservation: a second Poisson solve on the particle density gives displacements out of over-dense cells, applied with this substep's advection |
+//! | `measure` | *first*: the fluid volume (the correction's cell weights); at the update's end, the energies |
 //! | `p2g` | face velocities averaged from nearby particles (linear or quadratic B-spline; APIC adds the affine term), extrapolated two faces out, kept as the FLIP reference |
 //! | `forces` | gravity and the pointer push; solid faces take the solid's velocity |
 //! | `viscosity` | implicit diffusion (Jacobi), skipped when ν = 0 |
-//! | `projection` | pressure Poisson solve (Jacobi, red-black SOR or MIC(0)-PCG), free surface `p = 0`, velocity update, divergence measured |
+//! | `projection` | pressure Poisson solve (Jacobi, red-black SOR, MIC(0)-PCG or multigrid-PCG), free surface `p = 0`, velocity update, divergence measured |
 //! | `g2p` | PIC/FLIP blend or APIC (velocity + affine matrix) |
-//! | `advection` | RK1/2/3 through the grid velocity plus the correction's displacement, then continuous collision with the walls and the container |
-//! | `measure` | once per update: fluid volume, kinetic energy, speeds |
-//! | `separation` | once per update: particles closer than the seeding spacing pushed apart (half the overlap each), walls and container respected |
-//! | `reseed` | once per update: particles move from crowded cells into empty interior ones (count conserved) |
+//! | `advection` | RK1/2/3 through the grid velocity plus the correction's displacement and the separation's push, then continuous collision with the walls and the container |
+//!
+//! One sort serves a whole substep: nothing moves a particle across cells
+//! between the sort and the advection.
 //!
 //! Every parallel loop writes only its own elements: rows of faces or cells,
 //! particles, or bands of rows that sum the particles within reach in sorted
@@ -66,8 +71,14 @@ crate::stages! {
         Sort = "sort",
         /// Solid, fluid and air cells.
         Classify = "classify",
+        /// Particles moved from crowded into empty cells, once per update.
+        Reseed = "reseed",
+        /// Overlapping particles pushed apart, once per update.
+        Separation = "separation",
         /// Volume preservation from the particle density.
         Correction = "correction",
+        /// Volume once per update, energies at its end.
+        Measure = "measure",
         /// Particle velocities onto the faces.
         P2g = "p2g",
         /// Gravity, the pointer push, solid faces.
@@ -80,12 +91,6 @@ crate::stages! {
         G2p = "g2p",
         /// Particle motion and wall collisions.
         Advection = "advection",
-        /// Volume, energy and speeds, once per update.
-        Measure = "measure",
-        /// Overlapping particles pushed apart, once per update.
-        Separation = "separation",
-        /// Particles moved from crowded into empty cells, once per update.
-        Reseed = "reseed",
     }
 }
 
@@ -141,9 +146,11 @@ pub struct FlipStats {
     /// Fluid cells at the last substep.
     pub fluid_cells: usize,
     /// Fluid volume (m² per metre of depth): the area covered by particles
-    /// at no more than their rest density.
+    /// at no more than their rest density, measured on the update's first
+    /// substep (so the state the last update left).
     pub volume: f64,
-    /// `volume / initial volume − 1`.
+    /// `volume / initial volume − 1`, the initial volume measured before
+    /// the first update that followed the last spawn.
     pub volume_drift: f64,
     /// Kinetic energy (J per metre of depth).
     pub kinetic_energy: f64,
@@ -327,7 +334,8 @@ impl FlipSolver {
             + (self.transfer.cx.capacity()
                 + self.transfer.cy.capacity()
                 + self.cells.sv.capacity()
-                + self.volume.sd.capacity())
+                + self.volume.sd.capacity()
+                + self.volume.sep.capacity())
                 * 8
             + self.snapshot.memory_bytes()
             + self.result.memory_bytes()
@@ -418,14 +426,25 @@ impl FlipSolver {
     }
 
     /// One substep of length `dt`: the stages in order, each timed once.
-    pub fn substep(&mut self, dt: f32) {
+    /// The `first` of an update also measures the volume, separates and
+    /// reseeds, on its sort (the state the last update left).
+    pub fn substep(&mut self, dt: f32, first: bool) {
         let p = self.params;
         self.timed(FlipStage::Sort, Self::sort);
         // The cells change: the Poisson operator is built anew this substep.
         self.pressure.ready = false;
         self.timed(FlipStage::Classify, |s| s.classify(dt));
+        if first && p.reseed {
+            self.timed(FlipStage::Reseed, Self::reseed);
+        }
+        if first && p.separation > 0.0 {
+            self.timed(FlipStage::Separation, Self::separation);
+        }
         if p.density_correction {
             self.timed(FlipStage::Correction, Self::correction);
+        }
+        if first {
+            self.timed(FlipStage::Measure, Self::measure_volume);
         }
         self.timed(FlipStage::P2g, Self::p2g);
         self.timed(FlipStage::Forces, |s| s.forces(dt));

@@ -3,8 +3,11 @@
 //! Ten Minute Physics FLIP), so clusters do not hide volume and the
 //! particle density stays even. A gather over the sorted cells: each
 //! particle sums its own push from the old positions (bit-identical for
-//! any thread count); walls and the container then take the move as they
-//! take an advection.
+//! any thread count). The first round runs on the update's first
+//! substep's sort and moves the particles with that substep's advection
+//! (walls and the container take it as they take the advection), so the
+//! sort serves the whole substep; further rounds run at the update's end,
+//! each on a fresh sort.
 
 use super::FlipSolver;
 use super::advection::contain;
@@ -60,19 +63,33 @@ fn push_of(s: &mut Vec2, p: Vec2, i: usize, hits: &[u32], pos: &[Vec2], d0: f32)
 }
 
 impl FlipSolver {
-    /// `separation_iterations` rounds of push, the first on the
-    /// measurement's sort, each further one on a fresh sort.
+    /// The first round of the push, on the update's first substep's sort:
+    /// kept per particle for that substep's advection (as the correction's
+    /// displacement), which takes it through the walls.
     pub(super) fn separation(&mut self) {
         let d0 = self.params.separation * self.particle_spacing();
-        for round in 0..self.params.separation_iterations {
-            if round > 0 {
-                self.sort();
-            }
-            self.separate_once(d0);
-        }
+        let mut push = std::mem::take(&mut self.volume.sep);
+        self.pushes(d0, &mut push);
+        self.volume.sep = push;
     }
 
-    fn separate_once(&mut self, d0: f32) {
+    /// The further `separation_iterations − 1` rounds at the update's end,
+    /// each on a fresh sort and moving the particles at once.
+    pub(super) fn separation_rounds(&mut self) {
+        let d0 = self.params.separation * self.particle_spacing();
+        let mut push = std::mem::take(&mut self.volume.sep);
+        for _ in 1..self.params.separation_iterations {
+            self.sort();
+            self.pushes(d0, &mut push);
+            self.push_through_walls(&push);
+        }
+        push.clear();
+        self.volume.sep = push;
+    }
+
+    /// Each sorted particle's push (half the overlap with each neighbour
+    /// closer than `d0`), from the current positions.
+    fn pushes(&self, d0: f32, push: &mut Vec<Vec2>) {
         let (nx, ny, origin, inv) = (
             self.grid.nx,
             self.grid.ny,
@@ -82,7 +99,6 @@ impl FlipSolver {
         let (start, pos) = (&self.cells.start, &self.particles.pos);
         let n = self.cells.alive;
         let d2 = d0 * d0;
-        let push = &mut self.cells.sv;
         push.resize(n, Vec2::ZERO);
         push.par_iter_mut()
             .with_min_len(512)
@@ -134,10 +150,15 @@ impl FlipSolver {
                 push_of(&mut s, p, i, &hits[..n_hits], pos, d0);
                 *out = s;
             });
+    }
+
+    /// Moves the particles by `push`; walls and the container take the
+    /// move as they take an advection.
+    fn push_through_walls(&mut self, push: &[Vec2]) {
+        let n = push.len();
         let (walls, container, skin) = (&self.boundaries, self.params.container, self.skin());
         let dt = self.stats.last_dt.max(f32::MIN_POSITIVE);
         let parts = &mut self.particles;
-        let push = &self.cells.sv;
         parts.pos[..n]
             .par_iter_mut()
             .zip(parts.vel[..n].par_iter_mut())

@@ -104,4 +104,37 @@ impl FlipSolver {
             permute(order, alive, &mut self.transfer.cy, &mut self.cells.sv);
         }
     }
+
+    /// Moves sorted particle `p` of cell `from` to the end of cell `to`'s
+    /// range: a rotation by one of the particle arrays between the two, and
+    /// the starts in between shifted, so the sort stays valid (a handful of
+    /// moves cost far less than a new sort).
+    pub(super) fn relocate(&mut self, p: usize, from: usize, to: usize) {
+        let start = &mut self.cells.start;
+        let (lo, hi, left) = if from < to {
+            start[from + 1..=to].iter_mut().for_each(|s| *s -= 1);
+            (p, start[to + 1] as usize - 1, true)
+        } else if from > to {
+            start[to + 1..=from].iter_mut().for_each(|s| *s += 1);
+            (start[to + 1] as usize - 1, p, false)
+        } else {
+            return;
+        };
+        fn turn<T>(v: &mut [T], lo: usize, hi: usize, left: bool) {
+            if v.is_empty() {
+                return;
+            }
+            if left {
+                v[lo..=hi].rotate_left(1);
+            } else {
+                v[lo..=hi].rotate_right(1);
+            }
+        }
+        let parts = &mut self.particles;
+        turn(&mut parts.pos, lo, hi, left);
+        turn(&mut parts.vel, lo, hi, left);
+        turn(&mut parts.id, lo, hi, left);
+        turn(&mut self.transfer.cx, lo, hi, left);
+        turn(&mut self.transfer.cy, lo, hi, left);
+    }
 }

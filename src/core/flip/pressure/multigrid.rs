@@ -313,7 +313,9 @@ impl Multigrid {
             for_rows(m, l0.cells(), l0.rows, |j| {
                 let (lo, hi) = (l0.span[j].0 as usize, l0.span[j].1 as usize);
                 // SAFETY: row `j` of level 0's `b` is written by this chunk only.
-                let b = unsafe { std::slice::from_raw_parts_mut(v0.b().add((j + 1) * w + 1 + lo), hi - lo) };
+                let b = unsafe {
+                    std::slice::from_raw_parts_mut(v0.b().add((j + 1) * w + 1 + lo), hi - lo)
+                };
                 for (o, &v) in b.iter_mut().zip(&r[j * nx + lo..][..hi - lo]) {
                     *o = v as f32;
                 }
@@ -374,10 +376,10 @@ fn coarsen(fine: &[u8], fx: usize, fy: usize, out: &mut Vec<u8>, nx: usize, ny: 
 /// Once the levels are small, the rest of the cycle is one serial pass.
 fn cycle(m: Option<&Member<'_>>, levels: &[Level], bufs: &[Bufs], k: usize, sweeps: u32) {
     let (this, v) = (&levels[k], bufs[k]);
-    if let Some(crew) = m {
-        if this.cells() < SERIAL_CELLS {
-            return crew.single(|| cycle(None, levels, bufs, k, sweeps));
-        }
+    if let Some(crew) = m
+        && this.cells() < SERIAL_CELLS
+    {
+        return crew.single(|| cycle(None, levels, bufs, k, sweeps));
     }
     // From x = 0: the first red half-sweep reads no neighbour.
     if k + 1 == levels.len() {

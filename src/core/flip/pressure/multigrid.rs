@@ -62,17 +62,29 @@ pub(crate) struct Multigrid {
 /// Runs `f(j)` for the interior rows `[lo, hi)`: on the crew `m` in bands
 /// of rows when the level is large, else as one serial pass (or inline, off
 /// the crew).
-fn for_rows(m: Option<&Member<'_>>, cells: usize, (lo, hi): (usize, usize), f: impl Fn(usize)) {
+fn for_rows(m: Option<&Member<'_>>, cells: usize, rows: (usize, usize), f: impl Fn(usize)) {
+    for_chunks(m, cells, rows, |a, b| (a..b).for_each(&f));
+}
+
+/// Runs `f(a, b)` for consecutive row chunks `[a, b)` covering `[lo, hi)`:
+/// on the crew `m` in bands when the level is large (chunks run at once),
+/// else as one chunk in one serial pass (or inline, off the crew).
+fn for_chunks(
+    m: Option<&Member<'_>>,
+    cells: usize,
+    (lo, hi): (usize, usize),
+    f: impl Fn(usize, usize),
+) {
     let Some(m) = m else {
-        return (lo..hi).for_each(f);
+        return f(lo, hi);
     };
     let rows = crate::core::par::task_len(hi - lo, ROWS_PER_TASK);
     if cells < SERIAL_CELLS || rows >= hi - lo {
-        m.single(|| (lo..hi).for_each(&f));
+        m.single(|| f(lo, hi));
     } else {
         m.pass((hi - lo).div_ceil(rows), |t| {
             let a = lo + t * rows;
-            (a..(a + rows).min(hi)).for_each(&f)
+            f(a, (a + rows).min(hi))
         });
     }
 }
@@ -227,28 +239,92 @@ impl Level {
     /// `from_zero`: as if the other colour were 0 (the cycle's first sweep,
     /// so `x` needs no clearing: every span cell is written before it is read).
     fn half_sweep(&self, m: Option<&Member<'_>>, v: Bufs, colour: usize, from_zero: bool) {
-        let w = self.w;
-        for_rows(m, self.cells(), self.rows, |j| {
-            let (lo, hi) = (self.span[j].0 as usize, self.span[j].1 as usize);
-            let base = self.at(0, j);
-            let mut c = base + lo + (lo + j + colour) % 2;
-            // SAFETY: `b` is not written in this pass.
-            let b = unsafe { view(v.b(), v.len()) };
-            while c < base + hi {
-                // SAFETY: this half-sweep writes only cells of one colour, each
-                // in one chunk's row, and reads only the other colour.
-                unsafe {
-                    let x = v.x();
-                    let s = if from_zero {
-                        0.0
-                    } else {
-                        *x.add(c - 1) + *x.add(c + 1) + *x.add(c - w) + *x.add(c + w)
-                    };
-                    *x.add(c) = (b[c] + s) * self.inv[c];
+        let (lo, hi) = self.rows;
+        for_chunks(m, self.cells(), self.rows, |a, b| {
+            for j in a..b {
+                // A chunk's edge row next to another chunk: its neighbour
+                // row's cells of this colour may be written meanwhile, so it
+                // reads the other colour only.
+                if (j == a && a > lo) || (j + 1 == b && b < hi) {
+                    self.sweep_row_strided(v, j, colour, from_zero);
+                } else {
+                    self.sweep_row(v, j, colour, from_zero);
                 }
-                c += 2;
             }
         });
+    }
+
+    /// Row `j` of a half-sweep, cell by cell of the colour.
+    fn sweep_row_strided(&self, v: Bufs, j: usize, colour: usize, from_zero: bool) {
+        let w = self.w;
+        let (lo, hi) = (self.span[j].0 as usize, self.span[j].1 as usize);
+        let base = self.at(0, j);
+        let mut c = base + lo + (lo + j + colour) % 2;
+        // SAFETY: `b` is not written in this pass.
+        let b = unsafe { view(v.b(), v.len()) };
+        while c < base + hi {
+            // SAFETY: this half-sweep writes only cells of one colour, each
+            // in one chunk's row, and reads only the other colour.
+            unsafe {
+                let x = v.x();
+                let s = if from_zero {
+                    0.0
+                } else {
+                    *x.add(c - 1) + *x.add(c + 1) + *x.add(c - w) + *x.add(c + w)
+                };
+                *x.add(c) = (b[c] + s) * self.inv[c];
+            }
+            c += 2;
+        }
+    }
+
+    /// Row `j` of a half-sweep in blocks: the update computed for every
+    /// cell of the block (contiguous, so it vectorises), then stored on the
+    /// colour's cells only; the same sums in the same order as
+    /// [`Self::sweep_row_strided`]. Only for a row whose neighbour rows no
+    /// other chunk writes (it reads their cells of both colours).
+    fn sweep_row(&self, v: Bufs, j: usize, colour: usize, from_zero: bool) {
+        const BLOCK: usize = 64;
+        let w = self.w;
+        let (lo, hi) = (self.span[j].0 as usize, self.span[j].1 as usize);
+        let base = self.at(0, j);
+        // SAFETY: `b` is not written in this pass.
+        let b = unsafe { view(v.b(), v.len()) };
+        let mut t = [0.0f32; BLOCK];
+        let mut k0 = lo;
+        while k0 < hi {
+            let n = (hi - k0).min(BLOCK);
+            let c0 = base + k0;
+            let (bc, inv) = (&b[c0..][..n], &self.inv[c0..][..n]);
+            if from_zero {
+                for k in 0..n {
+                    t[k] = (bc[k] + 0.0) * inv[k];
+                }
+            } else {
+                // SAFETY: rows j − 1 ..= j + 1 are this chunk's, written by
+                // this task only, and not while these slices live.
+                let (xl, xr, xd, xu) = unsafe {
+                    let x = v.x() as *const f32;
+                    (
+                        std::slice::from_raw_parts(x.add(c0 - 1), n),
+                        std::slice::from_raw_parts(x.add(c0 + 1), n),
+                        std::slice::from_raw_parts(x.add(c0 - w), n),
+                        std::slice::from_raw_parts(x.add(c0 + w), n),
+                    )
+                };
+                for k in 0..n {
+                    let s = xl[k] + xr[k] + xd[k] + xu[k];
+                    t[k] = (bc[k] + s) * inv[k];
+                }
+            }
+            let mut k = (k0 + j + colour) % 2;
+            while k < n {
+                // SAFETY: as above; the colour's cells of row `j`.
+                unsafe { *v.x().add(c0 + k) = t[k] };
+                k += 2;
+            }
+            k0 += n;
+        }
     }
 }
 

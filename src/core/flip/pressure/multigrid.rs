@@ -510,20 +510,40 @@ fn restrict(m: Option<&Member<'_>>, fine: &Level, fv: Bufs, coarse: &Level, cv: 
 /// neighbour on its side, per axis (`cx` is 0 off the coarse fluid and in
 /// the padding).
 fn prolong_add(m: Option<&Member<'_>>, coarse: &Level, cv: Bufs, fine: &Level, fv: Bufs) {
+    const PAIRS: usize = 32;
     let cw = coarse.w;
     for_rows(m, fine.cells(), fine.rows, |j| {
-        let (lo, hi) = fine.span[j];
+        let (lo, hi) = (fine.span[j].0 as usize, fine.span[j].1 as usize);
         // SAFETY: the coarse `x` is not written in this pass.
         let cx = unsafe { view(cv.x(), cv.len()) };
         // Padded coarse rows of the parent and of its neighbour on j's side.
         let (pj, oj) = (j / 2 + 1, if j % 2 == 0 { j / 2 } else { j / 2 + 2 });
-        for i in lo as usize..hi as usize {
-            let (pi, oi) = (i / 2 + 1, if i % 2 == 0 { i / 2 } else { i / 2 + 2 });
-            let (a, b) = (&cx[pj * cw..], &cx[oj * cw..]);
-            let s = 0.75 * (0.75 * a[pi] + 0.25 * a[oi]) + 0.25 * (0.75 * b[pi] + 0.25 * b[oi]);
-            let c = fine.at(i, j);
-            // SAFETY: row `j`'s cells are written by this chunk only.
-            unsafe { *fv.x().add(c) += fine.m[c] * s };
+        let (a, b) = (&cx[pj * cw..], &cx[oj * cw..]);
+        // Fine columns by pairs (2k, 2k + 1): the parent column is k + 1
+        // for both, the neighbour k (even) or k + 2 (odd), so each half is
+        // a contiguous loop (it vectorises), with the sums of the per-cell
+        // form in the same order.
+        let (mut even, mut odd) = ([0.0f32; PAIRS], [0.0f32; PAIRS]);
+        let mut k0 = lo / 2;
+        while 2 * k0 < hi {
+            let n = (hi.div_ceil(2) - k0).min(PAIRS);
+            let (ap, bp) = (&a[k0 + 1..][..n], &b[k0 + 1..][..n]);
+            let (al, bl) = (&a[k0..][..n], &b[k0..][..n]);
+            let (ar, br) = (&a[k0 + 2..][..n], &b[k0 + 2..][..n]);
+            for t in 0..n {
+                even[t] = 0.75 * (0.75 * ap[t] + 0.25 * al[t]) + 0.25 * (0.75 * bp[t] + 0.25 * bl[t]);
+                odd[t] = 0.75 * (0.75 * ap[t] + 0.25 * ar[t]) + 0.25 * (0.75 * bp[t] + 0.25 * br[t]);
+            }
+            for t in 0..n {
+                for (i, s) in [(2 * (k0 + t), even[t]), (2 * (k0 + t) + 1, odd[t])] {
+                    if (lo..hi).contains(&i) {
+                        let c = fine.at(i, j);
+                        // SAFETY: row `j`'s cells are written by this chunk only.
+                        unsafe { *fv.x().add(c) += fine.m[c] * s };
+                    }
+                }
+            }
+            k0 += n;
         }
     });
 }

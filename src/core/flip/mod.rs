@@ -339,7 +339,11 @@ impl FlipSolver {
                 * 8
             + self.snapshot.memory_bytes()
             + self.result.memory_bytes()
-            + (self.cells.of.capacity() + self.cells.order.capacity() + self.cells.su.capacity())
+            + (self.cells.of.capacity()
+                + self.cells.order.capacity()
+                + self.cells.su.capacity()
+                + self.cells.xs.capacity()
+                + self.cells.ys.capacity())
                 * 4
     }
 

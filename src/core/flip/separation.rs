@@ -69,6 +69,7 @@ impl FlipSolver {
     pub(super) fn separation(&mut self) {
         let d0 = self.params.separation * self.particle_spacing();
         let mut push = std::mem::take(&mut self.volume.sep);
+        self.split_positions();
         self.pushes(d0, &mut push);
         self.volume.sep = push;
     }
@@ -80,11 +81,29 @@ impl FlipSolver {
         let mut push = std::mem::take(&mut self.volume.sep);
         for _ in 1..self.params.separation_iterations {
             self.sort();
+            self.split_positions();
             self.pushes(d0, &mut push);
             self.push_through_walls(&push);
         }
         push.clear();
         self.volume.sep = push;
+    }
+
+    /// The sorted positions as rows of x and of y, padded by a chunk: the
+    /// candidate test loads four of each at once.
+    fn split_positions(&mut self) {
+        let n = self.cells.alive;
+        let (xs, ys, pos) = (&mut self.cells.xs, &mut self.cells.ys, &self.particles.pos);
+        xs.resize(n + LANES, 0.0);
+        ys.resize(n + LANES, 0.0);
+        xs[n..].fill(f32::INFINITY);
+        ys[n..].fill(f32::INFINITY);
+        xs[..n]
+            .par_iter_mut()
+            .zip(ys[..n].par_iter_mut())
+            .zip(pos[..n].par_iter())
+            .with_min_len(4096)
+            .for_each(|((x, y), p)| (*x, *y) = (p.x, p.y));
     }
 
     /// Each sorted particle's push (half the overlap with each neighbour
@@ -97,6 +116,7 @@ impl FlipSolver {
             1.0 / self.grid.h,
         );
         let (start, pos) = (&self.cells.start, &self.particles.pos);
+        let (xs, ys) = (&self.cells.xs, &self.cells.ys);
         let n = self.cells.alive;
         let d2 = d0 * d0;
         push.resize(n, Vec2::ZERO);
@@ -121,21 +141,20 @@ impl FlipSolver {
                 let mut s = Vec2::ZERO;
                 let (px, py, r2) = (f32x4::splat(p.x), f32x4::splat(p.y), f32x4::splat(d2));
                 for j in c..=e {
-                    let first = start[j * nx + a] as usize;
-                    let row = &pos[first..start[j * nx + b + 1] as usize];
-                    for (t, q) in row.chunks(LANES).enumerate() {
-                        let k0 = first + t * LANES;
-                        let mut qx = [p.x; LANES];
-                        let mut qy = [p.y; LANES];
-                        for (l, q) in q.iter().enumerate() {
-                            (qx[l], qy[l]) = (q.x, q.y);
-                        }
-                        let (dx, dy) = (px - f32x4::from(qx), py - f32x4::from(qy));
+                    let (first, end) = (start[j * nx + a] as usize, start[j * nx + b + 1] as usize);
+                    for k0 in (first..end).step_by(LANES) {
+                        // Lanes past the row's end read the next particles
+                        // (or the padding) and are masked off.
+                        let len = (end - k0).min(LANES);
+                        let load = |v: &[f32]| {
+                            f32x4::from(<[f32; LANES]>::try_from(&v[k0..k0 + LANES]).unwrap())
+                        };
+                        let (dx, dy) = (px - load(xs), py - load(ys));
                         // As `(p - q).length_squared() < d2`: x² + y², in that order.
                         let near = (dx * dx + dy * dy).cmp_lt(r2).move_mask() as usize;
                         let me = i.wrapping_sub(k0);
                         let own = ((me < LANES) as usize) << (me & (LANES - 1));
-                        let m = near & ((1 << q.len()) - 1) & !own;
+                        let m = near & ((1 << len) - 1) & !own;
                         let (lanes, count) = &COMPACT[m];
                         for (h, &l) in hits[n_hits..n_hits + LANES].iter_mut().zip(lanes) {
                             *h = k0 as u32 + l;

@@ -20,6 +20,9 @@ pub(super) struct CellIndex {
     /// particle's grid velocity (the advection's first stage).
     pub(super) sv: Vec<Vec2>,
     pub(super) su: Vec<u32>,
+    /// The sorted positions' x and y (the separation's packed loads).
+    pub(super) xs: Vec<f32>,
+    pub(super) ys: Vec<f32>,
     /// Particles kept by the last sort.
     pub(super) alive: usize,
 }
@@ -34,6 +37,8 @@ impl CellIndex {
             sorter: CellSort::default(),
             sv: Vec::new(),
             su: Vec::new(),
+            xs: Vec::new(),
+            ys: Vec::new(),
             alive: 0,
         }
     }

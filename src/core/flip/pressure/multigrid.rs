@@ -531,8 +531,10 @@ fn prolong_add(m: Option<&Member<'_>>, coarse: &Level, cv: Bufs, fine: &Level, f
             let (al, bl) = (&a[k0..][..n], &b[k0..][..n]);
             let (ar, br) = (&a[k0 + 2..][..n], &b[k0 + 2..][..n]);
             for t in 0..n {
-                even[t] = 0.75 * (0.75 * ap[t] + 0.25 * al[t]) + 0.25 * (0.75 * bp[t] + 0.25 * bl[t]);
-                odd[t] = 0.75 * (0.75 * ap[t] + 0.25 * ar[t]) + 0.25 * (0.75 * bp[t] + 0.25 * br[t]);
+                even[t] =
+                    0.75 * (0.75 * ap[t] + 0.25 * al[t]) + 0.25 * (0.75 * bp[t] + 0.25 * bl[t]);
+                odd[t] =
+                    0.75 * (0.75 * ap[t] + 0.25 * ar[t]) + 0.25 * (0.75 * bp[t] + 0.25 * br[t]);
             }
             for t in 0..n {
                 for (i, s) in [(2 * (k0 + t), even[t]), (2 * (k0 + t) + 1, odd[t])] {

@@ -547,6 +547,65 @@ mod tests {
     }
 
     #[test]
+    fn reseeding_keeps_the_sort_valid() {
+        // A full tank with one crowded cell and two interior cells left
+        // with one particle each: the reseeding must fill them from the
+        // crowd, conserve the particles and their ids, and leave every
+        // particle inside the range its cell's start gives (the substep's
+        // transfers read it).
+        let b = Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::new(1.0, 1.0)));
+        let p = FlipParams {
+            cell_size: 0.1,
+            ..Default::default()
+        };
+        let mut s = FlipSolver::new(p, b).unwrap();
+        s.fill_rect(Vec2::ZERO, Vec2::new(1.0, 0.8), Vec2::ZERO);
+        let (nx, h) = (s.grid.nx, s.grid.h);
+        let ppc = s.params.particles_per_cell as usize;
+        let cell_of = |x: Vec2| ((x.y / h) as usize) * nx + (x.x / h) as usize;
+        let (crowd, sparse) = (3 * nx + 6, [2 * nx + 2, 4 * nx + 4]);
+        // Spots spread over the crowded cell.
+        let spot = |k: usize| Vec2::new(6.1 + 0.2 * (k % 4) as f32, 3.1 + 0.05 * k as f32) * h;
+        let mut moved = 0;
+        let mut kept = [false; 2];
+        for k in 0..s.particles.len() {
+            let c = cell_of(s.particles.pos[k]);
+            if let Some(e) = sparse.iter().position(|&e| e == c) {
+                if std::mem::replace(&mut kept[e], true) {
+                    s.particles.pos[k] = spot(moved);
+                    moved += 1;
+                }
+            }
+        }
+        for k in 0..6 {
+            s.spawn(spot(moved + k), Vec2::ZERO);
+        }
+        let n = s.particles.len();
+        s.sort();
+        s.classify(0.01);
+        let count = |s: &FlipSolver, c: usize| (s.cells.start[c + 1] - s.cells.start[c]) as usize;
+        assert_eq!(count(&s, crowd), ppc + moved + 6);
+        assert!(sparse.iter().all(|&c| count(&s, c) == 1));
+        s.reseed();
+        assert_eq!(s.stats.reseeded as usize, 2 * (ppc - 1));
+        assert!(sparse.iter().all(|&c| count(&s, c) == ppc));
+        assert_eq!(count(&s, crowd), ppc + 6);
+        assert_eq!(s.particles.len(), n);
+        let mut ids = s.particles.id.clone();
+        ids.sort_unstable();
+        assert!(ids.iter().enumerate().all(|(k, &id)| k as u32 == id), "ids");
+        for c in 0..nx * s.grid.ny {
+            for k in s.cells.start[c] as usize..s.cells.start[c + 1] as usize {
+                assert_eq!(
+                    cell_of(s.particles.pos[k]),
+                    c,
+                    "particle {k} off its cell's range"
+                );
+            }
+        }
+    }
+
+    #[test]
     fn pcg_reaches_tolerance_on_a_column() {
         let b = Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::new(1.0, 1.0)));
         let mut s = FlipSolver::new(FlipParams::default(), b).unwrap();

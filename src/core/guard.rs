@@ -115,9 +115,10 @@ pub fn finite_speed(parts: &Particles) -> (f32, usize) {
     let n = parts.len();
     let (bad, speed) = par::count_max(n, |i| {
         let ok = pos[i].is_finite() && vel[i].is_finite();
-        (!ok, if ok { vel[i].length() } else { 0.0 })
+        (!ok, if ok { vel[i].length_squared() } else { 0.0 })
     });
-    (speed, bad)
+    // The root of the largest square (sqrt is monotonic): one per pass.
+    (speed.sqrt(), bad)
 }
 
 /// The per-stage check of a replay.
@@ -156,7 +157,7 @@ impl Probe {
             return;
         }
         let pos = &parts.pos;
-        let speed = par::max(pos.len(), |i| (pos[i] - prev[i]).length()) / self.dt;
+        let speed = par::max(pos.len(), |i| (pos[i] - prev[i]).length_squared()).sqrt() / self.dt;
         if speed > self.limit {
             let limit = self.limit;
             self.first = Some((stage, self.substep, BadValue::Speed { speed, limit }));
@@ -189,11 +190,13 @@ pub fn check(parts: &Particles, fields: &[&[f32]], limit: f32) -> Option<BadValu
     let (count, speed) = par::count_max(n, |i| {
         let bad = !(pos[i].is_finite() && vel[i].is_finite())
             || fields.iter().any(|f| f.len() == n && !f[i].is_finite());
-        (bad, if bad { 0.0 } else { vel[i].length() })
+        (bad, if bad { 0.0 } else { vel[i].length_squared() })
     });
     if count > 0 {
         return Some(BadValue::NonFinite { count });
     }
+    // The root of the largest square (sqrt is monotonic): one per pass.
+    let speed = speed.sqrt();
     (speed > limit).then_some(BadValue::Speed { speed, limit })
 }
 

@@ -478,7 +478,9 @@ impl FlipSolver {
 
     fn max_particle_speed(&self) -> f32 {
         let v = &self.particles.vel;
-        par::max(v.len(), |i| v[i].length())
+        // The square root of the largest square (sqrt is monotonic): one
+        // root per pass, not per particle.
+        par::max(v.len(), |i| v[i].length_squared()).sqrt()
     }
 
     fn classify(&mut self, dt: f32) {

@@ -335,7 +335,8 @@ impl SphSolver {
     /// Largest particle speed.
     fn max_speed(&self) -> f32 {
         let vel = &self.particles.vel;
-        par::max(vel.len(), |i| vel[i].length())
+        // The square root of the largest square: one root per pass.
+        par::max(vel.len(), |i| vel[i].length_squared()).sqrt()
     }
 
     /// Largest stable substep for particles no faster than `vmax`: the CFL

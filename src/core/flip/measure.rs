@@ -1,6 +1,6 @@
 //! The once-per-update stages but separation: `measure` (the fluid volume
 //! on the first substep's sort, energies at the end) and `reseed`
-//! (particles move from crowded cells into empty interior ones on the
+//! (particles move from crowded cells into sparse interior ones on the
 //! first substep's sort, which stays valid; the count is conserved).
 
 use super::grid::kind_at;

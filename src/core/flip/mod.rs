@@ -9,7 +9,7 @@
 //! |---|---|
 //! | `sort` | counting sort of the particles by cell (cell ranges are contiguous) |
 //! | `classify` | cells become solid (box, container, colliders with their velocity), fluid (hold a particle) or air |
-//! | `reseed` | *first*: particles move from crowded cells into empty interior ones (count conserved; each moved within the sort, which stays valid) |
+//! | `reseed` | *first*: particles move from cells above twice the seeding count into interior fluid cells below half of it (count conserved; each moved within the sort, which stays valid) |
 //! | `separation` | *first*: particles closer than the seeding spacing pushed apart (half the overlap each), the push taken by this substep's advection (further rounds at the update's end) |
 //! | `correction` | volume preservation: a second Poisson solve on the particle density gives displacements out of over-dense cells, applied with this substep's advection |
 //! | `measure` | *first*: the fluid volume (the correction's cell weights); at the update's end, the energies |
@@ -71,7 +71,7 @@ crate::stages! {
         Sort = "sort",
         /// Solid, fluid and air cells.
         Classify = "classify",
-        /// Particles moved from crowded into empty cells, once per update.
+        /// Particles moved from crowded into sparse cells, once per update.
         Reseed = "reseed",
         /// Overlapping particles pushed apart, once per update.
         Separation = "separation",

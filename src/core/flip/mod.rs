@@ -572,11 +572,11 @@ mod tests {
         let mut kept = [false; 2];
         for k in 0..s.particles.len() {
             let c = cell_of(s.particles.pos[k]);
-            if let Some(e) = sparse.iter().position(|&e| e == c) {
-                if std::mem::replace(&mut kept[e], true) {
-                    s.particles.pos[k] = spot(moved);
-                    moved += 1;
-                }
+            if let Some(e) = sparse.iter().position(|&e| e == c)
+                && std::mem::replace(&mut kept[e], true)
+            {
+                s.particles.pos[k] = spot(moved);
+                moved += 1;
             }
         }
         for k in 0..6 {

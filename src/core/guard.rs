@@ -111,14 +111,23 @@ pub fn speed_limit(gravity: Vec2, l: f32, inflow: f32, wall_speed: f32, h: f32, 
 
 /// Largest finite speed, and how many velocities or positions are not finite.
 pub fn finite_speed(parts: &Particles) -> (f32, usize) {
-    let (pos, vel) = (&parts.pos, &parts.vel);
+    let (bad, speed) = scan(parts, &[]);
+    (speed, bad)
+}
+
+/// How many particles hold a non-finite position, velocity or value of
+/// `fields` (those as long as the particles), and the largest speed of the
+/// others, in one pass.
+fn scan(parts: &Particles, fields: &[&[f32]]) -> (usize, f32) {
     let n = parts.len();
-    let (bad, speed) = par::count_max(n, |i| {
-        let ok = pos[i].is_finite() && vel[i].is_finite();
-        (!ok, if ok { vel[i].length_squared() } else { 0.0 })
+    let (pos, vel) = (&parts.pos, &parts.vel);
+    let (bad, speed2) = par::count_max(n, |i| {
+        let bad = !(pos[i].is_finite() && vel[i].is_finite())
+            || fields.iter().any(|f| f.len() == n && !f[i].is_finite());
+        (bad, if bad { 0.0 } else { vel[i].length_squared() })
     });
     // The root of the largest square (sqrt is monotonic): one per pass.
-    (speed.sqrt(), bad)
+    (bad, speed2.sqrt())
 }
 
 /// The per-stage check of a replay.
@@ -184,19 +193,10 @@ pub fn trip(nonfinite: u64, fastest: f32, limit: f32) -> Option<BadValue> {
 
 /// Non-finite values first, then the speed limit.
 pub fn check(parts: &Particles, fields: &[&[f32]], limit: f32) -> Option<BadValue> {
-    let n = parts.len();
-    let (pos, vel) = (&parts.pos, &parts.vel);
-    // One pass: the speed is only read when every value is finite.
-    let (count, speed) = par::count_max(n, |i| {
-        let bad = !(pos[i].is_finite() && vel[i].is_finite())
-            || fields.iter().any(|f| f.len() == n && !f[i].is_finite());
-        (bad, if bad { 0.0 } else { vel[i].length_squared() })
-    });
+    let (count, speed) = scan(parts, fields);
     if count > 0 {
         return Some(BadValue::NonFinite { count });
     }
-    // The root of the largest square (sqrt is monotonic): one per pass.
-    let speed = speed.sqrt();
     (speed > limit).then_some(BadValue::Speed { speed, limit })
 }
 

@@ -117,6 +117,12 @@ pub fn max(n: usize, f: impl Fn(usize) -> f32 + Sync + Send) -> f32 {
         .reduce(|| 0.0, f32::max)
 }
 
+/// Largest length of the vectors (0 for none): the square root of the
+/// largest square (sqrt is monotonic), one root per pass.
+pub fn max_norm(v: &[glam::Vec2]) -> f32 {
+    max(v.len(), |i| v[i].length_squared()).sqrt()
+}
+
 /// How many `i` in `0..n` have `f(i).0`, and the maximum of `f(i).1` (0
 /// for an empty range), in one pass. Count and max are order-independent.
 pub fn count_max(n: usize, f: impl Fn(usize) -> (bool, f32) + Sync + Send) -> (usize, f32) {

@@ -477,10 +477,7 @@ impl FlipSolver {
     }
 
     fn max_particle_speed(&self) -> f32 {
-        let v = &self.particles.vel;
-        // The square root of the largest square (sqrt is monotonic): one
-        // root per pass, not per particle.
-        par::max(v.len(), |i| v[i].length_squared()).sqrt()
+        par::max_norm(&self.particles.vel)
     }
 
     fn classify(&mut self, dt: f32) {

@@ -89,15 +89,13 @@ impl FlipSolver {
         self.volume.sep = push;
     }
 
-    /// The sorted positions as rows of x and of y, padded by a chunk: the
-    /// candidate test loads four of each at once.
+    /// The sorted positions as rows of x and of y, padded by a chunk (its
+    /// lanes are masked off): the candidate test loads four of each at once.
     fn split_positions(&mut self) {
         let n = self.cells.alive;
         let (xs, ys, pos) = (&mut self.cells.xs, &mut self.cells.ys, &self.particles.pos);
         xs.resize(n + LANES, 0.0);
         ys.resize(n + LANES, 0.0);
-        xs[n..].fill(f32::INFINITY);
-        ys[n..].fill(f32::INFINITY);
         xs[..n]
             .par_iter_mut()
             .zip(ys[..n].par_iter_mut())

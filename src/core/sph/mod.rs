@@ -334,9 +334,7 @@ impl SphSolver {
 
     /// Largest particle speed.
     fn max_speed(&self) -> f32 {
-        let vel = &self.particles.vel;
-        // The square root of the largest square: one root per pass.
-        par::max(vel.len(), |i| vel[i].length_squared()).sqrt()
+        par::max_norm(&self.particles.vel)
     }
 
     /// Largest stable substep for particles no faster than `vmax`: the CFL

@@ -55,6 +55,9 @@ struct Level {
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Multigrid {
     levels: Vec<Level>,
+    /// The levels' vectors as the crew shares them (refreshed by every
+    /// [`Multigrid::apply`]; kept so a V-cycle allocates nothing).
+    bufs: Vec<Bufs>,
     /// Red-black sweeps before and after each coarse correction.
     pub sweeps: u32,
 }
@@ -91,7 +94,7 @@ fn for_chunks(
 
 /// A level's vectors as raw pointers: the crew's members share them, each
 /// pass writing disjoint elements of one and reading others.
-#[derive(Clone, Copy)]
+#[derive(Debug, Clone, Copy)]
 struct Bufs {
     b: *mut f32,
     x: *mut f32,
@@ -379,7 +382,9 @@ impl Multigrid {
     /// passes run on one [`crew`] (a fork-join each would cost about what
     /// a fine pass computes).
     pub fn apply(&mut self, r: &[f64], z: &mut [f64]) {
-        let bufs: Vec<Bufs> = self.levels.iter_mut().map(Level::bufs).collect();
+        let mut bufs = std::mem::take(&mut self.bufs);
+        bufs.clear();
+        bufs.extend(self.levels.iter_mut().map(Level::bufs));
         let (levels, sweeps) = (&self.levels, self.sweeps.max(1));
         let (l0, v0) = (&levels[0], bufs[0]);
         let (nx, w) = (l0.nx, l0.w);
@@ -413,6 +418,7 @@ impl Multigrid {
                 }
             });
         });
+        self.bufs = bufs;
     }
 }
 

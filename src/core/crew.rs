@@ -11,9 +11,52 @@
 //! can finish the work and a busy pool cannot deadlock the crew. Each chunk
 //! writes only its own elements, so results do not depend on who runs which
 //! chunk (bit-identical for any thread count).
+//!
+//! A caller with independent work (the FLIP separation beside the grid
+//! stages) registers it with [`with_side_work`]: waiting members then run
+//! its pieces instead of spinning, until none is left.
 
 use std::cell::Cell;
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+
+/// Independent work a waiting member does instead of spinning (see
+/// [`with_side_work`]): runs one short piece, `false` once none is left.
+pub type SideWork<'a> = &'a (dyn Fn() -> bool + Sync);
+
+/// The side work registered on this thread, lifetime erased: valid while
+/// its [`with_side_work`] runs, which outlives every crew started inside.
+#[derive(Clone, Copy)]
+struct SidePtr(*const (dyn Fn() -> bool + Sync + 'static));
+// SAFETY: it points to a `Sync` closure, called only while it lives.
+unsafe impl Send for SidePtr {}
+unsafe impl Sync for SidePtr {}
+
+thread_local! {
+    static SIDE: Cell<Option<SidePtr>> = const { Cell::new(None) };
+}
+
+/// Runs `f`; the members of every crew that `f` starts on this thread run
+/// pieces of `work` while they wait for a pass, instead of spinning (the
+/// idle time of serial and short passes goes to independent work).
+pub fn with_side_work<R>(work: SideWork<'_>, f: impl FnOnce() -> R) -> R {
+    // SAFETY: only the lifetime is erased; the pointer is cleared below
+    // (also on unwind) before `work` can die, and crews started in `f`
+    // finish within it.
+    let ptr = SidePtr(unsafe {
+        std::mem::transmute::<
+            *const (dyn Fn() -> bool + Sync + '_),
+            *const (dyn Fn() -> bool + Sync + 'static),
+        >(work)
+    });
+    struct Restore(Option<SidePtr>);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            SIDE.set(self.0);
+        }
+    }
+    let _restore = Restore(SIDE.replace(Some(ptr)));
+    f()
+}
 
 /// The crew's shared progress.
 struct Progress {
@@ -25,6 +68,10 @@ struct Progress {
     passed: AtomicUsize,
     /// The caller has returned: late members do nothing.
     over: AtomicBool,
+    /// Work for waiting members (the caller's [`with_side_work`]).
+    side: Option<SidePtr>,
+    /// The side work is done.
+    side_done: AtomicBool,
 }
 
 /// One member's view of the crew: the index of its next pass.
@@ -43,6 +90,8 @@ pub fn run(f: impl Fn(&Member<'_>) + Sync) {
         done: AtomicUsize::new(0),
         passed: AtomicUsize::new(0),
         over: AtomicBool::new(false),
+        side: SIDE.get(),
+        side_done: AtomicBool::new(false),
     };
     let member = || Member {
         progress: &progress,
@@ -103,6 +152,15 @@ impl Member<'_> {
         }
         let mut spins = 0u32;
         while pr.passed.load(Ordering::Acquire) <= p {
+            if let Some(side) = pr.side
+                && !pr.side_done.load(Ordering::Relaxed)
+            {
+                // SAFETY: `with_side_work` outlives this crew.
+                if !unsafe { (*side.0)() } {
+                    pr.side_done.store(true, Ordering::Relaxed);
+                }
+                continue;
+            }
             // A member holding a chunk may be descheduled: after a while,
             // give the core away rather than spin through its time slice.
             if spins < 1 << 12 {
@@ -128,6 +186,11 @@ mod tests {
     /// A chain of passes where each reads the whole previous one: any
     /// missing wait or lost write changes the result.
     fn chained(threads: usize, chunks: usize) -> Vec<u64> {
+        chained_beside(threads, chunks, &|| false)
+    }
+
+    /// [`chained`] with `side` as the waiting members' side work.
+    fn chained_beside(threads: usize, chunks: usize, side: SideWork<'_>) -> Vec<u64> {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .build()
@@ -137,28 +200,31 @@ mod tests {
         let mut b = vec![0u64; n];
         let (pa, pb) = (Ptr(a.as_mut_ptr()), Ptr(b.as_mut_ptr()));
         pool.install(|| {
-            run(|m| {
-                for step in 0..50 {
-                    let (src, dst) = if step % 2 == 0 {
-                        (&pa, &pb)
-                    } else {
-                        (&pb, &pa)
-                    };
-                    m.pass(chunks, |k| {
-                        let len = n.div_ceil(chunks);
-                        for i in k * len..((k + 1) * len).min(n) {
-                            // SAFETY: this pass writes `dst[i]` from one chunk
-                            // only and reads only `src`.
-                            unsafe {
-                                let s = std::slice::from_raw_parts(src.0, n);
-                                *dst.0.add(i) =
-                                    (s[i] + s[(i * 7 + step) % n]).wrapping_mul(31) % 1_000_003;
+            with_side_work(side, || {
+                run(|m| {
+                    for step in 0..50 {
+                        let (src, dst) = if step % 2 == 0 {
+                            (&pa, &pb)
+                        } else {
+                            (&pb, &pa)
+                        };
+                        m.pass(chunks, |k| {
+                            let len = n.div_ceil(chunks);
+                            for i in k * len..((k + 1) * len).min(n) {
+                                // SAFETY: this pass writes `dst[i]` from one chunk
+                                // only and reads only `src`.
+                                unsafe {
+                                    let s = std::slice::from_raw_parts(src.0, n);
+                                    *dst.0.add(i) =
+                                        (s[i] + s[(i * 7 + step) % n]).wrapping_mul(31) % 1_000_003;
+                                }
                             }
-                        }
-                    });
-                    m.single(|| unsafe { *dst.0 += 1 });
-                }
-            })
+                        });
+                        m.single(|| unsafe { *dst.0 += 1 });
+                    }
+                })
+            });
+            assert!(SIDE.get().is_none(), "the side work outlived its scope");
         });
         a
     }
@@ -227,5 +293,29 @@ mod tests {
             )
         });
         assert_eq!(sum.load(Ordering::Relaxed), 20 * 10);
+    }
+
+    #[test]
+    fn side_work_runs_each_piece_once_and_leaves_the_passes_intact() {
+        let serial = chained(1, 1);
+        for (threads, chunks) in [(1, 3), (2, 1), (2, 5), (3, 64)] {
+            let pieces: Vec<AtomicUsize> = (0..5000).map(|_| AtomicUsize::new(0)).collect();
+            let next = AtomicUsize::new(0);
+            let one = || {
+                let k = next.fetch_add(1, Ordering::Relaxed);
+                if let Some(p) = pieces.get(k) {
+                    p.fetch_add(1, Ordering::Relaxed);
+                }
+                k + 1 < pieces.len()
+            };
+            let out = chained_beside(threads, chunks, &one);
+            // What the members left, the owner finishes (as the separation does).
+            while one() {}
+            assert_eq!(out, serial, "{threads} threads, {chunks} chunks");
+            assert!(
+                pieces.iter().all(|p| p.load(Ordering::Relaxed) == 1),
+                "{threads} threads, {chunks} chunks: a piece ran twice or never"
+            );
+        }
     }
 }

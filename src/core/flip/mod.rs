@@ -61,6 +61,7 @@ use grid::{MacGrid, kind_at, rows_mut};
 use projection::Projection;
 use rayon::prelude::*;
 use sort::CellIndex;
+use std::time::Instant;
 use transfer::TransferState;
 
 crate::stages! {
@@ -343,7 +344,8 @@ impl FlipSolver {
                 + self.cells.order.capacity()
                 + self.cells.su.capacity()
                 + self.cells.xs.capacity()
-                + self.cells.ys.capacity())
+                + self.cells.ys.capacity()
+                + self.cells.sep_start.capacity())
                 * 4
     }
 
@@ -442,8 +444,25 @@ impl FlipSolver {
             self.timed(FlipStage::Reseed, Self::reseed);
         }
         if first && p.separation > 0.0 {
-            self.timed(FlipStage::Separation, Self::separation);
+            // The separation runs beside the grid stages (it reads only the
+            // sorted positions; only the advection takes its push), filling
+            // the threads the solves leave idle. Its row is what it adds to
+            // the substep: its buffers' fill and the wait after the grid stages.
+            let t = Instant::now();
+            let mut sep = self.separation_take();
+            let took = t.elapsed() + sep.pushes_beside(|| self.grid_stages(dt, first));
+            self.separation_give(sep);
+            self.timers.add(FlipStage::Separation, took);
+            self.after_stage(FlipStage::Separation);
+        } else {
+            self.grid_stages(dt, first);
         }
+        self.timed(FlipStage::Advection, |s| s.advection(dt));
+    }
+
+    /// The substep's stages from the volume correction to `g2p`.
+    fn grid_stages(&mut self, dt: f32, first: bool) {
+        let p = self.params;
         if p.density_correction {
             self.timed(FlipStage::Correction, Self::correction);
         }
@@ -457,7 +476,6 @@ impl FlipSolver {
         }
         self.timed(FlipStage::Projection, |s| s.projection(dt));
         self.timed(FlipStage::G2p, |s| s.g2p(dt));
-        self.timed(FlipStage::Advection, |s| s.advection(dt));
     }
 
     /// Largest substep with `(v + a dt) dt ≤ cfl h`, `a` the larger of twice

@@ -23,6 +23,8 @@ pub(super) struct CellIndex {
     /// The sorted positions' x and y (the separation's packed loads).
     pub(super) xs: Vec<f32>,
     pub(super) ys: Vec<f32>,
+    /// The separation's copy of `start` (it runs beside stages that read this one).
+    pub(super) sep_start: Vec<u32>,
     /// Particles kept by the last sort.
     pub(super) alive: usize,
 }
@@ -39,6 +41,7 @@ impl CellIndex {
             su: Vec::new(),
             xs: Vec::new(),
             ys: Vec::new(),
+            sep_start: Vec::new(),
             alive: 0,
         }
     }

@@ -238,18 +238,18 @@ fn wave_tank_flat(p: FlipParams) -> FlipSolver {
     s
 }
 
-#[test]
-fn standing_wave_period_matches_linear_theory() {
+/// The standing wave's measured period against ω² = g k tanh(kh): the
+/// relative error, from 10 zero crossings of the centre of mass.
+fn wave_period_error(p: FlipParams) -> f64 {
     // Tank L = 1 m, depth H = 0.5 m, mode 1 (k = π/L), amplitude 5 cm (ka = 0.157,
     // the validation setup of `validation-and-limits.md` §5 scaled ×10; its third-order
     // frequency shift is −0.24 %).
-    let (l, depth, a) = (1.0f32, 0.5f32, 0.05f32);
+    let (l, depth) = (1.0f32, 0.5f32);
     let k = std::f32::consts::PI / l;
     let g = 9.81f32;
     let omega = (g * k * (k * depth).tanh()).sqrt();
     let period = 2.0 * std::f32::consts::PI / omega;
-    let mut s = wave_tank(wave_params());
-    let _ = a;
+    let mut s = wave_tank(p);
     let dt = 1.0 / 120.0;
     let mean = l as f64 * 0.5;
     let mut crossings = Vec::new();
@@ -273,19 +273,44 @@ fn standing_wave_period_matches_linear_theory() {
     let measured = (crossings[10] - crossings[0]) / 5.0;
     let err = (measured / period as f64 - 1.0).abs();
     println!(
-        "standing wave: T = {measured:.4} s, theory {period:.4} s (ω² = gk tanh kh), error {:.2}%",
+        "standing wave{}: T = {measured:.4} s, theory {period:.4} s (ω² = gk tanh kh), error {:.2}%",
+        if p.ghost_fluid { " (ghost fluid)" } else { "" },
         err * 100.0
     );
+    err
+}
+
+#[test]
+fn standing_wave_period_matches_linear_theory() {
+    let err = wave_period_error(wave_params());
     assert!(err <= 0.03, "period error {err}");
+}
+
+#[test]
+fn ghost_fluid_surface_holds_the_wave_period_within_1_percent() {
+    // The surface between the cell centres removes the first-order error of
+    // `p = 0` at the air centres (2.85 % on this grid): measured 0.61 %.
+    let p = FlipParams {
+        ghost_fluid: true,
+        ..wave_params()
+    };
+    let err = wave_period_error(p);
+    assert!(err <= 0.01, "period error {err}");
 }
 
 #[test]
 fn tank_at_rest_stays_at_rest() {
     let depth = 0.5f32;
-    for pressure in [FlipPressure::Pcg, FlipPressure::Jacobi] {
+    // With the ghost-fluid surface too: any θ gives a hydrostatic balance.
+    for (pressure, ghost_fluid) in [
+        (FlipPressure::Pcg, false),
+        (FlipPressure::Pcg, true),
+        (FlipPressure::Jacobi, false),
+    ] {
         let p = FlipParams {
             cell_size: 1.0 / 64.0,
             pressure,
+            ghost_fluid,
             jacobi_iterations: 200,
             tolerance: 1e-6,
             ..Default::default()
@@ -298,7 +323,10 @@ fn tank_at_rest_stays_at_rest() {
             s.step(1.0 / 60.0).unwrap();
             worst = worst.max(s.stats.max_speed);
         }
-        println!("{pressure:?}: max speed over 5 s {worst:.2e} m/s (limit {limit:.2e})");
+        println!(
+            "{pressure:?}{}: max speed over 5 s {worst:.2e} m/s (limit {limit:.2e})",
+            if ghost_fluid { " (ghost fluid)" } else { "" }
+        );
         // Jacobi (a fixed sweep count) is reported, not held to the bound.
         if pressure == FlipPressure::Pcg {
             assert!(
@@ -414,31 +442,27 @@ fn run_threads(
     kernel: TransferKernel,
     pressure: FlipPressure,
 ) -> Vec<(u32, Vec2, Vec2)> {
-    run_threads_at(threads, 0.025, 0.0, 90, transfer, kernel, pressure)
+    let p = FlipParams {
+        cell_size: 0.025,
+        transfer,
+        kernel,
+        pressure,
+        ..Default::default()
+    };
+    run_threads_at(threads, 90, p)
 }
 
-fn run_threads_at(
-    threads: usize,
-    cell_size: f32,
-    separation: f32,
-    updates: usize,
-    transfer: Transfer,
-    kernel: TransferKernel,
-    pressure: FlipPressure,
-) -> Vec<(u32, Vec2, Vec2)> {
+/// `updates` of the slosh with a moving ball and the pointer, `p` with a
+/// little viscosity, on `threads` threads.
+fn run_threads_at(threads: usize, updates: usize, p: FlipParams) -> Vec<(u32, Vec2, Vec2)> {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .unwrap();
     pool.install(|| {
         let p = FlipParams {
-            cell_size,
-            separation,
-            transfer,
-            kernel,
-            pressure,
             viscosity: 1e-3,
-            ..Default::default()
+            ..p
         };
         let mut s = slosh(p, 0.5);
         s.boundaries.colliders.push(Collider::new(
@@ -483,19 +507,19 @@ fn assert_same(a: &[(u32, Vec2, Vec2)], b: &[(u32, Vec2, Vec2)]) {
 #[test]
 fn multigrid_and_separation_are_bit_identical_on_one_and_two_threads() {
     // 105 × 105 cells: the fine level's red-black sweeps, residuals and
-    // transfers run in parallel bands; the separation push on ~23k particles.
-    let run = |threads| {
-        run_threads_at(
-            threads,
-            0.0095,
-            1.0,
-            20,
-            Transfer::PicFlip,
-            TransferKernel::Linear,
-            FlipPressure::Multigrid,
-        )
-    };
-    assert_same(&run(1), &run(2));
+    // transfers run in parallel bands; the separation push on ~23k particles;
+    // with and without the ghost-fluid surface.
+    for ghost_fluid in [false, true] {
+        let p = FlipParams {
+            cell_size: 0.0095,
+            separation: 1.0,
+            pressure: FlipPressure::Multigrid,
+            ghost_fluid,
+            ..Default::default()
+        };
+        let run = |threads| run_threads_at(threads, 20, p);
+        assert_same(&run(1), &run(2));
+    }
 }
 
 #[test]

@@ -95,6 +95,7 @@ pub(super) fn controls(ui: &mut egui::Ui, p: &mut FlipParams) {
     ui.horizontal(|ui| {
         ui.checkbox(&mut p.density_correction, "volume correction");
         ui.checkbox(&mut p.reseed, "reseed");
+        ui.checkbox(&mut p.ghost_fluid, "ghost-fluid surface");
     });
     ui.add(egui::Slider::new(&mut p.max_substeps, 1..=64).text("max substeps"));
 }

@@ -210,6 +210,7 @@ impl FlipSolver {
             }
         });
         // The operator of this substep's cells, reused by the projection.
+        self.surface();
         let pr = &mut self.pressure;
         pr.build(&self.grid, &self.params);
         pr.ready = true;

@@ -13,6 +13,7 @@ use glam::Vec2;
 use rayon::prelude::*;
 
 mod cells;
+mod surface;
 pub(super) use cells::{
     extrapolate_layer, face_cells, kind_at, masked_neighbours, rows_mut, zero_outside,
 };
@@ -56,6 +57,11 @@ pub(super) struct MacGrid {
     pub(super) solid_epoch: u64,
     /// The faces touching a solid cell, listed once per set of solids.
     solid_faces: SolidFaces,
+    /// `1/θ` per u and v face (ghost-fluid surface; see `surface.rs`), and
+    /// per cell the operator diagonal's excess; empty: `p = 0` at air centres.
+    pub(super) surface_u: Vec<f64>,
+    pub(super) surface_v: Vec<f64>,
+    pub(super) surface_diag: Vec<f64>,
 }
 
 /// What a cache of solid-only data was made for: the solids' epoch and the
@@ -133,6 +139,9 @@ impl MacGrid {
             solids: Vec::new(),
             solid_epoch: 0,
             solid_faces: SolidFaces::default(),
+            surface_u: Vec::new(),
+            surface_v: Vec::new(),
+            surface_diag: Vec::new(),
         };
         // Solid cells of the container and of the box (cells past the
         // domain's edge when the grid overhangs it).
@@ -156,7 +165,10 @@ impl MacGrid {
             + self.v.capacity()
             + self.u0.capacity()
             + self.v0.capacity()
-            + self.tmp.capacity())
+            + self.tmp.capacity()
+            + self.surface_u.capacity()
+            + self.surface_v.capacity()
+            + self.surface_diag.capacity())
             * 8
             + self.kind.capacity()
             + self.static_solid.capacity()
@@ -510,6 +522,8 @@ impl MacGrid {
         };
         let face = |a: u8, b: u8| a != SOLID && b != SOLID && (a == FLUID || b == FLUID);
         let (ur, vr) = self.face_rows();
+        // The ghost-fluid surface's `1/θ` on fluid–air faces (1 without).
+        let (fu, fv) = (|f| self.surface_at_u(f), |f| self.surface_at_v(f));
         if !velocity {
             zero_outside(u, nx + 1, ur);
             zero_outside(v, nx, vr);
@@ -519,7 +533,11 @@ impl MacGrid {
             for (i, u) in row.iter_mut().enumerate() {
                 let i = i as isize;
                 let active = face(ks(i - 1, j), ks(i, j));
-                let g = if active { ph(i, j) - ph(i - 1, j) } else { 0.0 };
+                let g = if active {
+                    (ph(i, j) - ph(i - 1, j)) * fu(j as usize * (nx + 1) + i as usize)
+                } else {
+                    0.0
+                };
                 if velocity {
                     // x + (−g) is x − g exactly.
                     *u = *u + T::from_f64(-g);
@@ -533,7 +551,11 @@ impl MacGrid {
             for (i, v) in row.iter_mut().enumerate() {
                 let i = i as isize;
                 let active = face(ks(i, j - 1), ks(i, j));
-                let g = if active { ph(i, j) - ph(i, j - 1) } else { 0.0 };
+                let g = if active {
+                    (ph(i, j) - ph(i, j - 1)) * fv(j as usize * nx + i as usize)
+                } else {
+                    0.0
+                };
                 if velocity {
                     *v = *v + T::from_f64(-g);
                 } else {

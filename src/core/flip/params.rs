@@ -113,6 +113,13 @@ pub struct FlipParams {
     /// Red-black Gauss–Seidel sweeps before and after each coarse
     /// correction of the multigrid V-cycle.
     pub multigrid_sweeps: u32,
+    /// Free surface between the cell centres (ghost fluid): `p = 0` where
+    /// the particles' smoothed density falls to ½ on each fluid–air face,
+    /// instead of at the air cell's centre. Second order in the surface
+    /// position (a standing wave's period error at h = 1/64 m: 2.85 → 0.61 %);
+    /// off by default: a violent collapse at one substep per update loses
+    /// more volume with it (see docs/flip.md).
+    pub ghost_fluid: bool,
     /// Kinematic viscosity ν (m²/s); 0 skips the stage.
     pub viscosity: f32,
     /// Jacobi sweeps of the implicit viscosity solve.
@@ -169,6 +176,7 @@ impl Default for FlipParams {
             tolerance: 1e-4,
             max_iterations: 500,
             multigrid_sweeps: 2,
+            ghost_fluid: false,
             viscosity: 0.0,
             viscosity_iterations: 15,
             density_correction: true,

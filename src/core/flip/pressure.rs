@@ -66,10 +66,10 @@ impl PoissonScratch {
     }
 
     /// The multigrid hierarchy for `fine` (whose operator flags are
-    /// `flags`), smoothing with `sweeps` red-black sweeps a side.
-    pub fn build_multigrid(&mut self, fine: &Poisson<'_>, flags: &[u8], sweeps: u32) {
+    /// `flags` and diagonal `dg`), smoothing with `sweeps` red-black sweeps a side.
+    pub fn build_multigrid(&mut self, fine: &Poisson<'_>, flags: &[u8], dg: &[f64], sweeps: u32) {
         self.mg.sweeps = sweeps;
-        self.mg.build(fine, flags);
+        self.mg.build(fine, flags, dg);
     }
 }
 
@@ -159,7 +159,7 @@ impl<T: Real> Weights<T> {
 pub(crate) struct Coefs {
     w64: Weights<f64>,
     w32: Weights<f32>,
-    dg: Vec<f64>,
+    pub(crate) dg: Vec<f64>,
     /// Per row, the columns `[first, last + 1)` holding fluid (empty: 0, 0):
     /// the sweeps skip the air and solid around the fluid. Coefficients
     /// outside the spans are stale and never read.
@@ -179,8 +179,9 @@ impl Coefs {
             + self.tasks.capacity() * 16
     }
 
-    /// From the flags of an `nx`-wide grid.
-    pub fn build(&mut self, flags: &[u8], nx: usize) {
+    /// From the flags of an `nx`-wide grid, plus each cell's diagonal
+    /// excess `extra` (the ghost-fluid surface; empty: none).
+    pub fn build(&mut self, flags: &[u8], nx: usize, extra: &[f64]) {
         let n = flags.len();
         self.w64.resize(n);
         self.w32.resize(n);
@@ -220,6 +221,17 @@ impl Coefs {
                 )
             },
         );
+        if !extra.is_empty() {
+            for (j, &(lo, hi)) in span.iter().enumerate() {
+                for c in j * nx + lo as usize..j * nx + hi as usize {
+                    if extra[c] != 0.0 && flags[c] & SELF != 0 && dg[c] > 0.0 {
+                        dg[c] += extra[c];
+                        w64.inv[c] = 1.0 / dg[c];
+                        w32.inv[c] = (1.0 / dg[c]) as f32;
+                    }
+                }
+            }
+        }
     }
 }
 

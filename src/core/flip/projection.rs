@@ -40,7 +40,24 @@ impl Projection {
 }
 
 impl FlipSolver {
+    /// The ghost-fluid surface factors from this substep's cell weights
+    /// (computed here when the correction is off), or none.
+    pub(super) fn surface(&mut self) {
+        if !self.params.ghost_fluid {
+            self.grid.set_surface(&[], 0.0);
+            return;
+        }
+        if !self.params.density_correction {
+            self.cell_weights();
+        }
+        self.grid
+            .set_surface(&self.volume.weight, self.volume.rest_weight);
+    }
+
     pub(super) fn projection(&mut self, dt: f32) {
+        if !self.pressure.ready {
+            self.surface();
+        }
         let grid = &mut self.grid;
         let pr = &mut self.pressure;
         grid.divergence_into(&mut pr.rhs);
@@ -145,10 +162,14 @@ impl Projection {
             rows: grid.rows,
         };
         fine.flags(&mut self.flags);
-        self.coefs.build(&self.flags, grid.nx);
+        self.coefs.build(&self.flags, grid.nx, &grid.surface_diag);
         if params.pressure == FlipPressure::Multigrid {
-            self.scratch
-                .build_multigrid(&fine, &self.flags, params.multigrid_sweeps);
+            self.scratch.build_multigrid(
+                &fine,
+                &self.flags,
+                &self.coefs.dg,
+                params.multigrid_sweeps,
+            );
         }
     }
 }

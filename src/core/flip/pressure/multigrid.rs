@@ -152,8 +152,9 @@ impl Level {
         (j + 1) * self.w + i + 1
     }
 
-    /// The level's operator from its kinds (`flags`: its operator flags).
-    fn set_operator(&mut self, flags: &[u8]) {
+    /// The level's operator from its kinds (`flags`: its operator flags;
+    /// `dg`: the fine level's diagonal, with the surface's excess).
+    fn set_operator(&mut self, flags: &[u8], dg: Option<&[f64]>) {
         let (nx, ny) = (self.nx, self.ny);
         self.w = nx + 3;
         let len = self.w * (ny + 3);
@@ -173,7 +174,7 @@ impl Level {
             let row = &flags[j * nx..][..nx];
             let (mut lo, mut hi) = (nx, 0);
             for (i, &f) in row.iter().enumerate() {
-                let d = diag(f) as f32;
+                let d = dg.map_or(diag(f), |g| g[j * nx + i]) as f32;
                 if f & SELF != 0 && d > 0.0 {
                     let c = (j + 1) * self.w + i + 1;
                     self.dg[c] = d;
@@ -337,7 +338,7 @@ impl Multigrid {
     }
 
     /// The hierarchy for the fine grid's kinds and operator flags.
-    pub fn build(&mut self, fine: &Poisson<'_>, fine_flags: &[u8]) {
+    pub fn build(&mut self, fine: &Poisson<'_>, fine_flags: &[u8], fine_dg: &[f64]) {
         let mut levels = std::mem::take(&mut self.levels);
         let mut flags = Vec::new();
         let mut n = 0;
@@ -352,7 +353,7 @@ impl Multigrid {
             if n == 0 {
                 l.kind.clear();
                 l.kind.extend_from_slice(fine.kind);
-                l.set_operator(fine_flags);
+                l.set_operator(fine_flags, Some(fine_dg));
             } else {
                 let p = &done[n - 1];
                 coarsen(&p.kind, p.nx, p.ny, &mut l.kind, nx, ny);
@@ -364,7 +365,7 @@ impl Multigrid {
                     rows: (0, ny),
                 }
                 .flags(&mut flags);
-                l.set_operator(&flags);
+                l.set_operator(&flags, None);
             }
             n += 1;
             if (nx <= COARSEST_SIDE && ny <= COARSEST_SIDE) || nx < 4 || ny < 4 {
@@ -590,7 +591,8 @@ mod tests {
             sweeps: 2,
             ..Default::default()
         };
-        mg.build(&tank_poisson(&kind, nx, ny), &flags);
+        let dg: Vec<f64> = flags.iter().map(|&f| diag(f)).collect();
+        mg.build(&tank_poisson(&kind, nx, ny), &flags, &dg);
         let field = |seed: f64| -> Vec<f64> {
             (0..nx * ny)
                 .map(|c| {
@@ -622,9 +624,9 @@ mod tests {
         let (kind, flags) = tank(nx, ny, 21);
         let fine = tank_poisson(&kind, nx, ny);
         let mut coefs = Coefs::default();
-        coefs.build(&flags, nx);
+        coefs.build(&flags, nx, &[]);
         let mut scratch = PoissonScratch::default();
-        scratch.build_multigrid(&fine, &flags, 2);
+        scratch.build_multigrid(&fine, &flags, &coefs.dg, 2);
         let op = Op {
             flags: &flags,
             coefs: &coefs,

@@ -15,7 +15,7 @@ impl Op<'_> {
         precon.resize(flags.len(), 0.0);
         for c in self.fluid_cells() {
             let f = flags[c];
-            let a = diag(f);
+            let a = self.coefs.dg[c];
             if f & SELF == 0 || a == 0.0 {
                 continue;
             }

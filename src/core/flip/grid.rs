@@ -522,8 +522,6 @@ impl MacGrid {
         };
         let face = |a: u8, b: u8| a != SOLID && b != SOLID && (a == FLUID || b == FLUID);
         let (ur, vr) = self.face_rows();
-        // The ghost-fluid surface's `1/θ` on fluid–air faces (1 without).
-        let (fu, fv) = (|f| self.surface_at_u(f), |f| self.surface_at_v(f));
         if !velocity {
             zero_outside(u, nx + 1, ur);
             zero_outside(v, nx, vr);
@@ -534,7 +532,8 @@ impl MacGrid {
                 let i = i as isize;
                 let active = face(ks(i - 1, j), ks(i, j));
                 let g = if active {
-                    (ph(i, j) - ph(i - 1, j)) * fu(j as usize * (nx + 1) + i as usize)
+                    (ph(i, j) - ph(i - 1, j))
+                        * self.surface_at_u(j as usize * (nx + 1) + i as usize)
                 } else {
                     0.0
                 };
@@ -552,7 +551,7 @@ impl MacGrid {
                 let i = i as isize;
                 let active = face(ks(i, j - 1), ks(i, j));
                 let g = if active {
-                    (ph(i, j) - ph(i, j - 1)) * fv(j as usize * nx + i as usize)
+                    (ph(i, j) - ph(i, j - 1)) * self.surface_at_v(j as usize * nx + i as usize)
                 } else {
                     0.0
                 };

@@ -130,8 +130,9 @@ impl<T: Real> Weights<T> {
         }
     }
 
-    /// Fills the cells of every row's span from their flags.
-    fn fill(&mut self, flags: &[u8], nx: usize, span: &[(u32, u32)]) {
+    /// Fills the cells of every row's span from their flags (and diagonal
+    /// excess `extra`, empty for none).
+    fn fill(&mut self, flags: &[u8], nx: usize, span: &[(u32, u32)], extra: &[f64]) {
         for c in span
             .iter()
             .enumerate()
@@ -143,7 +144,10 @@ impl<T: Real> Weights<T> {
             self.wr[c] = bit(1);
             self.wd[c] = bit(2);
             self.wu[c] = bit(3);
-            self.inv[c] = T::from_f64(INV_DIAG[(f >> 4) as usize & 7]);
+            self.inv[c] = T::from_f64(match extra.get(c) {
+                Some(&e) if e != 0.0 => 1.0 / diag_with(f, extra, c),
+                _ => INV_DIAG[(f >> 4) as usize & 7],
+            });
         }
     }
 
@@ -207,31 +211,20 @@ impl Coefs {
             w64, w32, dg, span, ..
         } = self;
         rayon::join(
-            || w64.fill(flags, nx, span),
+            || w64.fill(flags, nx, span, extra),
             || {
                 rayon::join(
-                    || w32.fill(flags, nx, span),
+                    || w32.fill(flags, nx, span, extra),
                     || {
                         for (j, &(lo, hi)) in span.iter().enumerate() {
                             for c in j * nx + lo as usize..j * nx + hi as usize {
-                                dg[c] = diag(flags[c]);
+                                dg[c] = diag_with(flags[c], extra, c);
                             }
                         }
                     },
                 )
             },
         );
-        if !extra.is_empty() {
-            for (j, &(lo, hi)) in span.iter().enumerate() {
-                for c in j * nx + lo as usize..j * nx + hi as usize {
-                    if extra[c] != 0.0 && flags[c] & SELF != 0 && dg[c] > 0.0 {
-                        dg[c] += extra[c];
-                        w64.inv[c] = 1.0 / dg[c];
-                        w32.inv[c] = (1.0 / dg[c]) as f32;
-                    }
-                }
-            }
-        }
     }
 }
 
@@ -308,6 +301,13 @@ const INV_DIAG: [f64; 8] = [0.0, 1.0, 0.5, 1.0 / 3.0, 0.25, 0.0, 0.0, 0.0];
 #[inline(always)]
 fn diag(f: u8) -> f64 {
     ((f >> 4) & 7) as f64
+}
+
+/// The diagonal of cell `c` (flags `f`) plus its excess `extra[c]` (only
+/// fluid cells with an air face have one; `extra` empty: none).
+#[inline(always)]
+fn diag_with(f: u8, extra: &[f64], c: usize) -> f64 {
+    diag(f) + extra.get(c).copied().unwrap_or(0.0)
 }
 
 /// The matrix-free operator over precomputed flags.

@@ -7,7 +7,7 @@
 //! second-order surface position instead of a first-order one.
 
 use super::super::{AIR, FLUID};
-use super::MacGrid;
+use super::{MacGrid, rows_mut};
 use rayon::prelude::*;
 
 /// Smallest `θ` (a surface just past the fluid centre; also sparse surface
@@ -46,42 +46,36 @@ impl MacGrid {
         self.surface_u.resize((nx + 1) * ny, 1.0);
         self.surface_v.resize(nx * (ny + 1), 1.0);
         self.surface_diag.resize(nx * ny, 0.0);
-        self.surface_u
-            .par_chunks_mut(nx + 1)
-            .enumerate()
-            .for_each(|(j, row)| {
-                row[0] = 1.0;
-                row[nx] = 1.0;
-                for (i, f) in row.iter_mut().enumerate().take(nx).skip(1) {
-                    *f = factor(j * nx + i - 1, j * nx + i);
-                }
-            });
-        self.surface_v
-            .par_chunks_mut(nx)
-            .enumerate()
-            .for_each(|(j, row)| {
-                if j == 0 || j == ny {
-                    row.fill(1.0);
-                    return;
-                }
-                for (i, f) in row.iter_mut().enumerate() {
-                    *f = factor((j - 1) * nx + i, j * nx + i);
-                }
-            });
+        // Over the rows the grid passes cover (`gradient_into` and the
+        // operator read no other): what lies beyond is never read.
+        let (ur, vr) = self.face_rows();
+        rows_mut(&mut self.surface_u, nx + 1, ur).for_each(|(j, row)| {
+            row[0] = 1.0;
+            row[nx] = 1.0;
+            for (i, f) in row.iter_mut().enumerate().take(nx).skip(1) {
+                *f = factor(j * nx + i - 1, j * nx + i);
+            }
+        });
+        rows_mut(&mut self.surface_v, nx, vr).for_each(|(j, row)| {
+            if j == 0 || j == ny {
+                row.fill(1.0);
+                return;
+            }
+            for (i, f) in row.iter_mut().enumerate() {
+                *f = factor((j - 1) * nx + i, j * nx + i);
+            }
+        });
         let (su, sv) = (&self.surface_u, &self.surface_v);
-        self.surface_diag
-            .par_chunks_mut(nx)
-            .enumerate()
-            .for_each(|(j, row)| {
-                for (i, d) in row.iter_mut().enumerate() {
-                    *d = if kind[j * nx + i] == FLUID {
-                        let (u, v) = (j * (nx + 1) + i, j * nx + i);
-                        (su[u] - 1.0) + (su[u + 1] - 1.0) + (sv[v] - 1.0) + (sv[v + nx] - 1.0)
-                    } else {
-                        0.0
-                    };
-                }
-            });
+        rows_mut(&mut self.surface_diag, nx, self.rows).for_each(|(j, row)| {
+            for (i, d) in row.iter_mut().enumerate() {
+                *d = if kind[j * nx + i] == FLUID {
+                    let (u, v) = (j * (nx + 1) + i, j * nx + i);
+                    (su[u] - 1.0) + (su[u + 1] - 1.0) + (sv[v] - 1.0) + (sv[v + nx] - 1.0)
+                } else {
+                    0.0
+                };
+            }
+        });
     }
 
     /// The surface factor of the u face `f` (1 without surface factors).

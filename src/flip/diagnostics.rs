@@ -26,6 +26,9 @@ crate::solver_paths! {
     DIVERGENCE = "divergence",
     /// Fluid volume drift since the last particle was added (%).
     VOLUME_DRIFT = "volume_drift",
+    /// Mean deviation of the interior cells' particle weight from the
+    /// rest weight (%): how evenly the particles sample the fluid.
+    DENSITY_NOISE = "density_noise",
     /// Max CFL number.
     MAX_CFL = "max_cfl",
     /// Max speed (m/s).
@@ -39,13 +42,14 @@ crate::solver_paths! {
     PROBLEMS = "problems",
 }
 
-static COUNTERS: [(DiagnosticPath, &str); 9] = [
+static COUNTERS: [(DiagnosticPath, &str); 10] = [
     (PARTICLES, ""),
     (FLUID_CELLS, ""),
     (PRESSURE_ITERATIONS, ""),
     (RESIDUAL, ""),
     (DIVERGENCE, ""),
     (VOLUME_DRIFT, "%"),
+    (DENSITY_NOISE, "%"),
     (MAX_CFL, ""),
     (MAX_SPEED, " m/s"),
     (KINETIC_ENERGY, " J/m"),
@@ -77,6 +81,7 @@ pub fn write_counters(fluid: &Fluid<FlipSolver>, d: &mut Diagnostics) {
     d.add_measurement(&RESIDUAL, || st.residual);
     d.add_measurement(&DIVERGENCE, || st.divergence);
     d.add_measurement(&VOLUME_DRIFT, || st.volume_drift * 100.0);
+    d.add_measurement(&DENSITY_NOISE, || st.density_noise * 100.0);
     d.add_measurement(&MAX_CFL, || st.max_cfl as f64);
     d.add_measurement(&MAX_SPEED, || st.max_speed as f64);
     d.add_measurement(&KINETIC_ENERGY, || st.kinetic_energy);

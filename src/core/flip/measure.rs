@@ -7,6 +7,7 @@ use super::grid::kind_at;
 use super::{AIR, FLUID, FlipSolver};
 use crate::core::par;
 use glam::Vec2;
+use rayon::prelude::*;
 
 impl FlipSolver {
     /// On the update's first substep's fresh sort and classification:
@@ -70,16 +71,54 @@ impl FlipSolver {
     }
 
     /// The fluid volume from the cell weights of this substep's sort (the
-    /// update's first substep: the state the last update left).
+    /// update's first substep: the state the last update left): the area
+    /// of the fluid region, its interior cells (no air among their eight
+    /// neighbours) full and the cells by the air at their weight's share of
+    /// the rest weight. Capping every cell's weight instead would count the
+    /// over-dense half of the particles' sampling noise as lost volume (one
+    /// point for a ±2 % spread, with no cell compressed on average); that
+    /// spread is measured apart, as `density_noise`.
     pub(super) fn measure_volume(&mut self) {
         if !self.params.density_correction {
             // Else the correction has just computed them.
             self.cell_weights();
         }
-        let (w, rest) = (&self.volume.weight, self.volume.rest_weight as f64);
-        let h2 = (self.grid.h * self.grid.h) as f64;
-        let volume = par::sum(w.len(), |c| (w[c] as f64 / rest).min(1.0)) * h2;
+        let (nx, ny, out) = (self.grid.nx, self.grid.ny, self.grid.outside);
+        let (w, kind) = (&self.volume.weight, &self.grid.kind);
+        let rest = self.volume.rest_weight as f64;
+        // Per row, in order (deterministic): volume in cells, summed |excess|
+        // and count of the interior cells.
+        let rows: Vec<(f64, f64, f64)> = (0..ny)
+            .into_par_iter()
+            .map(|j| {
+                let mut acc = (0.0, 0.0, 0.0);
+                let jj = j as isize;
+                // Air in column `i` of rows j − 1 ..= j + 1, slid along the row.
+                let air =
+                    |i: isize| (-1..=1).any(|dj| kind_at(kind, nx, ny, out, i, jj + dj) == AIR);
+                let (mut left, mut here) = (air(-1), air(0));
+                for i in 0..nx {
+                    let right = air(i as isize + 1);
+                    let c = j * nx + i;
+                    let share = w[c] as f64 / rest;
+                    if kind[c] == FLUID && !(left || here || right) {
+                        acc.0 += 1.0;
+                        acc.1 += (share - 1.0).abs();
+                        acc.2 += 1.0;
+                    } else {
+                        acc.0 += share.min(1.0);
+                    }
+                    (left, here) = (here, right);
+                }
+                acc
+            })
+            .collect();
+        let (cells, spread, inner) = rows
+            .iter()
+            .fold((0.0, 0.0, 0.0), |a, r| (a.0 + r.0, a.1 + r.1, a.2 + r.2));
+        let volume = cells * (self.grid.h * self.grid.h) as f64;
         self.stats.volume = volume;
+        self.stats.density_noise = if inner > 0.0 { spread / inner } else { 0.0 };
         let v0 = *self.initial_volume.get_or_insert(volume);
         self.stats.volume_drift = if v0 > 0.0 { volume / v0 - 1.0 } else { 0.0 };
     }

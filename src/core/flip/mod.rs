@@ -146,13 +146,18 @@ pub struct FlipStats {
     pub divergence: f64,
     /// Fluid cells at the last substep.
     pub fluid_cells: usize,
-    /// Fluid volume (m² per metre of depth): the area covered by particles
-    /// at no more than their rest density, measured on the update's first
+    /// Fluid volume (m² per metre of depth): the area of the fluid region,
+    /// its interior cells full and the cells by the air at their particle
+    /// weight's share of the rest weight, measured on the update's first
     /// substep (so the state the last update left).
     pub volume: f64,
     /// `volume / initial volume − 1`, the initial volume measured before
     /// the first update that followed the last spawn.
     pub volume_drift: f64,
+    /// Mean `|w / w_rest − 1|` of the interior fluid cells' particle
+    /// weights `w` at the volume's measure: how unevenly the particles
+    /// sample the fluid (0 on the seeding lattice).
+    pub density_noise: f64,
     /// Kinetic energy (J per metre of depth).
     pub kinetic_energy: f64,
     /// Potential energy `Σ m (−g·x)` (J per metre of depth).
@@ -620,6 +625,75 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn the_volume_is_the_region_area_blind_to_sampling_noise_not_to_compression() {
+        // Water 0.5 m deep in a 1 m box (h = 2 cm), on the seeding lattice,
+        // jittered by up to ±30 % of the spacing, and squeezed 3 % toward
+        // the floor. The region's area is 0.5 m² for the first two, 0.485 m²
+        // for the third.
+        let b = Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::new(1.0, 1.0)));
+        let p = FlipParams {
+            cell_size: 0.02,
+            density_correction: false,
+            ..Default::default()
+        };
+        let fresh = || {
+            let mut s = FlipSolver::new(p, b.clone()).unwrap();
+            s.fill_rect(Vec2::ZERO, Vec2::new(1.0, 0.5), Vec2::ZERO);
+            s
+        };
+        // (region area, the weight-capped area, the interior's noise)
+        let measure = |s: &mut FlipSolver| {
+            s.sort();
+            s.classify(0.01);
+            s.measure_volume();
+            let rest = s.volume.rest_weight as f64;
+            let h2 = (s.grid.h * s.grid.h) as f64;
+            let capped: f64 = s
+                .volume
+                .weight
+                .iter()
+                .map(|&w| (w as f64 / rest).min(1.0))
+                .sum();
+            (s.stats.volume, capped * h2, s.stats.density_noise)
+        };
+        let (v0, c0, n0) = measure(&mut fresh());
+        assert!((v0 - 0.5).abs() < 1e-4, "lattice: {v0} m²");
+        assert!(
+            (c0 - v0).abs() < 1e-6 && n0 < 1e-6,
+            "lattice: capped {c0}, noise {n0}"
+        );
+
+        let mut s = fresh();
+        let spacing = s.particle_spacing();
+        for (k, x) in s.particles.pos.iter_mut().enumerate() {
+            let r = measure::hash2(k as u32, 7) * 2.0 - 1.0;
+            *x = (*x + r * 0.3 * spacing).clamp(Vec2::splat(1e-4), Vec2::splat(1.0 - 1e-4));
+        }
+        let (v, capped, noise) = measure(&mut s);
+        println!(
+            "jittered: region {:+.3} %, capped weights {:+.3} %, noise {:.2} %",
+            100.0 * (v / v0 - 1.0),
+            100.0 * (capped / v0 - 1.0),
+            100.0 * noise
+        );
+        assert!(noise > 0.01, "the jitter spreads the weights: {noise}");
+        assert!((v / v0 - 1.0).abs() < 0.002, "region {v} against {v0}");
+        assert!(
+            capped / v0 - 1.0 < -0.005,
+            "capping counts the noise as loss: {capped}"
+        );
+
+        let mut s = fresh();
+        for x in &mut s.particles.pos {
+            x.y *= 0.97;
+        }
+        let (v, ..) = measure(&mut s);
+        let drift = v / v0 - 1.0;
+        println!("squeezed 3 %: region {:+.3} %", 100.0 * drift);
+        assert!((drift + 0.03).abs() < 0.003, "region drift {drift}");
     }
 
     #[test]

@@ -4,12 +4,12 @@
 //! cells, applied with this substep's advection.
 
 use super::grid::{MacGrid, SolidsKey};
-use super::grid::{kind_at, rows_mut, zero_outside};
+use super::grid::{air_near_row, kind_at, rows_mut, zero_outside};
 use super::p2g::{bands, split_lens};
 use super::params::FlipPressure;
 use super::pressure::Op;
 use super::transfer::floor_i;
-use super::{AIR, FLUID, FlipSolver, SOLID};
+use super::{FLUID, FlipSolver, SOLID};
 use rayon::prelude::*;
 
 /// The correction's buffers and the seeding's weights.
@@ -194,20 +194,16 @@ impl FlipSolver {
         let rhs = &mut self.pressure.rhs;
         zero_outside(rhs, nx, self.grid.rows);
         rows_mut(rhs, nx, self.grid.rows).for_each(|(j, row)| {
-            for (i, b) in row.iter_mut().enumerate() {
+            air_near_row(kind, nx, ny, out, j, |i, surface| {
                 let c = j * nx + i;
-                if kind[c] != FLUID {
-                    *b = 0.0;
-                    continue;
-                }
-                let (ii, jj) = (i as isize, j as isize);
-                let surface = (-1..=1).any(|dj| {
-                    (-1..=1).any(|di| kind_at(kind, nx, ny, out, ii + di, jj + dj) == AIR)
-                });
-                let e = (weight[c] / rest).clamp(0.5, 1.5) - 1.0;
-                let e = if surface { e.max(0.0) } else { e };
-                *b = -(e as f64);
-            }
+                row[i] = if kind[c] != FLUID {
+                    0.0
+                } else {
+                    let e = (weight[c] / rest).clamp(0.5, 1.5) - 1.0;
+                    let e = if surface { e.max(0.0) } else { e };
+                    -(e as f64)
+                };
+            });
         });
         // The operator of this substep's cells, reused by the projection.
         self.surface();

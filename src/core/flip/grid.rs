@@ -15,7 +15,7 @@ use rayon::prelude::*;
 mod cells;
 mod surface;
 pub(super) use cells::{
-    extrapolate_layer, face_cells, kind_at, masked_neighbours, rows_mut, zero_outside,
+    air_near_row, extrapolate_layer, face_cells, kind_at, masked_neighbours, rows_mut, zero_outside,
 };
 
 /// Rows per rayon task in the row-parallel grid loops (a task per row costs

@@ -3,7 +3,7 @@
 //! (particles move from crowded cells into sparse interior ones on the
 //! first substep's sort, which stays valid; the count is conserved).
 
-use super::grid::kind_at;
+use super::grid::{air_near_row, kind_at};
 use super::{AIR, FLUID, FlipSolver};
 use crate::core::par;
 use glam::Vec2;
@@ -92,24 +92,17 @@ impl FlipSolver {
             .into_par_iter()
             .map(|j| {
                 let mut acc = (0.0, 0.0, 0.0);
-                let jj = j as isize;
-                // Air in column `i` of rows j − 1 ..= j + 1, slid along the row.
-                let air =
-                    |i: isize| (-1..=1).any(|dj| kind_at(kind, nx, ny, out, i, jj + dj) == AIR);
-                let (mut left, mut here) = (air(-1), air(0));
-                for i in 0..nx {
-                    let right = air(i as isize + 1);
+                air_near_row(kind, nx, ny, out, j, |i, near_air| {
                     let c = j * nx + i;
                     let share = w[c] as f64 / rest;
-                    if kind[c] == FLUID && !(left || here || right) {
+                    if kind[c] == FLUID && !near_air {
                         acc.0 += 1.0;
                         acc.1 += (share - 1.0).abs();
                         acc.2 += 1.0;
                     } else {
                         acc.0 += share.min(1.0);
                     }
-                    (left, here) = (here, right);
-                }
+                });
                 acc
             })
             .collect();

@@ -157,12 +157,14 @@ impl<T: Real> Weights<T> {
 }
 
 /// The operator's coefficients: neighbour weights in f64 (PCG, SOR,
-/// residuals) and f32 (the fixed-sweep Jacobi), the diagonal, and each
-/// row's fluid span.
+/// residuals) and, when a Jacobi pass will read them, f32 (the
+/// fixed-sweep Jacobi), the diagonal, and each row's fluid span.
 #[derive(Debug, Clone, Default)]
 pub(crate) struct Coefs {
     w64: Weights<f64>,
     w32: Weights<f32>,
+    /// Whether the last build filled `w32`.
+    has_w32: bool,
     pub(crate) dg: Vec<f64>,
     /// Per row, the columns `[first, last + 1)` holding fluid (empty: 0, 0):
     /// the sweeps skip the air and solid around the fluid. Coefficients
@@ -185,10 +187,13 @@ impl Coefs {
 
     /// From the flags of an `nx`-wide grid, plus each cell's diagonal
     /// excess `extra` (the ghost-fluid surface; empty: none).
-    pub fn build(&mut self, flags: &[u8], nx: usize, extra: &[f64]) {
+    pub fn build(&mut self, flags: &[u8], nx: usize, extra: &[f64], jacobi: bool) {
         let n = flags.len();
         self.w64.resize(n);
-        self.w32.resize(n);
+        if jacobi {
+            self.w32.resize(n);
+        }
+        self.has_w32 = jacobi;
         self.dg.resize(n, 0.0);
         self.span.clear();
         self.span.extend(flags.chunks(nx).map(|row| {
@@ -214,7 +219,11 @@ impl Coefs {
             || w64.fill(flags, nx, span, extra),
             || {
                 rayon::join(
-                    || w32.fill(flags, nx, span, extra),
+                    || {
+                        if jacobi {
+                            w32.fill(flags, nx, span, extra)
+                        }
+                    },
                     || {
                         for (j, &(lo, hi)) in span.iter().enumerate() {
                             for c in j * nx + lo as usize..j * nx + hi as usize {
@@ -418,6 +427,10 @@ impl Op<'_> {
         sweeps: u32,
         scratch: &mut PoissonScratch,
     ) {
+        assert!(
+            self.coefs.has_w32,
+            "the operator was built without Jacobi's weights"
+        );
         self.cold_if_worse_than_zero(b, phi, scratch);
         let n = self.flags.len();
         let w = &self.coefs.w32;

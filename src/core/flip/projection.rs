@@ -162,8 +162,14 @@ impl Projection {
             rows: grid.rows,
         };
         fine.flags(&mut self.flags);
-        self.coefs.build(&self.flags, grid.nx, &grid.surface_diag);
-        if params.pressure == FlipPressure::Multigrid {
+        // f32 weights for the fixed-sweep Jacobi: its pressure solve, and
+        // the correction's sweeps when no hierarchy is built.
+        let multigrid = params.pressure == FlipPressure::Multigrid;
+        let jacobi =
+            params.pressure == FlipPressure::Jacobi || (params.density_correction && !multigrid);
+        self.coefs
+            .build(&self.flags, grid.nx, &grid.surface_diag, jacobi);
+        if multigrid {
             self.scratch.build_multigrid(
                 &fine,
                 &self.flags,

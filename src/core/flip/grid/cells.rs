@@ -50,6 +50,28 @@ pub(in crate::core::flip) fn kind_at(
     }
 }
 
+/// Calls `f(i, near)` along row `j`, `near` telling whether air lies among
+/// cell `(i, j)` and its eight neighbours (the fluid's surface band): one
+/// column of three kinds per cell, slid along the row.
+#[inline]
+pub(in crate::core::flip) fn air_near_row(
+    kind: &[u8],
+    nx: usize,
+    ny: usize,
+    outside: [u8; 4],
+    j: usize,
+    mut f: impl FnMut(usize, bool),
+) {
+    let jj = j as isize;
+    let air = |i: isize| (-1..=1).any(|dj| kind_at(kind, nx, ny, outside, i, jj + dj) == AIR);
+    let (mut left, mut here) = (air(-1), air(0));
+    for i in 0..nx {
+        let right = air(i as isize + 1);
+        f(i, left || here || right);
+        (left, here) = (here, right);
+    }
+}
+
 /// Kinds of the two cells a face of component `axis` separates (left/right
 /// for `u`, below/above for `v`).
 #[inline]

@@ -624,7 +624,7 @@ mod tests {
         let (kind, flags) = tank(nx, ny, 21);
         let fine = tank_poisson(&kind, nx, ny);
         let mut coefs = Coefs::default();
-        coefs.build(&flags, nx, &[]);
+        coefs.build(&flags, nx, &[], false);
         let mut scratch = PoissonScratch::default();
         scratch.build_multigrid(&fine, &flags, &coefs.dg, 2);
         let op = Op {

@@ -99,13 +99,7 @@ fn main() {
     );
     let settings = [
         ("multigrid", FlipParams::default()),
-        (
-            "fast",
-            FlipParams {
-                max_iterations: 2,
-                ..FlipParams::default()
-            },
-        ),
+        ("fast", FlipParams::fast()),
         (
             "mic",
             FlipParams {

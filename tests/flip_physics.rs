@@ -686,16 +686,38 @@ fn multigrid_iterations_hardly_grow_with_the_grid() {
 }
 
 #[test]
+fn the_shipped_fast_scene_is_the_cheapest_preset() {
+    // The benchmark scene and the test below run the same setting.
+    let scene =
+        bevy_fluid::prelude::FluidScene::load("assets/scenes/flip_slosh_50k_fast.ron").unwrap();
+    let bevy_fluid::SolverKind::Flip(p) = scene.solver else {
+        panic!("not a FLIP scene");
+    };
+    let fast = FlipParams::fast();
+    assert_eq!(
+        (p.pressure, p.max_iterations, p.advection, p.separation),
+        (
+            fast.pressure,
+            fast.max_iterations,
+            fast.advection,
+            fast.separation
+        )
+    );
+    assert_eq!(
+        (p.density_correction, p.tolerance, p.cfl),
+        (fast.density_correction, fast.tolerance, fast.cfl)
+    );
+}
+
+#[test]
 fn cheapest_setting_holds_the_volume_over_10_s() {
-    // The fast setting of the shipped scenes: two multigrid-PCG iterations
-    // per projection, one correction V-cycle, separation; 10 s of sloshing.
+    // The cheapest setting (`FlipParams::fast`, the shipped fast scene's):
+    // two multigrid-PCG iterations per projection, one correction V-cycle,
+    // Euler advection, no separation; 10 s of sloshing.
     let p = FlipParams {
         cell_size: 0.02,
-        pressure: FlipPressure::Multigrid,
-        max_iterations: 2,
         flipness: 0.96,
-        separation: 1.0,
-        ..Default::default()
+        ..FlipParams::fast()
     };
     let mut s = slosh(p, 0.5);
     let mut worst: f64 = 0.0;

@@ -55,7 +55,7 @@ pub const VARIANTS: &[Variant] = &[
     Variant {
         method: "FLIP",
         name: "fast",
-        label: "two multigrid-PCG iterations",
+        label: "two multigrid-PCG iterations, Euler (cheapest)",
     },
     Variant {
         method: "FLIP",
@@ -169,15 +169,7 @@ pub fn measure(
             threads,
         ),
         "multigrid" => run(flip(FlipParams::default()), variant, budget, threads),
-        "fast" => run(
-            flip(FlipParams {
-                max_iterations: 2,
-                ..Default::default()
-            }),
-            variant,
-            budget,
-            threads,
-        ),
+        "fast" => run(flip(FlipParams::fast()), variant, budget, threads),
         "mic" => run(
             flip(FlipParams {
                 pressure: FlipPressure::Pcg,

@@ -295,7 +295,7 @@ fn flip(size: Size) -> Vec<TradeoffRow> {
     for it in [1u32, 2, 4, 8] {
         let p = FlipParams {
             max_iterations: it,
-            ..Default::default()
+            ..FlipParams::fast()
         };
         push("fast", "iterations", it as f64, flip_run(n, p, seconds));
     }

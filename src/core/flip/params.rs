@@ -210,6 +210,21 @@ impl FlipParams {
         }
     }
 
+    /// The cheapest setting that holds the volume (within 2 % over 10 s of
+    /// sloshing): two multigrid-PCG iterations per projection whatever the
+    /// residual, one V-cycle of volume correction, forward Euler through
+    /// the projected velocity (the one `g2p` already read), no separation.
+    /// The particles sample the fluid less evenly than at the default.
+    pub fn fast() -> Self {
+        Self {
+            pressure: FlipPressure::Multigrid,
+            max_iterations: 2,
+            advection: Advection::Euler,
+            separation: 0.0,
+            ..Self::default()
+        }
+    }
+
     /// Particles per cell along one axis.
     pub fn seeds_per_axis(&self) -> u32 {
         (self.particles_per_cell as f32).sqrt().round() as u32

@@ -693,20 +693,19 @@ fn the_shipped_fast_scene_is_the_cheapest_preset() {
     let bevy_fluid::SolverKind::Flip(p) = scene.solver else {
         panic!("not a FLIP scene");
     };
-    let fast = FlipParams::fast();
-    assert_eq!(
-        (p.pressure, p.max_iterations, p.advection, p.separation),
-        (
-            fast.pressure,
-            fast.max_iterations,
-            fast.advection,
-            fast.separation
-        )
-    );
-    assert_eq!(
-        (p.density_correction, p.tolerance, p.cfl),
-        (fast.density_correction, fast.tolerance, fast.cfl)
-    );
+    // The scene's own size and flow on top of the preset, every other field
+    // the preset's.
+    let expected = FlipParams {
+        cell_size: 0.013,
+        particles_per_cell: 4,
+        flipness: 0.96,
+        container: Container::Circle {
+            centre: Vec2::ZERO,
+            radius: 1.0,
+        },
+        ..FlipParams::fast()
+    };
+    assert_eq!(p, expected);
 }
 
 #[test]

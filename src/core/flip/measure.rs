@@ -142,3 +142,138 @@ pub(super) fn hash2(a: u32, b: u32) -> Vec2 {
         ((y ^ (y >> 16)) >> 8) as f32 / (1u32 << 24) as f32,
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::FlipParams;
+    use super::*;
+    use crate::core::boundary::{Boundaries, DomainBox};
+
+    #[test]
+    fn reseeding_keeps_the_sort_valid() {
+        // A full tank with one crowded cell and two interior cells left
+        // with one particle each: the reseeding must fill them from the
+        // crowd, conserve the particles and their ids, and leave every
+        // particle inside the range its cell's start gives (the substep's
+        // transfers read it).
+        let b = Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::new(1.0, 1.0)));
+        let p = FlipParams {
+            cell_size: 0.1,
+            ..Default::default()
+        };
+        let mut s = FlipSolver::new(p, b).unwrap();
+        s.fill_rect(Vec2::ZERO, Vec2::new(1.0, 0.8), Vec2::ZERO);
+        let (nx, h) = (s.grid.nx, s.grid.h);
+        let ppc = s.params.particles_per_cell as usize;
+        let cell_of = |x: Vec2| ((x.y / h) as usize) * nx + (x.x / h) as usize;
+        let (crowd, sparse) = (3 * nx + 6, [2 * nx + 2, 4 * nx + 4]);
+        // Spots spread over the crowded cell.
+        let spot = |k: usize| Vec2::new(6.1 + 0.2 * (k % 4) as f32, 3.1 + 0.05 * k as f32) * h;
+        let mut moved = 0;
+        let mut kept = [false; 2];
+        for k in 0..s.particles.len() {
+            let c = cell_of(s.particles.pos[k]);
+            if let Some(e) = sparse.iter().position(|&e| e == c)
+                && std::mem::replace(&mut kept[e], true)
+            {
+                s.particles.pos[k] = spot(moved);
+                moved += 1;
+            }
+        }
+        for k in 0..6 {
+            s.spawn(spot(moved + k), Vec2::ZERO);
+        }
+        let n = s.particles.len();
+        s.sort();
+        s.classify(0.01);
+        let count = |s: &FlipSolver, c: usize| (s.cells.start[c + 1] - s.cells.start[c]) as usize;
+        assert_eq!(count(&s, crowd), ppc + moved + 6);
+        assert!(sparse.iter().all(|&c| count(&s, c) == 1));
+        s.reseed();
+        assert_eq!(s.stats.reseeded as usize, 2 * (ppc - 1));
+        assert!(sparse.iter().all(|&c| count(&s, c) == ppc));
+        assert_eq!(count(&s, crowd), ppc + 6);
+        assert_eq!(s.particles.len(), n);
+        let mut ids = s.particles.id.clone();
+        ids.sort_unstable();
+        assert!(ids.iter().enumerate().all(|(k, &id)| k as u32 == id), "ids");
+        for c in 0..nx * s.grid.ny {
+            for k in s.cells.start[c] as usize..s.cells.start[c + 1] as usize {
+                assert_eq!(
+                    cell_of(s.particles.pos[k]),
+                    c,
+                    "particle {k} off its cell's range"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_volume_is_the_region_area_blind_to_sampling_noise_not_to_compression() {
+        // Water 0.5 m deep in a 1 m box (h = 2 cm), on the seeding lattice,
+        // jittered by up to ±30 % of the spacing, and squeezed 3 % toward
+        // the floor. The region's area is 0.5 m² for the first two, 0.485 m²
+        // for the third.
+        let b = Boundaries::new(DomainBox::closed(Vec2::ZERO, Vec2::new(1.0, 1.0)));
+        let p = FlipParams {
+            cell_size: 0.02,
+            density_correction: false,
+            ..Default::default()
+        };
+        let fresh = || {
+            let mut s = FlipSolver::new(p, b.clone()).unwrap();
+            s.fill_rect(Vec2::ZERO, Vec2::new(1.0, 0.5), Vec2::ZERO);
+            s
+        };
+        // (region area, the weight-capped area, the interior's noise)
+        let measure = |s: &mut FlipSolver| {
+            s.sort();
+            s.classify(0.01);
+            s.measure_volume();
+            let rest = s.volume.rest_weight as f64;
+            let h2 = (s.grid.h * s.grid.h) as f64;
+            let capped: f64 = s
+                .volume
+                .weight
+                .iter()
+                .map(|&w| (w as f64 / rest).min(1.0))
+                .sum();
+            (s.stats.volume, capped * h2, s.stats.density_noise)
+        };
+        let (v0, c0, n0) = measure(&mut fresh());
+        assert!((v0 - 0.5).abs() < 1e-4, "lattice: {v0} m²");
+        assert!(
+            (c0 - v0).abs() < 1e-6 && n0 < 1e-6,
+            "lattice: capped {c0}, noise {n0}"
+        );
+
+        let mut s = fresh();
+        let spacing = s.particle_spacing();
+        for (k, x) in s.particles.pos.iter_mut().enumerate() {
+            let r = hash2(k as u32, 7) * 2.0 - 1.0;
+            *x = (*x + r * 0.3 * spacing).clamp(Vec2::splat(1e-4), Vec2::splat(1.0 - 1e-4));
+        }
+        let (v, capped, noise) = measure(&mut s);
+        println!(
+            "jittered: region {:+.3} %, capped weights {:+.3} %, noise {:.2} %",
+            100.0 * (v / v0 - 1.0),
+            100.0 * (capped / v0 - 1.0),
+            100.0 * noise
+        );
+        assert!(noise > 0.01, "the jitter spreads the weights: {noise}");
+        assert!((v / v0 - 1.0).abs() < 0.002, "region {v} against {v0}");
+        assert!(
+            capped / v0 - 1.0 < -0.005,
+            "capping counts the noise as loss: {capped}"
+        );
+
+        let mut s = fresh();
+        for x in &mut s.particles.pos {
+            x.y *= 0.97;
+        }
+        let (v, ..) = measure(&mut s);
+        let drift = v / v0 - 1.0;
+        println!("squeezed 3 %: region {:+.3} %", 100.0 * drift);
+        assert!((drift + 0.03).abs() < 0.003, "region drift {drift}");
+    }
+}

@@ -222,6 +222,20 @@ impl Snapshot {
         copy_all(&mut self.vectors, vectors);
     }
 
+    /// [`Snapshot::save`], returning [`finite_speed`] of `parts` from the
+    /// copy's pass.
+    pub fn save_scanning(
+        &mut self,
+        parts: &Particles,
+        fields: &[&[f32]],
+        vectors: &[&[Vec2]],
+    ) -> (f32, usize) {
+        let scanned = self.parts.copy_scanning(parts);
+        copy_all(&mut self.fields, fields);
+        copy_all(&mut self.vectors, vectors);
+        scanned
+    }
+
     /// Restores what [`Snapshot::save`] kept, in the same order.
     pub fn restore(
         &self,

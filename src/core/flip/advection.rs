@@ -26,7 +26,7 @@ impl FlipSolver {
         // Where an impact sped the fluid up beyond what the substep was
         // chosen for, the path through the (frozen) grid velocity is taken
         // in parts of at most `cfl` cells each.
-        let vmax = self.max_particle_speed();
+        let vmax = self.transfer.g2p_speed2.sqrt();
         let reach = self.params.cfl * self.grid.h;
         let parts = ((vmax * dt / reach).ceil() as u32).clamp(1, MAX_PARTS);
         self.stats.advection_cfl = vmax * dt / parts as f32 / self.grid.h;
@@ -35,19 +35,22 @@ impl FlipSolver {
         }
         let h = dt / parts as f32;
         for part in 0..parts {
-            if part == 0 {
-                self.advect_part::<SHIFT>(h, dt);
+            self.moved = if part == 0 {
+                let moved = self.advect_part::<SHIFT>(h, dt);
                 // The separation's push is taken once, with the first part.
                 self.volume.sep.clear();
+                moved
             } else {
                 self.transfer.k1_ready = false;
-                self.advect_part::<false>(h, dt);
-            }
+                self.advect_part::<false>(h, dt)
+            };
         }
     }
 
-    /// One part of length `h` of a substep of length `dt`.
-    fn advect_part<const SHIFT: bool>(&mut self, h: f32, dt: f32) {
+    /// One part of length `h` of a substep of length `dt`; returns what the
+    /// particles hold after it (the substep's guard reads it instead of a
+    /// pass of its own).
+    fn advect_part<const SHIFT: bool>(&mut self, h: f32, dt: f32) -> Moved {
         let scheme = self.params.advection;
         // `g2p` left the first stage in the index's scratch (hat kernel only).
         let ready = self.transfer.k1_ready;
@@ -78,18 +81,34 @@ impl FlipSolver {
         // Continuous collision with the walls, then the container.
         let (walls, container, skin) = (&self.boundaries, self.params.container, self.skin());
         let parts = &mut self.particles;
-        parts
+        let (bad, speed2) = parts
             .pos
             .par_iter_mut()
             .zip(parts.vel.par_iter_mut())
             .with_min_len(512)
             .enumerate()
-            .for_each(|(i, (pos, vel))| {
+            .map(|(i, (pos, vel))| {
                 let x0 = *pos;
                 let (x, v) = walls.resolve(x0, target(i, x0), *vel, dt);
                 (*pos, *vel) = contain(container, skin, x, v);
-            });
+                let bad = !(pos.is_finite() && vel.is_finite());
+                (bad as usize, vel.length_squared())
+            })
+            .reduce(|| (0, 0.0), |a, b| (a.0 + b.0, a.1.max(b.1)));
+        Moved {
+            nonfinite: bad,
+            speed: speed2.sqrt(),
+        }
     }
+}
+
+/// The particles after an advection: how many hold a non-finite position
+/// or velocity, and the largest speed (as `par::max_norm` gives it). Count
+/// and max are order-independent: one result whatever the chunking.
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct Moved {
+    pub nonfinite: usize,
+    pub speed: f32,
 }
 
 /// Keeps `x` inside the round container (minus `skin`), removing outward velocity.

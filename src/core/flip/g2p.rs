@@ -37,7 +37,9 @@ impl FlipSolver {
         // too with the hat kernel).
         let shift =
             |su, sv| (Vec2::new(ug.lerp(du, su), vg.lerp(dv, sv)) * h).clamp_length_max(0.5 * h);
-        match self.params.transfer {
+        // The largest squared speed, in the same pass (max is
+        // order-independent: one result whatever the chunking).
+        let speed2 = match self.params.transfer {
             Transfer::PicFlip => {
                 // `flipness` is the FLIP share per 1/60 s: the PIC share
                 // compounds per substep, so substepping does not add damping.
@@ -78,9 +80,17 @@ impl FlipSolver {
                     .enumerate();
                 if SHIFT {
                     it.zip(sd.par_iter_mut())
-                        .for_each(|((p, (vel, k1)), d)| *d = one_shift(p, vel, k1));
+                        .map(|((p, (vel, k1)), d)| {
+                            *d = one_shift(p, vel, k1);
+                            vel.length_squared()
+                        })
+                        .reduce(|| 0.0, f32::max)
                 } else {
-                    it.for_each(|(p, (vel, k1))| one(p, vel, k1));
+                    it.map(|(p, (vel, k1))| {
+                        one(p, vel, k1);
+                        vel.length_squared()
+                    })
+                    .reduce(|| 0.0, f32::max)
                 }
             }
             Transfer::Apic => {
@@ -109,16 +119,21 @@ impl FlipSolver {
                     .enumerate();
                 if SHIFT {
                     it.zip(sd.par_iter_mut())
-                        .for_each(|((p, ((vel, (cx, cy)), k1)), d)| {
+                        .map(|((p, ((vel, (cx, cy)), k1)), d)| {
                             let g = one(p, vel, cx, cy, k1);
-                            *d = shift(ug.bilinear(g), vg.bilinear(g))
-                        });
+                            *d = shift(ug.bilinear(g), vg.bilinear(g));
+                            vel.length_squared()
+                        })
+                        .reduce(|| 0.0, f32::max)
                 } else {
-                    it.for_each(|(p, ((vel, (cx, cy)), k1))| {
+                    it.map(|(p, ((vel, (cx, cy)), k1))| {
                         one(p, vel, cx, cy, k1);
-                    });
+                        vel.length_squared()
+                    })
+                    .reduce(|| 0.0, f32::max)
                 }
             }
-        }
+        };
+        self.transfer.g2p_speed2 = speed2;
     }
 }

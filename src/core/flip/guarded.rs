@@ -27,9 +27,6 @@ impl FlipSolver {
         let wall = self.boundaries.max_wall_speed(dt);
         self.stats.reseeded = 0;
         let d = self.boundaries.domain;
-        // Non-finite input (set through the API) is dropped by the first sort
-        // and counted, not taken for a blow-up.
-        let input_bad = guard::finite_speed(&self.particles).1;
         let limit = guard::speed_limit(
             p.gravity,
             (d.max - d.min).length(),
@@ -38,13 +35,16 @@ impl FlipSolver {
             p.cell_size,
             dt,
         );
-        self.snapshot.save(
+        // Non-finite input (set through the API) is dropped by the first sort
+        // and counted, not taken for a blow-up.
+        let (start_speed, input_bad) = self.snapshot.save_scanning(
             &self.particles,
             &[],
             &[&self.transfer.cx, &self.transfer.cy],
         );
         self.snapshot.counter = self.stats.nonfinite_removed;
         self.input_bad = input_bad;
+        self.start_speed = start_speed;
         if let Some(what) = self.run_substeps(dt, 1, limit, false) {
             self.stats.blow_up = Some(guard::recover(self, dt, what, limit));
             self.stats.blow_ups += 1;
@@ -111,7 +111,8 @@ impl Guarded for FlipSolver {
         let mut tripped = None;
         let removed = self.stats.nonfinite_removed;
         let mut steps = Substeps::new(dt, min_substeps, p.max_substeps, CapRule::AfterSplit);
-        let mut vmax = self.max_particle_speed().max(wall);
+        // The state the update started from (a replay restores it).
+        let mut vmax = self.start_speed.max(wall);
         // The fastest particle's acceleration over the last substep: where a
         // collapse or an impact builds pressure, more than gravity's.
         let mut accel = 0.0f32;
@@ -124,7 +125,7 @@ impl Guarded for FlipSolver {
             self.substep(sub.dt, n == 0);
             steps.take(&sub);
             let before = vmax;
-            fastest = self.max_particle_speed();
+            fastest = self.moved.speed;
             vmax = fastest.max(wall);
             accel = ((vmax - before) / sub.dt).max(0.0);
             max_cfl = max_cfl.max(self.stats.advection_cfl);
@@ -140,8 +141,9 @@ impl Guarded for FlipSolver {
             }
         }
         // What the last substep left non-finite (the next sort drops it).
-        if tripped.is_none() {
-            tripped = guard::check(&self.particles, &[], f32::INFINITY);
+        if tripped.is_none() && self.moved.nonfinite > 0 {
+            let count = self.moved.nonfinite;
+            tripped = Some(guard::BadValue::NonFinite { count });
         }
         self.stats.max_speed = fastest;
         if !(stop && tripped.is_some()) {

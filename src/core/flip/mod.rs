@@ -52,7 +52,6 @@ pub use params::{Advection, Container, FlipParams, FlipPressure, Transfer, Trans
 use crate::core::boundary::Boundaries;
 use crate::core::error::ParamError;
 use crate::core::guard::{BlowUp, Probe, Snapshot};
-use crate::core::par;
 use crate::core::particles::Particles;
 use crate::core::timing::{StageTimes, Timed};
 use correction::VolumeCorrection;
@@ -202,6 +201,10 @@ pub struct FlipSolver {
     inflow_speed: f32,
     /// Non-finite particles at the update's start (API input, not a blow-up).
     input_bad: usize,
+    /// The fastest finite particle at the update's start (m/s).
+    start_speed: f32,
+    /// What the last advection left (the substep guard's scan).
+    moved: advection::Moved,
     /// Per-stage wall time of the last update.
     pub timers: StageTimes<FlipStage>,
     /// Measurements of the last update.
@@ -267,6 +270,8 @@ impl FlipSolver {
             probe: Probe::default(),
             inflow_speed: 0.0,
             input_bad: 0,
+            start_speed: 0.0,
+            moved: advection::Moved::default(),
             timers: StageTimes::default(),
             stats: FlipStats::default(),
         };
@@ -497,10 +502,6 @@ impl FlipSolver {
         } else {
             f32::INFINITY
         }
-    }
-
-    fn max_particle_speed(&self) -> f32 {
-        par::max_norm(&self.particles.vel)
     }
 
     fn classify(&mut self, dt: f32) {

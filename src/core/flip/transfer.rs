@@ -18,6 +18,9 @@ pub(super) struct TransferState {
     /// `g2p` left each particle's grid velocity (the advection's first stage)
     /// in the cell index's scratch.
     pub(super) k1_ready: bool,
+    /// The largest squared particle speed `g2p` left (the advection's
+    /// split rule reads it instead of a pass of its own).
+    pub(super) g2p_speed2: f32,
     /// The bands' local sums (P2G, cell weights), kept between substeps.
     pub(super) bands: Vec<f32>,
 }

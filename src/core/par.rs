@@ -73,22 +73,29 @@ pub fn dot(a: &[f64], b: &[f64]) -> f64 {
         .with_min_len(task_len(m, 1))
         .map(|c| {
             let (lo, hi) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
-            let (a, b) = (&a[lo..hi], &b[lo..hi]);
-            let mut s = [0.0f64; 4];
-            let (qa, ra) = a.split_at(a.len() / 4 * 4);
-            let (qb, rb) = b.split_at(qa.len());
-            for (x, y) in qa.chunks_exact(4).zip(qb.chunks_exact(4)) {
-                for l in 0..4 {
-                    s[l] += x[l] * y[l];
-                }
-            }
-            for (l, (x, y)) in ra.iter().zip(rb).enumerate() {
-                s[l] += x * y;
-            }
-            (s[0] + s[1]) + (s[2] + s[3])
+            dot_chunk(&a[lo..hi], &b[lo..hi])
         })
         .collect();
     chunks.iter().sum()
+}
+
+/// One chunk's share of [`dot`] (four lanes, summed pairwise): a pass that
+/// fuses other work with a dot sums its chunks with this to give `dot`'s
+/// result bit for bit.
+#[inline]
+pub fn dot_chunk(a: &[f64], b: &[f64]) -> f64 {
+    let mut s = [0.0f64; 4];
+    let (qa, ra) = a.split_at(a.len() / 4 * 4);
+    let (qb, rb) = b.split_at(qa.len());
+    for (x, y) in qa.chunks_exact(4).zip(qb.chunks_exact(4)) {
+        for l in 0..4 {
+            s[l] += x[l] * y[l];
+        }
+    }
+    for (l, (x, y)) in ra.iter().zip(rb).enumerate() {
+        s[l] += x * y;
+    }
+    (s[0] + s[1]) + (s[2] + s[3])
 }
 
 /// Fixed-chunk sum of `f(i)` over `0..n`, in f64.

@@ -12,42 +12,61 @@ use rayon::prelude::*;
 impl FlipSolver {
     /// On the update's first substep's fresh sort and classification:
     /// moves particles from cells holding more than twice the seeding count
-    /// into interior fluid cells holding less than half of it (serial, in
-    /// cell order: deterministic), each to the end of its new cell's range
-    /// so the sort stays valid. The count is conserved, and so are the
-    /// cell kinds (both cells hold fluid before and after).
+    /// into interior fluid cells holding less than half of it (donors and
+    /// takers paired in cell order: deterministic), each to the end of its
+    /// new cell's range so the sort stays valid. The count is conserved,
+    /// and so are the cell kinds (both cells hold fluid before and after).
     pub(super) fn reseed(&mut self) {
         let ppc = self.params.particles_per_cell as usize;
         let (nx, ny, out) = (self.grid.nx, self.grid.ny, self.grid.outside);
         let kind = &self.grid.kind;
         let start = &self.cells.start;
         let count = |c: usize| (start[c + 1] - start[c]) as usize;
-        let mut donors: Vec<(usize, usize)> = Vec::new(); // (cell, how many to give)
-        let mut need: Vec<(usize, usize)> = Vec::new(); // (cell, how many)
-        for c in 0..nx * ny {
-            let n = count(c);
-            if kind[c] == FLUID && n > 2 * ppc {
-                donors.push((c, n - 2 * ppc));
-            }
-            if kind[c] == FLUID && n < ppc.div_ceil(2) {
-                let (i, j) = ((c % nx) as isize, (c / nx) as isize);
-                let interior = (-1..=1)
-                    .all(|dj| (-1..=1).all(|di| kind_at(kind, nx, ny, out, i + di, j + dj) != AIR));
-                if interior {
-                    need.push((c, ppc - n));
+        // Per row, in order: (cell, how many to give) and (cell, how many
+        // to take).
+        type Lists = (Vec<(usize, usize)>, Vec<(usize, usize)>);
+        let rows: Vec<Lists> = (0..ny)
+            .into_par_iter()
+            .map(|j| {
+                let (mut donors, mut need) = (Vec::new(), Vec::new());
+                for c in j * nx..(j + 1) * nx {
+                    if kind[c] != FLUID {
+                        continue;
+                    }
+                    let n = count(c);
+                    if n > 2 * ppc {
+                        donors.push((c, n - 2 * ppc));
+                    }
+                    if n < ppc.div_ceil(2) {
+                        let (i, j) = ((c % nx) as isize, j as isize);
+                        let interior = (-1..=1).all(|dj| {
+                            (-1..=1).all(|di| kind_at(kind, nx, ny, out, i + di, j + dj) != AIR)
+                        });
+                        if interior {
+                            need.push((c, ppc - n));
+                        }
+                    }
                 }
-            }
-        }
-        let mut donors = donors
-            .into_iter()
-            .flat_map(|(c, k)| std::iter::repeat_n(c, k));
-        let mut moved = 0u32;
-        'outer: for (c, k) in need {
+                (donors, need)
+            })
+            .collect();
+        let mut donors = rows
+            .iter()
+            .flat_map(|r| &r.0)
+            .flat_map(|&(c, k)| std::iter::repeat_n(c, k));
+        // Each move takes its donor's last particle at the time: the
+        // donor's `taken`-th from its end in the sorted arrays.
+        let mut moves: Vec<(usize, usize, usize)> = Vec::new(); // (particle, from, to)
+        let (mut last, mut taken) = (usize::MAX, 0);
+        'outer: for &(c, k) in rows.iter().flat_map(|r| &r.1) {
             let (i, j) = (c % nx, c / nx);
             for m in 0..k {
                 let Some(from) = donors.next() else {
                     break 'outer;
                 };
+                if from != last {
+                    (last, taken) = (from, 0);
+                }
                 // A deterministic spot in the cell (hashed from cell and slot).
                 let r = hash2(c as u32, m as u32);
                 let x = self.grid.origin
@@ -55,19 +74,19 @@ impl FlipSolver {
                 if !self.free(x) {
                     continue;
                 }
-                // The donor cell's last particle.
-                let p = self.cells.start[from + 1] as usize - 1;
+                let p = self.cells.start[from + 1] as usize - 1 - taken;
+                taken += 1;
                 self.particles.pos[p] = x;
                 self.particles.vel[p] = self.grid.velocity_at(x);
                 if !self.transfer.cx.is_empty() {
                     self.transfer.cx[p] = Vec2::ZERO;
                     self.transfer.cy[p] = Vec2::ZERO;
                 }
-                self.relocate(p, from, c);
-                moved += 1;
+                moves.push((p, from, c));
             }
         }
-        self.stats.reseeded += moved;
+        self.relocate_all(&moves);
+        self.stats.reseeded += moves.len() as u32;
     }
 
     /// The fluid volume from the cell weights of this substep's sort (the

@@ -113,36 +113,65 @@ impl FlipSolver {
         }
     }
 
-    /// Moves sorted particle `p` of cell `from` to the end of cell `to`'s
-    /// range: a rotation by one of the particle arrays between the two, and
-    /// the starts in between shifted, so the sort stays valid (a handful of
-    /// moves cost far less than a new sort).
-    pub(super) fn relocate(&mut self, p: usize, from: usize, to: usize) {
-        let start = &mut self.cells.start;
-        let (lo, hi, left) = if from < to {
-            start[from + 1..=to].iter_mut().for_each(|s| *s -= 1);
-            (p, start[to + 1] as usize - 1, true)
-        } else if from > to {
-            start[to + 1..=from].iter_mut().for_each(|s| *s += 1);
-            (start[to + 1] as usize - 1, p, false)
-        } else {
+    /// Moves each `(particle, from, to)` (a donor cell's last particles,
+    /// donors and takers each in ascending cell order, no cell both) to
+    /// the end of its new cell's range, in the order listed, as one
+    /// stable gather over the span of cells between the first and last
+    /// touched (one pass, where moving them one at a time rotates the
+    /// arrays between each pair); the starts in between follow.
+    pub(super) fn relocate_all(&mut self, moves: &[(usize, usize, usize)]) {
+        if moves.is_empty() {
             return;
-        };
-        fn turn<T>(v: &mut [T], lo: usize, hi: usize, left: bool) {
+        }
+        let lo = moves.iter().map(|m| m.1.min(m.2)).min().unwrap_or(0);
+        let hi = moves.iter().map(|m| m.1.max(m.2)).max().unwrap_or(0) + 1;
+        let start = &mut self.cells.start;
+        let (p0, p1) = (start[lo] as usize, start[hi] as usize);
+        // The new order of the span: each cell's particles but those it
+        // gives, then those it takes, in the moves' order.
+        let order = &mut self.cells.order;
+        order.clear();
+        let (mut gives, mut takes) = (moves.iter().peekable(), moves.to_vec());
+        takes.sort_by_key(|m| m.2);
+        let mut takes = takes.iter().peekable();
+        let mut next = start[lo];
+        for c in lo..hi {
+            let (a, b) = (start[c], start[c + 1]);
+            let mut out = 0;
+            while gives.next_if(|m| m.1 == c).is_some() {
+                out += 1;
+            }
+            order.extend(a..b - out);
+            while let Some(m) = takes.next_if(|m| m.2 == c) {
+                order.push(m.0 as u32);
+            }
+            start[c] = next;
+            next = p0 as u32 + order.len() as u32;
+        }
+        debug_assert_eq!(order.len(), p1 - p0);
+        let order = &self.cells.order;
+        fn gather<T: Copy + Send + Sync + Default>(
+            v: &mut [T],
+            order: &[u32],
+            p0: usize,
+            scratch: &mut Vec<T>,
+        ) {
             if v.is_empty() {
                 return;
             }
-            if left {
-                v[lo..=hi].rotate_left(1);
-            } else {
-                v[lo..=hi].rotate_right(1);
-            }
+            scratch.resize(order.len(), T::default());
+            scratch
+                .par_iter_mut()
+                .with_min_len(4096)
+                .zip(order.par_iter())
+                .for_each(|(s, &o)| *s = v[o as usize]);
+            v[p0..p0 + order.len()].copy_from_slice(scratch);
         }
         let parts = &mut self.particles;
-        turn(&mut parts.pos, lo, hi, left);
-        turn(&mut parts.vel, lo, hi, left);
-        turn(&mut parts.id, lo, hi, left);
-        turn(&mut self.transfer.cx, lo, hi, left);
-        turn(&mut self.transfer.cy, lo, hi, left);
+        gather(&mut parts.pos, order, p0, &mut self.cells.sv);
+        gather(&mut parts.vel, order, p0, &mut self.cells.sv);
+        gather(&mut parts.id, order, p0, &mut self.cells.su);
+        gather(&mut self.transfer.cx, order, p0, &mut self.cells.sv);
+        gather(&mut self.transfer.cy, order, p0, &mut self.cells.sv);
     }
 }

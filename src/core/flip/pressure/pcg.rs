@@ -189,16 +189,9 @@ impl Op<'_> {
                 break;
             }
             let alpha = sigma / sq;
-            phi.par_iter_mut()
-                .zip(s.par_iter())
-                .with_min_len(ROWS_MIN)
-                .for_each(|(p, s)| *p += alpha * s);
-            r.par_iter_mut()
-                .zip(q.par_iter())
-                .with_min_len(ROWS_MIN)
-                .for_each(|(r, q)| *r -= alpha * q);
-            rel = self.dot(r, r).sqrt() / bnorm;
-            if rel <= tol {
+            rel = step_dot(phi, r, s, q, alpha).sqrt() / bnorm;
+            // The last iteration needs no search direction after it.
+            if rel <= tol || it == max_iter {
                 break;
             }
             precondition(r, q, z);
@@ -215,4 +208,24 @@ impl Op<'_> {
             residual: rel,
         }
     }
+}
+
+/// `φ += α s`, `r −= α q`, then `r · r` as [`par::dot`] sums it (the same
+/// chunks and lanes: bit-identical to the three passes), in one pass.
+fn step_dot(phi: &mut [f64], r: &mut [f64], s: &[f64], q: &[f64], alpha: f64) -> f64 {
+    let m = r.len().div_ceil(par::CHUNK);
+    let chunks: Vec<f64> = phi
+        .par_chunks_mut(par::CHUNK)
+        .zip(r.par_chunks_mut(par::CHUNK))
+        .zip(s.par_chunks(par::CHUNK).zip(q.par_chunks(par::CHUNK)))
+        .with_min_len(par::task_len(m, 1))
+        .map(|((p, r), (s, q))| {
+            for i in 0..r.len() {
+                p[i] += alpha * s[i];
+                r[i] -= alpha * q[i];
+            }
+            par::dot_chunk(r, r)
+        })
+        .collect();
+    chunks.iter().sum()
 }

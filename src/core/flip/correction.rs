@@ -35,6 +35,9 @@ pub(super) struct VolumeCorrection {
     pub(super) rest_weight: f32,
     pub(super) ghost_face: f32,
     pub(super) ghost_corner: f32,
+    /// `weight` holds this substep's particle weights from P2G, without
+    /// the ghost weights yet.
+    pub(super) scattered: bool,
 }
 
 impl VolumeCorrection {
@@ -53,6 +56,7 @@ impl VolumeCorrection {
             rest_weight,
             ghost_face,
             ghost_corner,
+            scattered: false,
         }
     }
 }
@@ -109,6 +113,69 @@ pub(super) fn seed_weights(k: u32) -> (f32, f32, f32) {
     (rest, next * own, next * next)
 }
 
+/// A band's cell weights (hat kernel to the cell centres), with two guard
+/// rows each side and a guard column: a particle of the rows next to the
+/// band lands in them when it reaches no row of the band, so the taps
+/// carry no branches. Each cell sums its particles in sorted order.
+pub(super) struct BandWeights<'a> {
+    r0: usize,
+    rows: usize,
+    nx: usize,
+    w: &'a mut [f32],
+}
+
+impl<'a> BandWeights<'a> {
+    /// Floats of scratch for `rows` rows of `nx` cells.
+    pub(super) fn len(rows: usize, nx: usize) -> usize {
+        (rows + 4) * (nx + 3)
+    }
+
+    /// Zeroed weights of rows `r0 .. r0 + rows` over `buf` (`len` floats).
+    pub(super) fn new(r0: usize, rows: usize, nx: usize, buf: &'a mut [f32]) -> Self {
+        buf.fill(0.0);
+        Self {
+            r0,
+            rows,
+            nx,
+            w: buf,
+        }
+    }
+
+    /// Rows whose particles reach the band: `[y0, y1]` (cell centres at
+    /// `j + 0.5`).
+    pub(super) fn reach(&self, ny: usize) -> (usize, usize) {
+        (self.r0.saturating_sub(1), (self.r0 + self.rows).min(ny - 1))
+    }
+
+    /// Adds a particle at grid coordinates `g` (in cells).
+    #[inline(always)]
+    pub(super) fn add(&mut self, g: glam::Vec2) {
+        let stride = self.nx + 3;
+        // Cell centres at i + 0.5; no clamping at the edges (the ghost
+        // weights stand for what lies beyond).
+        let x = (g.x - 0.5).clamp(-1.0, self.nx as f32);
+        let y = g.y - 0.5;
+        let (i0, j0) = (floor_i(x), floor_i(y));
+        let (fx, fy) = (x - i0 as f32, y - j0 as f32);
+        let top = self.rows as isize + 2;
+        let jr = (j0 - self.r0 as isize + 2).clamp(0, top) as usize;
+        let at = jr * stride + (i0 + 1) as usize;
+        let (a, b) = self.w[at..].split_at_mut(stride);
+        a[0] += (1.0 - fy) * (1.0 - fx);
+        a[1] += (1.0 - fy) * fx;
+        b[0] += fy * (1.0 - fx);
+        b[1] += fy * fx;
+    }
+
+    /// Writes the band's rows into `out` (`rows × nx`).
+    pub(super) fn finish(&self, out: &mut [f32]) {
+        let (nx, stride) = (self.nx, self.nx + 3);
+        for r in 0..self.rows {
+            out[r * nx..][..nx].copy_from_slice(&self.w[(r + 2) * stride + 1..][..nx]);
+        }
+    }
+}
+
 impl FlipSolver {
     /// Particle weight of every cell (hat kernel to the cell centre) from a
     /// fresh sort, plus in fluid cells the weight solid neighbours would add
@@ -116,50 +183,31 @@ impl FlipSolver {
     pub(super) fn cell_weights(&mut self) {
         let (nx, ny) = (self.grid.nx, self.grid.ny);
         let (origin, inv) = (self.grid.origin, 1.0 / self.grid.h);
-        {
-            let (pos, start) = (&self.particles.pos, &self.cells.start);
-            // Bands of rows, each scattering the particles that can reach it
-            // (in sorted order, so the sums do not depend on the threads).
-            // Band-local sums with two guard rows each side and a guard
-            // column: a particle of the rows next to the band lands in them
-            // when it reaches no row of the band, so the taps carry no branches.
-            let stride = nx + 3;
-            let bb = bands(start, nx, &mut self.volume.weight);
-            let lens: Vec<usize> = bb
-                .iter()
-                .map(|(_, w)| (w.len() / nx + 4) * stride)
-                .collect();
-            let total = lens.iter().sum();
-            self.transfer.bands.resize(total, 0.0);
-            let lws = split_lens(&mut self.transfer.bands[..total], lens);
-            bb.into_par_iter().zip(lws).for_each(|((r0, w), lw)| {
-                lw.fill(0.0);
-                let rows = w.len() / nx;
-                // Cell centres at j + 0.5: rows r0 − 1 ..= r0 + rows reach the band.
-                let y0 = r0.saturating_sub(1);
-                let y1 = (r0 + rows).min(ny - 1);
-                let top = rows as isize + 2;
-                for &p in &pos[start[y0 * nx] as usize..start[(y1 + 1) * nx] as usize] {
-                    let g = (p - origin) * inv;
-                    // Cell centres at i + 0.5; no clamping at the edges
-                    // (the ghost weights stand for what lies beyond).
-                    let x = (g.x - 0.5).clamp(-1.0, nx as f32);
-                    let y = g.y - 0.5;
-                    let (i0, j0) = (floor_i(x), floor_i(y));
-                    let (fx, fy) = (x - i0 as f32, y - j0 as f32);
-                    let jr = (j0 - r0 as isize + 2).clamp(0, top) as usize;
-                    let at = jr * stride + (i0 + 1) as usize;
-                    let (a, b) = lw[at..].split_at_mut(stride);
-                    a[0] += (1.0 - fy) * (1.0 - fx);
-                    a[1] += (1.0 - fy) * fx;
-                    b[0] += fy * (1.0 - fx);
-                    b[1] += fy * fx;
-                }
-                for r in 0..rows {
-                    w[r * nx..][..nx].copy_from_slice(&lw[(r + 2) * stride + 1..][..nx]);
-                }
-            });
-        }
+        let (pos, start) = (&self.particles.pos, &self.cells.start);
+        // Bands of rows, each scattering the particles that can reach it
+        // (in sorted order, so the sums do not depend on the threads).
+        let bb = bands(start, nx, &mut self.volume.weight);
+        let lens: Vec<usize> = bb
+            .iter()
+            .map(|(_, w)| BandWeights::len(w.len() / nx, nx))
+            .collect();
+        let total = lens.iter().sum();
+        self.transfer.bands.resize(total, 0.0);
+        let lws = split_lens(&mut self.transfer.bands[..total], lens);
+        bb.into_par_iter().zip(lws).for_each(|((r0, w), lw)| {
+            let mut acc = BandWeights::new(r0, w.len() / nx, nx, lw);
+            let (y0, y1) = acc.reach(ny);
+            for &p in &pos[start[y0 * nx] as usize..start[(y1 + 1) * nx] as usize] {
+                acc.add((p - origin) * inv);
+            }
+            acc.finish(w);
+        });
+        self.add_ghost_weights();
+    }
+
+    /// The cell weights' last pass: solid cells weigh nothing, fluid cells
+    /// gain what their solid neighbours would add if full.
+    pub(super) fn add_ghost_weights(&mut self) {
         let (kind, ghost) = (&self.grid.kind, &self.volume.ghost);
         self.volume
             .weight
@@ -184,7 +232,11 @@ impl FlipSolver {
     /// operator built here serves the projection too (same cells).
     pub(super) fn correction(&mut self) {
         let nx = self.grid.nx;
-        self.cell_weights();
+        if std::mem::take(&mut self.volume.scattered) {
+            self.add_ghost_weights();
+        } else {
+            self.cell_weights();
+        }
         let (ny, out) = (self.grid.ny, self.grid.outside);
         let (kind, weight, rest) = (
             &self.grid.kind,

@@ -365,7 +365,10 @@ impl FlipSolver {
             + self.volume.memory_bytes()
             + self.pressure.memory_bytes()
             + self.cells.sorter.memory_bytes()
-            + (self.cells.start.capacity() + self.transfer.bands.capacity()) * 4
+            + (self.cells.start.capacity()
+                + self.transfer.bands.capacity()
+                + self.transfer.weight_bands.capacity())
+                * 4
     }
 
     /// Cell kinds of the last substep (0 solid, 1 fluid, 2 air), row-major.
@@ -473,13 +476,15 @@ impl FlipSolver {
     /// The substep's stages from the volume correction to `g2p`.
     fn grid_stages(&mut self, dt: f32, first: bool) {
         let p = self.params;
+        // P2G first: its pass over the particles also weighs the cells for
+        // the correction and the measure.
+        self.timed(FlipStage::P2g, Self::p2g);
         if p.density_correction {
             self.timed(FlipStage::Correction, Self::correction);
         }
         if first {
             self.timed(FlipStage::Measure, Self::measure_volume);
         }
-        self.timed(FlipStage::P2g, Self::p2g);
         self.timed(FlipStage::Forces, |s| s.forces(dt));
         if p.viscosity > 0.0 {
             self.timed(FlipStage::Viscosity, |s| s.viscosity(dt));

@@ -4,6 +4,7 @@
 //! does not depend on the banding or the thread count).
 
 use super::FlipSolver;
+use super::correction::BandWeights;
 use super::grid::MacGrid;
 use super::params::TransferKernel;
 use super::transfer::taps;
@@ -22,7 +23,12 @@ impl FlipSolver {
             cy: &t.cy,
             start: &self.cells.start,
         };
-        gather(self.params.kernel, &src, &mut self.grid, &mut t.bands);
+        // The volume correction's cell weights ride on the same pass over
+        // the particles (the correction, next, adds the ghost weights).
+        let weights = self.params.density_correction;
+        let w = weights.then_some((&mut self.volume.weight[..], &mut t.weight_bands));
+        gather(self.params.kernel, &src, &mut self.grid, &mut t.bands, w);
+        self.volume.scattered = weights;
         self.grid.enforce_solids();
         self.grid.mark_solid_faces_valid();
         self.grid.extrapolate(self.params.kernel);
@@ -44,20 +50,33 @@ struct Carriers<'a> {
 
 /// Face velocities as weighted averages of the particles within the
 /// kernel's support (both components in one pass over the particles).
-fn gather(kernel: TransferKernel, src: &Carriers, grid: &mut MacGrid, sums: &mut Vec<f32>) {
-    // Monomorphised per kernel and transfer: the inner loops carry no branches.
-    match (kernel, !src.cx.is_empty()) {
-        (TransferKernel::Linear, false) => gather_k::<false, false>(src, grid, sums),
-        (TransferKernel::Linear, true) => gather_k::<false, true>(src, grid, sums),
-        (TransferKernel::Quadratic, false) => gather_k::<true, false>(src, grid, sums),
-        (TransferKernel::Quadratic, true) => gather_k::<true, true>(src, grid, sums),
-    }
-}
-
-fn gather_k<const QUAD: bool, const APIC: bool>(
+/// With `weights`, also the cell weights (and their band scratch).
+fn gather(
+    kernel: TransferKernel,
     src: &Carriers,
     grid: &mut MacGrid,
     sums: &mut Vec<f32>,
+    weights: Option<(&mut [f32], &mut Vec<f32>)>,
+) {
+    // Monomorphised per kernel and transfer: the inner loops carry no branches.
+    let quad = kernel == TransferKernel::Quadratic;
+    match (quad, !src.cx.is_empty(), weights.is_some()) {
+        (false, false, false) => gather_k::<false, false, false>(src, grid, sums, weights),
+        (false, false, true) => gather_k::<false, false, true>(src, grid, sums, weights),
+        (false, true, false) => gather_k::<false, true, false>(src, grid, sums, weights),
+        (false, true, true) => gather_k::<false, true, true>(src, grid, sums, weights),
+        (true, false, false) => gather_k::<true, false, false>(src, grid, sums, weights),
+        (true, false, true) => gather_k::<true, false, true>(src, grid, sums, weights),
+        (true, true, false) => gather_k::<true, true, false>(src, grid, sums, weights),
+        (true, true, true) => gather_k::<true, true, true>(src, grid, sums, weights),
+    }
+}
+
+fn gather_k<const QUAD: bool, const APIC: bool, const WEIGHTS: bool>(
+    src: &Carriers,
+    grid: &mut MacGrid,
+    sums: &mut Vec<f32>,
+    weights: Option<(&mut [f32], &mut Vec<f32>)>,
 ) {
     let (ug, vg) = (grid.u_grid(), grid.v_grid());
     let (u, uvalid) = (&mut grid.u, &mut grid.uvalid);
@@ -90,33 +109,65 @@ fn gather_k<const QUAD: bool, const APIC: bool>(
         .collect();
     sums.resize(lens.iter().sum(), 0.0);
     let sb = split_lens(sums, lens);
+    // The cell weights' rows and band scratch (empty pieces without).
+    let (wb, wsb) = match weights {
+        Some((w, scratch)) => {
+            let wl: Vec<usize> = bounds
+                .iter()
+                .map(|&(r0, r1)| BandWeights::len(r1 - r0, nx))
+                .collect();
+            scratch.resize(wl.iter().sum(), 0.0);
+            (split_rows(w, nx, &bounds, false), split_lens(scratch, wl))
+        }
+        None => {
+            let none = || {
+                bounds
+                    .iter()
+                    .map(|_| &mut [][..])
+                    .collect::<Vec<&mut [f32]>>()
+            };
+            (none(), none())
+        }
+    };
     bounds
         .par_iter()
         .zip(ub.into_par_iter().zip(ubv))
         .zip(vb.into_par_iter().zip(vbv))
         .zip(sb)
+        .zip(wb.into_par_iter().zip(wsb))
         .enumerate()
-        .for_each(|(b, (((&(r0, r1), (uo, uok)), (vo, vok)), sb))| {
-            let r1v = if b == last { r1 + 1 } else { r1 };
-            let (sbu, sbv) = sb.split_at_mut((r1 - r0) * su);
-            let y0 = ((r0 as f32 - s).max(0.0) as usize).min(ny - 1);
-            let y1 = (((r1v - 1) as f32 + s + 0.5) as usize).min(ny - 1);
-            let mut ua = BandSums::new(r0, r1 - r0, ug.nx, sbu);
-            let mut va = BandSums::new(r0, r1v - r0, vg.nx, sbv);
-            for k in start[y0 * nx] as usize..start[(y1 + 1) * nx] as usize {
-                let g = (pos[k] - origin) * inv;
-                let vk = vel[k];
-                let (au, av) = if APIC {
-                    (cx[k] * h, cy[k] * h)
-                } else {
-                    (Vec2::ZERO, Vec2::ZERO)
-                };
-                ua.add::<QUAD, APIC>(g - ug.offset, vk.x, au);
-                va.add::<QUAD, APIC>(g - vg.offset, vk.y, av);
-            }
-            ua.finish(uo, uok);
-            va.finish(vo, vok);
-        });
+        .for_each(
+            |(b, ((((&(r0, r1), (uo, uok)), (vo, vok)), sb), (wo, ws)))| {
+                let r1v = if b == last { r1 + 1 } else { r1 };
+                let (sbu, sbv) = sb.split_at_mut((r1 - r0) * su);
+                let y0 = ((r0 as f32 - s).max(0.0) as usize).min(ny - 1);
+                let y1 = (((r1v - 1) as f32 + s + 0.5) as usize).min(ny - 1);
+                let mut ua = BandSums::new(r0, r1 - r0, ug.nx, sbu);
+                let mut va = BandSums::new(r0, r1v - r0, vg.nx, sbv);
+                // Its rows' particles include the weights' (the faces reach
+                // further): those of the rows beyond land in the guard rows.
+                let mut wa = WEIGHTS.then(|| BandWeights::new(r0, r1 - r0, nx, ws));
+                for k in start[y0 * nx] as usize..start[(y1 + 1) * nx] as usize {
+                    let g = (pos[k] - origin) * inv;
+                    if WEIGHTS && let Some(wa) = wa.as_mut() {
+                        wa.add(g);
+                    }
+                    let vk = vel[k];
+                    let (au, av) = if APIC {
+                        (cx[k] * h, cy[k] * h)
+                    } else {
+                        (Vec2::ZERO, Vec2::ZERO)
+                    };
+                    ua.add::<QUAD, APIC>(g - ug.offset, vk.x, au);
+                    va.add::<QUAD, APIC>(g - vg.offset, vk.y, av);
+                }
+                ua.finish(uo, uok);
+                va.finish(vo, vok);
+                if let Some(wa) = wa {
+                    wa.finish(wo);
+                }
+            },
+        );
 }
 
 /// Splits an `nx`-wide cell-row buffer into bands of rows holding about

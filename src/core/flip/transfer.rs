@@ -23,6 +23,8 @@ pub(super) struct TransferState {
     pub(super) g2p_speed2: f32,
     /// The bands' local sums (P2G, cell weights), kept between substeps.
     pub(super) bands: Vec<f32>,
+    /// The cell weights' band scratch when P2G computes them.
+    pub(super) weight_bands: Vec<f32>,
 }
 
 /// `⌊x⌋` exactly, without a libm call (no SSE4.1 `roundss` in the

@@ -686,8 +686,8 @@ fn multigrid_iterations_hardly_grow_with_the_grid() {
 }
 
 #[test]
-fn the_shipped_fast_scene_is_the_cheapest_preset() {
-    // The benchmark scene and the test below run the same setting.
+fn the_shipped_fast_scenes_are_the_cheapest_preset() {
+    // The benchmark scenes and the test below run the same setting.
     let scene =
         bevy_fluid::prelude::FluidScene::load("assets/scenes/flip_slosh_50k_fast.ron").unwrap();
     let bevy_fluid::SolverKind::Flip(p) = scene.solver else {
@@ -703,6 +703,18 @@ fn the_shipped_fast_scene_is_the_cheapest_preset() {
             centre: Vec2::ZERO,
             radius: 1.0,
         },
+        ..FlipParams::fast()
+    };
+    assert_eq!(p, expected);
+    let scene =
+        bevy_fluid::prelude::FluidScene::load("assets/scenes/flip_dam_break_tmp_fast.ron").unwrap();
+    let bevy_fluid::SolverKind::Flip(p) = scene.solver else {
+        panic!("not a FLIP scene");
+    };
+    let expected = FlipParams {
+        cell_size: 0.02165,
+        particles_per_cell: 4,
+        flipness: 0.9,
         ..FlipParams::fast()
     };
     assert_eq!(p, expected);

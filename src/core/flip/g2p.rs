@@ -53,15 +53,18 @@ impl FlipSolver {
                 }
                 let one = |p: usize, vel: &mut Vec2, k1: &mut Vec2| {
                     let g = (pos[p] - origin) * inv;
-                    let (a, a0) = ug.value2::<QUAD>(u, u0, g);
-                    let (b, b0) = vg.value2::<QUAD>(v, v0, g);
+                    let (a, a0) = ug.value2::<QUAD, f32>(u, u0, g);
+                    let (b, b0) = vg.value2::<QUAD, f32>(v, v0, g);
                     blend(vel, k1, Vec2::new(a, b), Vec2::new(a0, b0), flip);
                 };
                 let one_shift = |p: usize, vel: &mut Vec2, k1: &mut Vec2| {
                     let g = (pos[p] - origin) * inv;
                     let (su, sv) = (ug.bilinear(g), vg.bilinear(g));
                     let ((a, a0), (b, b0)) = if QUAD {
-                        (ug.value2::<QUAD>(u, u0, g), vg.value2::<QUAD>(v, v0, g))
+                        (
+                            ug.value2::<QUAD, f32>(u, u0, g),
+                            vg.value2::<QUAD, f32>(v, v0, g),
+                        )
                     } else {
                         (
                             (ug.lerp(u, su), ug.lerp(u0, su)),

@@ -44,9 +44,10 @@ pub(super) struct MacGrid {
     // to the solver's tolerance, not to f32 rounding.
     pub(super) u: Vec<f64>,
     pub(super) v: Vec<f64>,
-    /// The FLIP reference (the velocities after P2G).
-    pub(super) u0: Vec<f64>,
-    pub(super) v0: Vec<f64>,
+    /// The FLIP reference (the velocities after P2G), in f32: G2P reads
+    /// every tap as f32 anyway, so the rounding is the same and the bytes half.
+    pub(super) u0: Vec<f32>,
+    pub(super) v0: Vec<f32>,
     pub(super) uvalid: Vec<u8>,
     pub(super) vvalid: Vec<u8>,
     pub(super) tmp: Vec<f64>,
@@ -163,13 +164,12 @@ impl MacGrid {
     pub(super) fn memory_bytes(&self) -> usize {
         (self.u.capacity()
             + self.v.capacity()
-            + self.u0.capacity()
-            + self.v0.capacity()
             + self.tmp.capacity()
             + self.surface_u.capacity()
             + self.surface_v.capacity()
             + self.surface_diag.capacity())
             * 8
+            + (self.u0.capacity() + self.v0.capacity()) * 4
             + self.kind.capacity()
             + self.static_solid.capacity()
             + self.uvalid.capacity()

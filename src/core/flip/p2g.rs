@@ -32,8 +32,13 @@ impl FlipSolver {
         self.grid.enforce_solids();
         self.grid.mark_solid_faces_valid();
         self.grid.extrapolate(self.params.kernel);
-        self.grid.u0.copy_from_slice(&self.grid.u);
-        self.grid.v0.copy_from_slice(&self.grid.v);
+        let g = &mut self.grid;
+        for (to, from) in [(&mut g.u0, &g.u), (&mut g.v0, &g.v)] {
+            to.par_iter_mut()
+                .zip(from.par_iter())
+                .with_min_len(4096)
+                .for_each(|(t, f)| *t = *f as f32);
+        }
     }
 }
 

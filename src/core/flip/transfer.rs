@@ -165,7 +165,12 @@ impl Staggered {
 
     /// Interpolated values of two fields on this lattice (one stencil).
     #[inline(always)]
-    pub fn value2<const QUAD: bool>(&self, f: &[f64], g_: &[f64], g: glam::Vec2) -> (f32, f32) {
+    pub fn value2<const QUAD: bool, G: Real>(
+        &self,
+        f: &[f64],
+        g_: &[G],
+        g: glam::Vec2,
+    ) -> (f32, f32) {
         if !QUAD {
             let s = self.bilinear(g);
             return (self.lerp(f, s), self.lerp(g_, s));
@@ -180,7 +185,7 @@ impl Staggered {
             let (mut ra, mut rb) = (0.0, 0.0);
             for q in 0..taps {
                 ra += sx.w[q] * f[row + sx.idx[q]] as f32;
-                rb += sx.w[q] * g_[row + sx.idx[q]] as f32;
+                rb += sx.w[q] * g_[row + sx.idx[q]].to_f32();
             }
             a += sy.w[t] * ra;
             b += sy.w[t] * rb;

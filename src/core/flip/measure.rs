@@ -12,10 +12,12 @@ use rayon::prelude::*;
 impl FlipSolver {
     /// On the update's first substep's fresh sort and classification:
     /// moves particles from cells holding more than twice the seeding count
-    /// into interior fluid cells holding less than half of it (donors and
-    /// takers paired in cell order: deterministic), each to the end of its
-    /// new cell's range so the sort stays valid. The count is conserved,
-    /// and so are the cell kinds (both cells hold fluid before and after).
+    /// into interior fluid cells holding less than half of it and into the
+    /// empty cells inside the water (no air among their eight neighbours:
+    /// a hole is a pressure sink in the middle of the fluid), donors and
+    /// takers paired in cell order (deterministic), each to the end of its
+    /// new cell's range so the sort stays valid. The count is conserved; a
+    /// filled hole is fluid from this substep on.
     pub(super) fn reseed(&mut self) {
         let ppc = self.params.particles_per_cell as usize;
         let (nx, ny, out) = (self.grid.nx, self.grid.ny, self.grid.outside);
@@ -30,6 +32,22 @@ impl FlipSolver {
             .map(|j| {
                 let (mut donors, mut need) = (Vec::new(), Vec::new());
                 for c in j * nx..(j + 1) * nx {
+                    let (i, jj) = ((c % nx) as isize, j as isize);
+                    // No air among the eight neighbours.
+                    let enclosed = || {
+                        (-1..=1).all(|dj| {
+                            (-1..=1).all(|di| {
+                                (di == 0 && dj == 0)
+                                    || kind_at(kind, nx, ny, out, i + di, jj + dj) != AIR
+                            })
+                        })
+                    };
+                    if kind[c] == AIR && enclosed() {
+                        // A hole inside the water, left empty by the flow:
+                        // at few particles per cell, nothing else refills it.
+                        need.push((c, ppc));
+                        continue;
+                    }
                     if kind[c] != FLUID {
                         continue;
                     }
@@ -37,14 +55,8 @@ impl FlipSolver {
                     if n > 2 * ppc {
                         donors.push((c, n - 2 * ppc));
                     }
-                    if n < ppc.div_ceil(2) {
-                        let (i, j) = ((c % nx) as isize, j as isize);
-                        let interior = (-1..=1).all(|dj| {
-                            (-1..=1).all(|di| kind_at(kind, nx, ny, out, i + di, j + dj) != AIR)
-                        });
-                        if interior {
-                            need.push((c, ppc - n));
-                        }
+                    if n < ppc.div_ceil(2) && enclosed() {
+                        need.push((c, ppc - n));
                     }
                 }
                 (donors, need)
@@ -86,6 +98,10 @@ impl FlipSolver {
             }
         }
         self.relocate_all(&moves);
+        // The holes filled hold fluid from this substep on.
+        for &(_, _, c) in &moves {
+            self.grid.kind[c] = FLUID;
+        }
         self.stats.reseeded += moves.len() as u32;
     }
 

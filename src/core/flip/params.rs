@@ -83,7 +83,9 @@ pub enum Container {
 pub struct FlipParams {
     /// Grid cell size `h` (m).
     pub cell_size: f32,
-    /// Particles seeded per cell, a square number (1, 4, 9, 16).
+    /// Particles seeded per cell, a square number (1, 4, 9, 16); 4 or more
+    /// hold the volume (one per cell loses about half of a sloshing tank's
+    /// water in 10 s, see docs/flip.md).
     pub particles_per_cell: u32,
     /// Fluid density ρ (kg/m³), for pressures in Pa.
     pub density: f32,

@@ -685,17 +685,21 @@ fn multigrid_iterations_hardly_grow_with_the_grid() {
     assert!(m256 <= 40, "{m256} iterations at 256²");
 }
 
+/// The FLIP parameters of a shipped scene.
+fn scene_flip_params(path: &str) -> FlipParams {
+    let scene = bevy_fluid::prelude::FluidScene::load(path).unwrap();
+    let bevy_fluid::SolverKind::Flip(p) = scene.solver else {
+        panic!("{path}: not a FLIP scene");
+    };
+    p
+}
+
 #[test]
 fn the_shipped_fast_scenes_are_the_cheapest_preset() {
-    // The benchmark scenes and the test below run the same setting.
-    let scene =
-        bevy_fluid::prelude::FluidScene::load("assets/scenes/flip_slosh_50k_fast.ron").unwrap();
-    let bevy_fluid::SolverKind::Flip(p) = scene.solver else {
-        panic!("not a FLIP scene");
-    };
-    // The scene's own size and flow on top of the preset, every other field
+    // The benchmark scenes and the test below run the same setting: each
+    // scene's own size and flow on top of the preset, every other field
     // the preset's.
-    let expected = FlipParams {
+    let slosh = FlipParams {
         cell_size: 0.013,
         particles_per_cell: 4,
         flipness: 0.96,
@@ -705,19 +709,18 @@ fn the_shipped_fast_scenes_are_the_cheapest_preset() {
         },
         ..FlipParams::fast()
     };
-    assert_eq!(p, expected);
-    let scene =
-        bevy_fluid::prelude::FluidScene::load("assets/scenes/flip_dam_break_tmp_fast.ron").unwrap();
-    let bevy_fluid::SolverKind::Flip(p) = scene.solver else {
-        panic!("not a FLIP scene");
-    };
-    let expected = FlipParams {
+    let dam = FlipParams {
         cell_size: 0.02165,
         particles_per_cell: 4,
         flipness: 0.9,
         ..FlipParams::fast()
     };
-    assert_eq!(p, expected);
+    for (path, expected) in [
+        ("assets/scenes/flip_slosh_50k_fast.ron", slosh),
+        ("assets/scenes/flip_dam_break_tmp_fast.ron", dam),
+    ] {
+        assert_eq!(scene_flip_params(path), expected, "{path}");
+    }
 }
 
 #[test]

@@ -5,7 +5,7 @@ use crate::plugin::{Fluid, SolverPaths};
 use bevy::diagnostic::{DiagnosticPath, Diagnostics};
 
 /// Stage timers (ms per update, summed over substeps), in [`FlipStage`](crate::core::flip::FlipStage) order.
-pub static STAGES: [DiagnosticPath; 12] = crate::stage_paths!("flip"; "sort", "classify", "reseed", "separation", "correction", "measure", "p2g", "forces", "viscosity", "projection", "g2p", "advection");
+pub static STAGES: [DiagnosticPath; 12] = crate::stage_paths!("flip"; "sort", "classify", "reseed", "separation", "p2g", "correction", "measure", "forces", "viscosity", "projection", "g2p", "advection");
 crate::solver_paths! {
     "flip";
     /// The emitters (ms per update).

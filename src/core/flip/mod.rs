@@ -75,12 +75,12 @@ crate::stages! {
         Reseed = "reseed",
         /// Overlapping particles pushed apart, once per update.
         Separation = "separation",
+        /// Particle velocities onto the faces (and the cells' particle weights).
+        P2g = "p2g",
         /// Volume preservation from the particle density.
         Correction = "correction",
         /// Volume once per update, energies at its end.
         Measure = "measure",
-        /// Particle velocities onto the faces.
-        P2g = "p2g",
         /// Gravity, the pointer push, solid faces.
         Forces = "forces",
         /// Implicit viscosity.

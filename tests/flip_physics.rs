@@ -576,6 +576,14 @@ fn invalid_parameters_are_rejected_with_the_field() {
             "particles_per_cell",
         ),
         (
+            // A square, but too few to hold the volume.
+            FlipParams {
+                particles_per_cell: 1,
+                ..ok
+            },
+            "particles_per_cell",
+        ),
+        (
             FlipParams {
                 tolerance: 0.0,
                 ..ok

@@ -83,9 +83,9 @@ pub enum Container {
 pub struct FlipParams {
     /// Grid cell size `h` (m).
     pub cell_size: f32,
-    /// Particles seeded per cell, a square number (1, 4, 9, 16); 4 or more
-    /// hold the volume (one per cell loses about half of a sloshing tank's
-    /// water in 10 s, see docs/flip.md).
+    /// Particles seeded per cell: 4, 9 or 16 (a square, on a lattice
+    /// aligned with the cells). One per cell is rejected: it loses about
+    /// half of a sloshing tank's water in 10 s (see docs/flip.md).
     pub particles_per_cell: u32,
     /// Fluid density ρ (kg/m³), for pressures in Pa.
     pub density: f32,
@@ -236,11 +236,11 @@ impl FlipParams {
     pub fn validate(&self) -> Result<(), ParamError> {
         check_length("cell_size", self.cell_size)?;
         let k = self.seeds_per_axis();
-        if !(1..=4).contains(&k) || k * k != self.particles_per_cell {
+        if !(2..=4).contains(&k) || k * k != self.particles_per_cell {
             return Err(ParamError::new(
                 "particles_per_cell",
                 self.particles_per_cell,
-                "a square number: 1, 4, 9 or 16",
+                "4, 9 or 16 (one per cell does not hold the volume)",
             ));
         }
         check_range("density", self.density, 1e-3, 1e5)?;

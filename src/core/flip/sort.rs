@@ -131,9 +131,13 @@ impl FlipSolver {
         // gives, then those it takes, in the moves' order.
         let order = &mut self.cells.order;
         order.clear();
-        let (mut gives, mut takes) = (moves.iter().peekable(), moves.to_vec());
-        takes.sort_by_key(|m| m.2);
-        let mut takes = takes.iter().peekable();
+        // Both orders are the list's own: donors and takers ascend.
+        debug_assert!(
+            moves
+                .windows(2)
+                .all(|w| w[0].1 <= w[1].1 && w[0].2 <= w[1].2)
+        );
+        let (mut gives, mut takes) = (moves.iter().peekable(), moves.iter().peekable());
         let mut next = start[lo];
         for c in lo..hi {
             let (a, b) = (start[c], start[c + 1]);

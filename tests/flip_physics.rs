@@ -541,6 +541,12 @@ fn bit_identical_for_one_and_two_threads() {
     ] {
         assert_same(&run_threads(1, t, k, pr), &run_threads(2, t, k, pr));
     }
+    // The cheapest preset: forward Euler riding on g2p's pass.
+    let fast = FlipParams {
+        cell_size: 0.025,
+        ..FlipParams::fast()
+    };
+    assert_same(&run_threads_at(1, 90, fast), &run_threads_at(2, 90, fast));
 }
 
 #[test]

@@ -1,9 +1,13 @@
 //! The `advection` stage: particles move through the grid velocity (Euler,
 //! RK2, RK3) plus the volume correction's displacement and the separation's
 //! push, then continuous collision with the walls and the round container.
+//! Forward Euler needs only the velocity `g2p` reads, so without a pending
+//! push it rides on `g2p`'s pass ([`EulerMove`], row `g2p`).
 
 use super::FlipSolver;
-use super::params::{Advection, Container};
+use super::grid::MacGrid;
+use super::params::{Advection, Container, FlipParams, TransferKernel};
+use crate::core::boundary::Boundaries;
 use glam::Vec2;
 use rayon::prelude::*;
 
@@ -11,6 +15,26 @@ use rayon::prelude::*;
 const MAX_PARTS: u32 = 8;
 
 impl FlipSolver {
+    /// Whether this substep's advection rides on `g2p` (forward Euler
+    /// through the hat-kernel velocity, no separation push to take).
+    pub(super) fn euler_in_g2p(&self, push: bool) -> bool {
+        let p = &self.params;
+        !push && p.advection == Advection::Euler && p.kernel == TransferKernel::Linear
+    }
+
+    /// Takes what the particles hold after an advection that rode on `g2p`.
+    pub(super) fn euler_moved(&mut self, m: EulerMoved) {
+        self.moved = Moved {
+            nonfinite: m.nonfinite,
+            speed: m.speed2.sqrt(),
+        };
+        self.stats.advection_cfl = m.cfl2.sqrt();
+        if m.split > 0 {
+            self.stats.split_advections += 1;
+        }
+        self.transfer.k1_ready = false;
+    }
+
     /// Moves the particles through the grid velocity, plus the correction's
     /// displacement (at most half a cell) when it is on and the separation's
     /// push on an update's first substep.
@@ -98,6 +122,93 @@ impl FlipSolver {
         Moved {
             nonfinite: bad,
             speed: speed2.sqrt(),
+        }
+    }
+}
+
+/// Forward Euler for one particle through the frozen grid velocity, given
+/// the velocity `k1` that `g2p` has just read there: in parts of at most
+/// `cfl` cells for this particle alone (an impact's fast particles split,
+/// the rest do not), each through the walls and the container.
+pub(super) struct EulerMove<'a> {
+    grid: &'a MacGrid,
+    walls: &'a Boundaries,
+    container: Container,
+    skin: f32,
+    reach: f32,
+    dt: f32,
+}
+
+impl<'a> EulerMove<'a> {
+    /// The mover `g2p` applies to each particle when the advection rides on it.
+    pub(super) fn new(grid: &'a MacGrid, walls: &'a Boundaries, p: &FlipParams, dt: f32) -> Self {
+        Self {
+            grid,
+            walls,
+            container: p.container,
+            skin: FlipSolver::skin_of(grid),
+            reach: p.cfl * grid.h,
+            dt,
+        }
+    }
+
+    /// Moves `pos`, `vel` (the particle's new velocity) by `k1 dt` plus
+    /// `shift` (the correction's displacement) and adds the result to `acc`.
+    #[inline(always)]
+    pub(super) fn apply(
+        &self,
+        pos: &mut Vec2,
+        vel: &mut Vec2,
+        k1: Vec2,
+        shift: Vec2,
+        acc: &mut EulerMoved,
+    ) {
+        let (dt, reach) = (self.dt, self.reach);
+        let l2 = k1.length_squared() * dt * dt;
+        let parts = if l2 <= reach * reach {
+            1
+        } else {
+            ((l2.sqrt() / reach).ceil() as u32).clamp(1, MAX_PARTS)
+        };
+        let step = dt / parts as f32;
+        let (mut x0, mut v, mut k) = (*pos, *vel, k1);
+        for part in 0..parts {
+            if part > 0 {
+                k = self.grid.velocity_at(x0);
+            }
+            let x = x0 + k * step;
+            let x = if part == 0 { x + shift } else { x };
+            let (x, w) = self.walls.resolve(x0, x, v, dt);
+            (x0, v) = contain(self.container, self.skin, x, w);
+        }
+        (*pos, *vel) = (x0, v);
+        let cells = l2 / (parts * parts) as f32 / (self.grid.h * self.grid.h);
+        acc.nonfinite += !(x0.is_finite() && v.is_finite()) as usize;
+        acc.speed2 = acc.speed2.max(v.length_squared());
+        acc.cfl2 = acc.cfl2.max(cells);
+        acc.split += (parts > 1) as usize;
+    }
+}
+
+/// What an advection riding on `g2p` leaves (counts and maxima:
+/// order-independent, one result whatever the chunking).
+#[derive(Debug, Clone, Copy, Default)]
+pub(super) struct EulerMoved {
+    pub nonfinite: usize,
+    pub speed2: f32,
+    /// Largest squared cells per part.
+    pub cfl2: f32,
+    /// Particles whose move was split.
+    pub split: usize,
+}
+
+impl EulerMoved {
+    pub(super) fn join(a: Self, b: Self) -> Self {
+        Self {
+            nonfinite: a.nonfinite + b.nonfinite,
+            speed2: a.speed2.max(b.speed2),
+            cfl2: a.cfl2.max(b.cfl2),
+            split: a.split + b.split,
         }
     }
 }

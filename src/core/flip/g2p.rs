@@ -2,19 +2,66 @@
 //! blend or APIC (velocity and affine matrix), with the volume correction's
 //! displacement interpolated for the advection.
 
+use super::advection::{EulerMove, EulerMoved};
 use super::params::{Transfer, TransferKernel};
 use super::{FLIP_RATE, FlipSolver};
 use glam::Vec2;
 use rayon::prelude::*;
 
 impl FlipSolver {
-    pub(super) fn g2p(&mut self, dt: f32) {
+    /// With `euler`, the particles also take their forward-Euler advection
+    /// in this pass (see [`Self::euler_in_g2p`]; PIC/FLIP, hat kernel).
+    pub(super) fn g2p(&mut self, dt: f32, euler: bool) {
+        if euler && self.params.transfer == Transfer::PicFlip {
+            self.advected = true;
+            return if self.params.density_correction {
+                self.g2p_euler::<true>(dt)
+            } else {
+                self.g2p_euler::<false>(dt)
+            };
+        }
         match (self.params.kernel, self.params.density_correction) {
             (TransferKernel::Linear, false) => self.g2p_k::<false, false>(dt),
             (TransferKernel::Linear, true) => self.g2p_k::<false, true>(dt),
             (TransferKernel::Quadratic, false) => self.g2p_k::<true, false>(dt),
             (TransferKernel::Quadratic, true) => self.g2p_k::<true, true>(dt),
         }
+    }
+
+    /// PIC/FLIP with the hat kernel, each particle then moved by
+    /// [`EulerMove`] through the velocity just
+    /// read: no per-particle buffers between the two.
+    fn g2p_euler<const SHIFT: bool>(&mut self, dt: f32) {
+        let (ug, vg) = (self.grid.u_grid(), self.grid.v_grid());
+        let (u, v, u0, v0) = (&self.grid.u, &self.grid.v, &self.grid.u0, &self.grid.v0);
+        let (du, dv) = (&self.volume.du, &self.volume.dv);
+        let (origin, inv, h) = (self.grid.origin, 1.0 / self.grid.h, self.grid.h);
+        let pic = 1.0 - (self.params.flipness as f64).powf(dt as f64 * FLIP_RATE);
+        let flip = (1.0 - pic) as f32;
+        let mover = EulerMove::new(&self.grid, &self.boundaries, &self.params, dt);
+        let parts = &mut self.particles;
+        let moved = parts
+            .pos
+            .par_iter_mut()
+            .zip(parts.vel.par_iter_mut())
+            .with_min_len(512)
+            .fold(EulerMoved::default, |mut acc, (pos, vel)| {
+                let g = (*pos - origin) * inv;
+                let (su, sv) = (ug.bilinear(g), vg.bilinear(g));
+                let new = Vec2::new(ug.lerp(u, su), vg.lerp(v, sv));
+                let old = Vec2::new(ug.lerp(u0, su), vg.lerp(v0, sv));
+                let flipped = *vel + new - old;
+                *vel = new + (flipped - new) * flip;
+                let shift = if SHIFT {
+                    (Vec2::new(ug.lerp(du, su), vg.lerp(dv, sv)) * h).clamp_length_max(0.5 * h)
+                } else {
+                    Vec2::ZERO
+                };
+                mover.apply(pos, vel, new, shift, &mut acc);
+                acc
+            })
+            .reduce(EulerMoved::default, EulerMoved::join);
+        self.euler_moved(moved);
     }
 
     /// `SHIFT`: also interpolates the correction's displacement (always with

@@ -18,7 +18,7 @@
 //! | `viscosity` | implicit diffusion (Jacobi), skipped when ν = 0 |
 //! | `projection` | pressure Poisson solve (Jacobi, red-black SOR, MIC(0)-PCG or multigrid-PCG), free surface `p = 0`, velocity update, divergence measured |
 //! | `g2p` | PIC/FLIP blend or APIC (velocity + affine matrix) |
-//! | `advection` | RK1/2/3 through the grid velocity plus the correction's displacement and the separation's push, then continuous collision with the walls and the container |
+//! | `advection` | RK1/2/3 through the grid velocity plus the correction's displacement and the separation's push, then continuous collision with the walls and the container; forward Euler without a push to take rides on `g2p`'s pass (row `g2p`), each particle split on its own |
 //!
 //! One sort serves a whole substep: nothing moves a particle across cells
 //! between the sort and the advection.
@@ -205,6 +205,8 @@ pub struct FlipSolver {
     start_speed: f32,
     /// What the last advection left (the substep guard's scan).
     moved: advection::Moved,
+    /// This substep's particles already moved in `g2p` (forward Euler).
+    advected: bool,
     /// Per-stage wall time of the last update.
     pub timers: StageTimes<FlipStage>,
     /// Measurements of the last update.
@@ -272,6 +274,7 @@ impl FlipSolver {
             input_bad: 0,
             start_speed: 0.0,
             moved: advection::Moved::default(),
+            advected: false,
             timers: StageTimes::default(),
             stats: FlipStats::default(),
         };
@@ -393,7 +396,12 @@ impl FlipSolver {
     }
 
     fn skin(&self) -> f32 {
-        1e-3 * self.grid.h
+        Self::skin_of(&self.grid)
+    }
+
+    /// How far inside the container the particles are kept.
+    fn skin_of(grid: &MacGrid) -> f32 {
+        1e-3 * grid.h
     }
 
     /// Adds one particle.
@@ -449,6 +457,7 @@ impl FlipSolver {
     /// reseeds, on its sort (the state the last update left).
     pub fn substep(&mut self, dt: f32, first: bool) {
         let p = self.params;
+        self.advected = false;
         self.timed(FlipStage::Sort, Self::sort);
         // The cells change: the Poisson operator is built anew this substep.
         self.pressure.ready = false;
@@ -470,7 +479,9 @@ impl FlipSolver {
         } else {
             self.grid_stages(dt, first);
         }
-        self.timed(FlipStage::Advection, |s| s.advection(dt));
+        if !self.advected {
+            self.timed(FlipStage::Advection, |s| s.advection(dt));
+        }
     }
 
     /// The substep's stages from the volume correction to `g2p`.
@@ -490,7 +501,10 @@ impl FlipSolver {
             self.timed(FlipStage::Viscosity, |s| s.viscosity(dt));
         }
         self.timed(FlipStage::Projection, |s| s.projection(dt));
-        self.timed(FlipStage::G2p, |s| s.g2p(dt));
+        // Without a separation push to take, forward Euler moves the
+        // particles in g2p's pass.
+        let euler = self.euler_in_g2p(first && p.separation > 0.0);
+        self.timed(FlipStage::G2p, |s| s.g2p(dt, euler));
     }
 
     /// Largest substep with `(v + a dt) dt ≤ cfl h`, `a` the larger of twice

@@ -205,7 +205,9 @@ pub(super) struct BandSums<'a> {
 pub(super) fn band_bounds(start: &[u32], nx: usize, rows: usize) -> Vec<(usize, usize)> {
     let count = |r: usize| (start[(r + 1) * nx] - start[r * nx]) as usize;
     let total = start[rows * nx] as usize;
-    let per = (total / (4 * rayon::current_num_threads())).max(2048);
+    // Each band also reads the rows its support reaches beyond it: few
+    // bands (two per thread) read fewer rows twice.
+    let per = crate::core::par::task_len(total, 2048);
     balanced_rows(rows, per, MIN_BAND, count)
 }
 

@@ -762,3 +762,41 @@ fn cheapest_setting_holds_the_volume_over_10_s() {
     assert_eq!(s.particles.nonfinite(), 0);
     assert!(worst <= 0.02, "volume drift {worst}");
 }
+
+#[test]
+fn a_thrown_blob_follows_its_ballistic_path() {
+    // A 5 × 5-cell blob thrown at 6.7 m/s moves 5.6 cells per update (one
+    // substep at CFL 10): its RK2 midpoints land beyond the two extrapolated
+    // layers ahead of it, where the faces hold no flow. In free fall the
+    // pressure is zero, so the centroid must fly as a point: x exactly, y
+    // with the first-order offset of gravity applied before the move
+    // (n g dt² / 2 after n updates).
+    let (h, dt, n) = (0.02f32, 1.0 / 60.0f32, 20);
+    let (v0, c0) = (Vec2::new(6.0, 3.0), Vec2::new(0.35, 3.05));
+    for (name, p) in [
+        ("default", FlipParams::default()),
+        ("fast", FlipParams::fast()),
+    ] {
+        let mut s = solver(
+            Vec2::ZERO,
+            Vec2::splat(4.0),
+            FlipParams { cell_size: h, ..p },
+        );
+        let count = s.fill_rect(c0 - 0.05, c0 + 0.05, v0);
+        for _ in 0..n {
+            s.step(dt).unwrap();
+        }
+        assert_eq!(s.particles.len(), count);
+        let centre = s.particles.pos.iter().copied().sum::<Vec2>() / count as f32;
+        let t = n as f32 * dt;
+        let g = 9.81f32;
+        let x = c0.x + v0.x * t;
+        let y = c0.y + v0.y * t - 0.5 * g * t * t - 0.5 * g * dt * dt * n as f32;
+        let err = centre - Vec2::new(x, y);
+        println!(
+            "thrown blob ({name}), {count} particles, {n} updates: centroid off by ({:.2e}, {:.2e}) m (h = {h})",
+            err.x, err.y
+        );
+        assert!(err.abs().max_element() <= 0.1 * h, "{name}: {err}");
+    }
+}

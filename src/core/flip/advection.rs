@@ -84,18 +84,24 @@ impl FlipSolver {
         // the first part).
         let sep = &self.volume.sep;
         let push = sep.len() == self.particles.len();
-        let target = |i: usize, x0: Vec2| {
+        // A stage that lands where the faces hold no value keeps the
+        // stage before (the particle's own velocity for the first).
+        let target = |i: usize, x0: Vec2, vel: Vec2| {
             let dt = h;
-            let k1 = if ready { k1s[i] } else { grid.velocity_at(x0) };
+            let k1 = if ready {
+                k1s[i]
+            } else {
+                grid.velocity_or(x0, vel)
+            };
             let x = match scheme {
                 Advection::Euler => x0 + k1 * dt,
                 Advection::Rk2 => {
-                    let k2 = grid.velocity_at(x0 + k1 * (0.5 * dt));
+                    let k2 = grid.velocity_or(x0 + k1 * (0.5 * dt), k1);
                     x0 + k2 * dt
                 }
                 Advection::Rk3 => {
-                    let k2 = grid.velocity_at(x0 + k1 * (0.5 * dt));
-                    let k3 = grid.velocity_at(x0 + k2 * (0.75 * dt));
+                    let k2 = grid.velocity_or(x0 + k1 * (0.5 * dt), k1);
+                    let k3 = grid.velocity_or(x0 + k2 * (0.75 * dt), k2);
                     x0 + (k1 * (2.0 / 9.0) + k2 * (1.0 / 3.0) + k3 * (4.0 / 9.0)) * dt
                 }
             };
@@ -113,7 +119,7 @@ impl FlipSolver {
             .enumerate()
             .map(|(i, (pos, vel))| {
                 let x0 = *pos;
-                let (x, v) = walls.resolve(x0, target(i, x0), *vel, dt);
+                let (x, v) = walls.resolve(x0, target(i, x0, *vel), *vel, dt);
                 (*pos, *vel) = contain(container, skin, x, v);
                 let bad = !(pos.is_finite() && vel.is_finite());
                 (bad as usize, vel.length_squared())
@@ -174,7 +180,8 @@ impl<'a> EulerMove<'a> {
         let (mut x0, mut v, mut k) = (*pos, *vel, k1);
         for part in 0..parts {
             if part > 0 {
-                k = self.grid.velocity_at(x0);
+                // Beyond the extrapolated band the move goes on as it was.
+                k = self.grid.velocity_or(x0, k);
             }
             let x = x0 + k * step;
             let x = if part == 0 { x + shift } else { x };

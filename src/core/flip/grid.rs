@@ -3,7 +3,7 @@
 //! FLIP reference and validity, and the grid-only operations on them
 //! (solid faces, extrapolation, viscosity, divergence, pressure gradient).
 
-use super::params::{Container, TransferKernel};
+use super::params::Container;
 use super::pressure::Real;
 use super::transfer::Staggered;
 use super::{AIR, FLUID, SOLID};
@@ -407,14 +407,10 @@ impl MacGrid {
         mark(&mut self.vvalid, &self.solid_faces.v, nx, vr);
     }
 
-    /// Fills faces without a value from their valid neighbours, two layers
-    /// deep (three for the quadratic kernel), so particles near the surface
-    /// interpolate sensible velocities.
-    pub(super) fn extrapolate(&mut self, kernel: TransferKernel) {
-        let layers = match kernel {
-            TransferKernel::Linear => 2,
-            TransferKernel::Quadratic => 3,
-        };
+    /// Fills faces without a value from their valid neighbours, `layers`
+    /// deep ([`super::FlipParams::extrapolation_layers`]), so particles near the
+    /// surface interpolate sensible velocities.
+    pub(super) fn extrapolate(&mut self, layers: u32) {
         let (nx, ny) = (self.nx, self.ny);
         let (ur, vr) = self.face_rows();
         for _ in 0..layers {
@@ -570,6 +566,20 @@ impl MacGrid {
         Vec2::new(
             self.u_grid().value::<false, f64>(&self.u, g),
             self.v_grid().value::<false, f64>(&self.v, g),
+        )
+    }
+
+    /// The grid velocity at `p`, each component taken from `fallback` where
+    /// none of its taps holds a value: beyond the extrapolated band (where a
+    /// fast particle's RK midpoint or later part lands) the faces hold no
+    /// flow, and reading them would stall a splash in the air.
+    #[inline]
+    pub(super) fn velocity_or(&self, p: Vec2, fallback: Vec2) -> Vec2 {
+        let g = (p - self.origin) / self.h;
+        let (ug, vg) = (self.u_grid(), self.v_grid());
+        Vec2::new(
+            ug.lerp_or(&self.u, &self.uvalid, ug.bilinear(g), fallback.x),
+            vg.lerp_or(&self.v, &self.vvalid, vg.bilinear(g), fallback.y),
         )
     }
 }

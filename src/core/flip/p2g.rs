@@ -31,7 +31,7 @@ impl FlipSolver {
         self.volume.scattered = weights;
         self.grid.enforce_solids();
         self.grid.mark_solid_faces_valid();
-        self.grid.extrapolate(self.params.kernel);
+        self.grid.extrapolate(self.params.extrapolation_layers());
         let g = &mut self.grid;
         for (to, from) in [(&mut g.u0, &g.u), (&mut g.v0, &g.v)] {
             to.par_iter_mut()

@@ -227,6 +227,18 @@ impl FlipParams {
         }
     }
 
+    /// Layers of faces the velocities are extrapolated into the air: the
+    /// kernel's reach, and for RK2/RK3 with the hat kernel one more, where
+    /// the midpoints of particles moving up to ~6 cells per substep land
+    /// (forward Euler reads the grid at the particle only).
+    pub fn extrapolation_layers(&self) -> u32 {
+        match (self.kernel, self.advection) {
+            (TransferKernel::Quadratic, _) => 3,
+            (TransferKernel::Linear, Advection::Euler) => 2,
+            (TransferKernel::Linear, _) => 3,
+        }
+    }
+
     /// Particles per cell along one axis.
     pub fn seeds_per_axis(&self) -> u32 {
         (self.particles_per_cell as f32).sqrt().round() as u32

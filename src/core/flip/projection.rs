@@ -137,7 +137,7 @@ impl FlipSolver {
         let after = par::sum(rhs.len(), |i| (rhs[i] - target(kind, i)).powi(2)).sqrt();
         self.stats.divergence = if before > 0.0 { after / before } else { 0.0 };
         grid.mark_valid_after_projection();
-        grid.extrapolate(p.kernel);
+        grid.extrapolate(p.extrapolation_layers());
     }
 }
 

@@ -163,6 +163,24 @@ impl Staggered {
         (1.0 - fy) * a + fy * b
     }
 
+    /// [`Self::lerp`] where a tap of the stencil is set in `mask`,
+    /// `fallback` where none is.
+    #[inline(always)]
+    pub fn lerp_or(
+        &self,
+        field: &[f64],
+        mask: &[u8],
+        s @ (c, _, _): (usize, f32, f32),
+        fallback: f32,
+    ) -> f32 {
+        let (m0, m1) = (&mask[c..c + 2], &mask[c + self.nx..c + self.nx + 2]);
+        if (m0[0] | m0[1] | m1[0] | m1[1]) != 0 {
+            self.lerp(field, s)
+        } else {
+            fallback
+        }
+    }
+
     /// Interpolated values of two fields on this lattice (one stencil).
     #[inline(always)]
     pub fn value2<const QUAD: bool, G: Real>(

@@ -13,7 +13,7 @@
 //! | `separation` | *first*: particles closer than the seeding spacing pushed apart (half the overlap each), the push taken by this substep's advection (further rounds at the update's end) |
 //! | `correction` | volume preservation: a second Poisson solve on the particle density gives displacements out of over-dense cells, applied with this substep's advection |
 //! | `measure` | *first*: the fluid volume (the correction's cell weights); at the update's end, the energies |
-//! | `p2g` | face velocities averaged from nearby particles (linear or quadratic B-spline; APIC adds the affine term), extrapolated two faces out, kept as the FLIP reference |
+//! | `p2g` | face velocities averaged from nearby particles (linear or quadratic B-spline; APIC adds the affine term), extrapolated into the air (`FlipParams::extrapolation_layers`: two faces, three for the quadratic kernel or RK2/RK3), kept as the FLIP reference |
 //! | `forces` | gravity and the pointer push; solid faces take the solid's velocity |
 //! | `viscosity` | implicit diffusion (Jacobi), skipped when ν = 0 |
 //! | `projection` | pressure Poisson solve (Jacobi, red-black SOR, MIC(0)-PCG or multigrid-PCG), free surface `p = 0`, velocity update, divergence measured |

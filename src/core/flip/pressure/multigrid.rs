@@ -58,6 +58,9 @@ pub(crate) struct Multigrid {
     /// The levels' vectors as the crew shares them (refreshed by every
     /// [`Multigrid::apply`]; kept so a V-cycle allocates nothing).
     bufs: Vec<Bufs>,
+    /// A coarse level's operator flags while the hierarchy is built (kept
+    /// so a build allocates nothing once the levels exist).
+    flags: Vec<u8>,
     /// Red-black sweeps before and after each coarse correction.
     pub sweeps: u32,
 }
@@ -340,7 +343,7 @@ impl Multigrid {
     /// The hierarchy for the fine grid's kinds and operator flags.
     pub fn build(&mut self, fine: &Poisson<'_>, fine_flags: &[u8], fine_dg: &[f64]) {
         let mut levels = std::mem::take(&mut self.levels);
-        let mut flags = Vec::new();
+        let mut flags = std::mem::take(&mut self.flags);
         let mut n = 0;
         let (mut nx, mut ny) = (fine.nx, fine.ny);
         loop {
@@ -375,6 +378,7 @@ impl Multigrid {
         }
         levels.truncate(n);
         self.levels = levels;
+        self.flags = flags;
     }
 
     /// `z = M⁻¹ r`: one V-cycle from zero, in f32 (a preconditioner needs

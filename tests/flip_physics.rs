@@ -655,16 +655,19 @@ fn invalid_parameters_are_rejected_with_the_field() {
 
 #[test]
 fn huge_time_step_is_substepped() {
-    let mut s = solver(Vec2::ZERO, Vec2::ONE, FlipParams::default());
-    s.fill_rect(Vec2::ZERO, Vec2::new(0.3, 0.7), Vec2::ZERO);
-    for _ in 0..10 {
-        s.step(0.25).unwrap();
-        // The CFL bound the parameters ask for is honoured.
-        let cfl = s.params().cfl;
-        assert!(s.stats.max_cfl <= cfl + 1e-3 || s.stats.substeps_capped);
+    // The default, and the fast preset (its Euler advection rides on G2P).
+    for p in [FlipParams::default(), FlipParams::fast()] {
+        let mut s = solver(Vec2::ZERO, Vec2::ONE, p);
+        s.fill_rect(Vec2::ZERO, Vec2::new(0.3, 0.7), Vec2::ZERO);
+        for _ in 0..10 {
+            s.step(0.25).unwrap();
+            // The CFL bound the parameters ask for is honoured.
+            let cfl = s.params().cfl;
+            assert!(s.stats.max_cfl <= cfl + 1e-3 || s.stats.substeps_capped);
+        }
+        assert_eq!(s.particles.nonfinite(), 0);
+        assert!(s.stats.substeps > 1, "{}", s.stats.substeps);
     }
-    assert_eq!(s.particles.nonfinite(), 0);
-    assert!(s.stats.substeps > 1, "{}", s.stats.substeps);
 }
 
 /// The first projection of a dam break (a block 0.5 × 0.8 of a 1 m box) on

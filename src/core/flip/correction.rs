@@ -8,7 +8,7 @@ use super::grid::{air_near_row, kind_at, rows_mut, zero_outside};
 use super::p2g::{bands, split_lens};
 use super::params::FlipPressure;
 use super::pressure::Op;
-use super::transfer::floor_i;
+use super::transfer::taps;
 use super::{FLUID, FlipSolver, SOLID};
 use rayon::prelude::*;
 
@@ -150,21 +150,26 @@ impl<'a> BandWeights<'a> {
     /// Adds a particle at grid coordinates `g` (in cells).
     #[inline(always)]
     pub(super) fn add(&mut self, g: glam::Vec2) {
-        let stride = self.nx + 3;
         // Cell centres at i + 0.5; no clamping at the edges (the ghost
         // weights stand for what lies beyond).
         let x = (g.x - 0.5).clamp(-1.0, self.nx as f32);
         let y = g.y - 0.5;
-        let (i0, j0) = (floor_i(x), floor_i(y));
-        let (fx, fy) = (x - i0 as f32, y - j0 as f32);
+        self.add_at(taps::<false>(x), taps::<false>(y));
+    }
+
+    /// [`Self::add`] at the hat taps `(i0, wx)`, `(j0, wy)` of the cell
+    /// centres (P2G passes those it computed for the faces).
+    #[inline(always)]
+    pub(super) fn add_at(&mut self, (i0, wx): (isize, [f32; 3]), (j0, wy): (isize, [f32; 3])) {
+        let stride = self.nx + 3;
         let top = self.rows as isize + 2;
         let jr = (j0 - self.r0 as isize + 2).clamp(0, top) as usize;
         let at = jr * stride + (i0 + 1) as usize;
         let (a, b) = self.w[at..].split_at_mut(stride);
-        a[0] += (1.0 - fy) * (1.0 - fx);
-        a[1] += (1.0 - fy) * fx;
-        b[0] += fy * (1.0 - fx);
-        b[1] += fy * fx;
+        a[0] += wy[0] * wx[0];
+        a[1] += wy[0] * wx[1];
+        b[0] += wy[1] * wx[0];
+        b[1] += wy[1] * wx[1];
     }
 
     /// Writes the band's rows into `out` (`rows × nx`).

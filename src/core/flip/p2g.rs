@@ -154,15 +154,29 @@ fn gather_k<const QUAD: bool, const APIC: bool, const WEIGHTS: bool>(
                 let mut wa = WEIGHTS.then(|| BandWeights::new(r0, r1 - r0, nx, ws));
                 for k in start[y0 * nx] as usize..start[(y1 + 1) * nx] as usize {
                     let g = (pos[k] - origin) * inv;
-                    if WEIGHTS && let Some(wa) = wa.as_mut() {
-                        wa.add(g);
-                    }
                     let vk = vel[k];
                     let (au, av) = if APIC {
                         (cx[k] * h, cy[k] * h)
                     } else {
                         (Vec2::ZERO, Vec2::ZERO)
                     };
+                    if !QUAD
+                        && WEIGHTS
+                        && let Some(wa) = wa.as_mut()
+                    {
+                        // The cell centres' hat taps are v's along x and
+                        // u's along y: computed once for the three.
+                        let (pu, pv) = (ua.clamped(g - ug.offset), va.clamped(g - vg.offset));
+                        let (tux, tuy) = (taps::<false>(pu.x), taps::<false>(pu.y));
+                        let (tvx, tvy) = (taps::<false>(pv.x), taps::<false>(pv.y));
+                        wa.add_at(tvx, tuy);
+                        ua.add_at::<false, APIC>(pu, tux, tuy, vk.x, au);
+                        va.add_at::<false, APIC>(pv, tvx, tvy, vk.y, av);
+                        continue;
+                    }
+                    if WEIGHTS && let Some(wa) = wa.as_mut() {
+                        wa.add(g);
+                    }
                     ua.add::<QUAD, APIC>(g - ug.offset, vk.x, au);
                     va.add::<QUAD, APIC>(g - vg.offset, vk.y, av);
                 }
@@ -284,13 +298,30 @@ impl<'a> BandSums<'a> {
     /// Adds a particle at node coordinates `p` carrying `value` (and the
     /// affine term `a · (x_face − x_p)` in cells for APIC).
     #[inline(always)]
-    fn add<const QUAD: bool, const APIC: bool>(&mut self, mut p: Vec2, value: f32, a: Vec2) {
+    fn add<const QUAD: bool, const APIC: bool>(&mut self, p: Vec2, value: f32, a: Vec2) {
+        let p = self.clamped(p);
+        self.add_at::<QUAD, APIC>(p, taps::<QUAD>(p.x), taps::<QUAD>(p.y), value, a);
+    }
+
+    /// `p` with x clamped to the band's faces (the grid may end up to half
+    /// a cell short of the domain).
+    #[inline(always)]
+    fn clamped(&self, p: Vec2) -> Vec2 {
+        Vec2::new(p.x.clamp(-1.0, self.fx as f32), p.y)
+    }
+
+    /// [`Self::add`] at the taps `(ix, wx)`, `(iy, wy)` of the clamped `p`.
+    #[inline(always)]
+    fn add_at<const QUAD: bool, const APIC: bool>(
+        &mut self,
+        p: Vec2,
+        (ix, wx): (isize, [f32; 3]),
+        (iy, wy): (isize, [f32; 3]),
+        value: f32,
+        a: Vec2,
+    ) {
         let taps_n = if QUAD { 3 } else { 2 };
         let stride = self.fx + Self::STRIDE_EXTRA;
-        // The grid may end up to half a cell short of the domain.
-        p.x = p.x.clamp(-1.0, self.fx as f32);
-        let (ix, wx) = taps::<QUAD>(p.x);
-        let (iy, wy) = taps::<QUAD>(p.y);
         for (t, &wt) in wy.iter().enumerate().take(taps_n) {
             let r = iy + t as isize - self.r0 as isize;
             if r < 0 || r >= self.rows as isize {

@@ -6,7 +6,7 @@
 
 use super::FlipSolver;
 use super::grid::MacGrid;
-use super::params::{Advection, Container, FlipParams, TransferKernel};
+use super::params::{Advection, Container, FlipParams, Transfer, TransferKernel};
 use crate::core::boundary::Boundaries;
 use glam::Vec2;
 use rayon::prelude::*;
@@ -16,10 +16,13 @@ const MAX_PARTS: u32 = 8;
 
 impl FlipSolver {
     /// Whether this substep's advection rides on `g2p` (forward Euler
-    /// through the hat-kernel velocity, no separation push to take).
+    /// through the hat-kernel PIC/FLIP velocity, no separation push to take).
     pub(super) fn euler_in_g2p(&self, push: bool) -> bool {
         let p = &self.params;
-        !push && p.advection == Advection::Euler && p.kernel == TransferKernel::Linear
+        !push
+            && p.advection == Advection::Euler
+            && p.kernel == TransferKernel::Linear
+            && p.transfer == Transfer::PicFlip
     }
 
     /// Takes what the particles hold after an advection that rode on `g2p`.

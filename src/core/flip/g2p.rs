@@ -12,8 +12,7 @@ impl FlipSolver {
     /// With `euler`, the particles also take their forward-Euler advection
     /// in this pass (see [`Self::euler_in_g2p`]; PIC/FLIP, hat kernel).
     pub(super) fn g2p(&mut self, dt: f32, euler: bool) {
-        if euler && self.params.transfer == Transfer::PicFlip {
-            self.advected = true;
+        if euler {
             return if self.params.density_correction {
                 self.g2p_euler::<true>(dt)
             } else {
@@ -36,8 +35,7 @@ impl FlipSolver {
         let (u, v, u0, v0) = (&self.grid.u, &self.grid.v, &self.grid.u0, &self.grid.v0);
         let (du, dv) = (&self.volume.du, &self.volume.dv);
         let (origin, inv, h) = (self.grid.origin, 1.0 / self.grid.h, self.grid.h);
-        let pic = 1.0 - (self.params.flipness as f64).powf(dt as f64 * FLIP_RATE);
-        let flip = (1.0 - pic) as f32;
+        let flip = flip_share(self.params.flipness, dt);
         let mover = EulerMove::new(&self.grid, &self.boundaries, &self.params, dt);
         let parts = &mut self.particles;
         let moved = parts
@@ -50,8 +48,7 @@ impl FlipSolver {
                 let (su, sv) = (ug.bilinear(g), vg.bilinear(g));
                 let new = Vec2::new(ug.lerp(u, su), vg.lerp(v, sv));
                 let old = Vec2::new(ug.lerp(u0, su), vg.lerp(v0, sv));
-                let flipped = *vel + new - old;
-                *vel = new + (flipped - new) * flip;
+                *vel = blend(*vel, new, old, flip);
                 let shift = if SHIFT {
                     (Vec2::new(ug.lerp(du, su), vg.lerp(dv, sv)) * h).clamp_length_max(0.5 * h)
                 } else {
@@ -88,16 +85,11 @@ impl FlipSolver {
         // order-independent: one result whatever the chunking).
         let speed2 = match self.params.transfer {
             Transfer::PicFlip => {
-                // `flipness` is the FLIP share per 1/60 s: the PIC share
-                // compounds per substep, so substepping does not add damping.
-                let pic = 1.0 - (self.params.flipness as f64).powf(dt as f64 * FLIP_RATE);
-                let flip = (1.0 - pic) as f32;
-                #[inline(always)]
-                fn blend(vel: &mut Vec2, k1: &mut Vec2, new: Vec2, old: Vec2, flip: f32) {
-                    let flipped = *vel + new - old;
-                    *vel = new + (flipped - new) * flip;
+                let flip = flip_share(self.params.flipness, dt);
+                let blend = |vel: &mut Vec2, k1: &mut Vec2, new: Vec2, old: Vec2, flip: f32| {
+                    *vel = blend(*vel, new, old, flip);
                     *k1 = new;
-                }
+                };
                 let one = |p: usize, vel: &mut Vec2, k1: &mut Vec2| {
                     let g = (pos[p] - origin) * inv;
                     let (a, a0) = ug.value2::<QUAD, f32>(u, u0, g);
@@ -186,4 +178,20 @@ impl FlipSolver {
         };
         self.transfer.g2p_speed2 = speed2;
     }
+}
+
+/// The PIC/FLIP blend of a particle's velocity `vel` with the grid's `new`
+/// (and `old`, before the forces and the projection) at FLIP share `flip`.
+#[inline(always)]
+fn blend(vel: Vec2, new: Vec2, old: Vec2, flip: f32) -> Vec2 {
+    let flipped = vel + new - old;
+    new + (flipped - new) * flip
+}
+
+/// The FLIP share of a substep of `dt`'s blend: `flipness` is the share
+/// per 1/60 s, so the PIC share compounds per substep and substepping does
+/// not add damping.
+fn flip_share(flipness: f32, dt: f32) -> f32 {
+    let pic = 1.0 - (flipness as f64).powf(dt as f64 * FLIP_RATE);
+    (1.0 - pic) as f32
 }

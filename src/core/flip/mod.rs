@@ -205,8 +205,6 @@ pub struct FlipSolver {
     start_speed: f32,
     /// What the last advection left (the substep guard's scan).
     moved: advection::Moved,
-    /// This substep's particles already moved in `g2p` (forward Euler).
-    advected: bool,
     /// Per-stage wall time of the last update.
     pub timers: StageTimes<FlipStage>,
     /// Measurements of the last update.
@@ -274,7 +272,6 @@ impl FlipSolver {
             input_bad: 0,
             start_speed: 0.0,
             moved: advection::Moved::default(),
-            advected: false,
             timers: StageTimes::default(),
             stats: FlipStats::default(),
         };
@@ -457,7 +454,9 @@ impl FlipSolver {
     /// reseeds, on its sort (the state the last update left).
     pub fn substep(&mut self, dt: f32, first: bool) {
         let p = self.params;
-        self.advected = false;
+        // Without a separation push to take, forward Euler moves the
+        // particles in g2p's pass.
+        let euler = self.euler_in_g2p(first && p.separation > 0.0);
         self.timed(FlipStage::Sort, Self::sort);
         // The cells change: the Poisson operator is built anew this substep.
         self.pressure.ready = false;
@@ -472,20 +471,21 @@ impl FlipSolver {
             // the substep: its buffers' fill and the wait after the grid stages.
             let t = Instant::now();
             let mut sep = self.separation_take();
-            let took = t.elapsed() + sep.pushes_beside(|| self.grid_stages(dt, first));
+            let took = t.elapsed() + sep.pushes_beside(|| self.grid_stages(dt, first, euler));
             self.separation_give(sep);
             self.timers.add(FlipStage::Separation, took);
             self.after_stage(FlipStage::Separation);
         } else {
-            self.grid_stages(dt, first);
+            self.grid_stages(dt, first, euler);
         }
-        if !self.advected {
+        if !euler {
             self.timed(FlipStage::Advection, |s| s.advection(dt));
         }
     }
 
     /// The substep's stages from the volume correction to `g2p`.
-    fn grid_stages(&mut self, dt: f32, first: bool) {
+    /// With `euler`, `g2p` also moves the particles.
+    fn grid_stages(&mut self, dt: f32, first: bool, euler: bool) {
         let p = self.params;
         // P2G first: its pass over the particles also weighs the cells for
         // the correction and the measure.
@@ -501,9 +501,6 @@ impl FlipSolver {
             self.timed(FlipStage::Viscosity, |s| s.viscosity(dt));
         }
         self.timed(FlipStage::Projection, |s| s.projection(dt));
-        // Without a separation push to take, forward Euler moves the
-        // particles in g2p's pass.
-        let euler = self.euler_in_g2p(first && p.separation > 0.0);
         self.timed(FlipStage::G2p, |s| s.g2p(dt, euler));
     }
 

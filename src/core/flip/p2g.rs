@@ -160,25 +160,16 @@ fn gather_k<const QUAD: bool, const APIC: bool, const WEIGHTS: bool>(
                     } else {
                         (Vec2::ZERO, Vec2::ZERO)
                     };
-                    if !QUAD
-                        && WEIGHTS
-                        && let Some(wa) = wa.as_mut()
-                    {
-                        // The cell centres' hat taps are v's along x and
-                        // u's along y: computed once for the three.
-                        let (pu, pv) = (ua.clamped(g - ug.offset), va.clamped(g - vg.offset));
-                        let (tux, tuy) = (taps::<false>(pu.x), taps::<false>(pu.y));
-                        let (tvx, tvy) = (taps::<false>(pv.x), taps::<false>(pv.y));
-                        wa.add_at(tvx, tuy);
-                        ua.add_at::<false, APIC>(pu, tux, tuy, vk.x, au);
-                        va.add_at::<false, APIC>(pv, tvx, tvy, vk.y, av);
-                        continue;
-                    }
+                    let (pu, pv) = (ua.clamped(g - ug.offset), va.clamped(g - vg.offset));
+                    let (tux, tuy) = (taps::<QUAD>(pu.x), taps::<QUAD>(pu.y));
+                    let (tvx, tvy) = (taps::<QUAD>(pv.x), taps::<QUAD>(pv.y));
                     if WEIGHTS && let Some(wa) = wa.as_mut() {
-                        wa.add(g);
+                        // With the hat kernel the cell centres' taps are
+                        // v's along x and u's along y.
+                        if QUAD { wa.add(g) } else { wa.add_at(tvx, tuy) }
                     }
-                    ua.add::<QUAD, APIC>(g - ug.offset, vk.x, au);
-                    va.add::<QUAD, APIC>(g - vg.offset, vk.y, av);
+                    ua.add_at::<QUAD, APIC>(pu, tux, tuy, vk.x, au);
+                    va.add_at::<QUAD, APIC>(pv, tvx, tvy, vk.y, av);
                 }
                 ua.finish(uo, uok);
                 va.finish(vo, vok);
@@ -295,14 +286,6 @@ impl<'a> BandSums<'a> {
         Self { r0, rows, fx, w, m }
     }
 
-    /// Adds a particle at node coordinates `p` carrying `value` (and the
-    /// affine term `a · (x_face − x_p)` in cells for APIC).
-    #[inline(always)]
-    fn add<const QUAD: bool, const APIC: bool>(&mut self, p: Vec2, value: f32, a: Vec2) {
-        let p = self.clamped(p);
-        self.add_at::<QUAD, APIC>(p, taps::<QUAD>(p.x), taps::<QUAD>(p.y), value, a);
-    }
-
     /// `p` with x clamped to the band's faces (the grid may end up to half
     /// a cell short of the domain).
     #[inline(always)]
@@ -310,7 +293,9 @@ impl<'a> BandSums<'a> {
         Vec2::new(p.x.clamp(-1.0, self.fx as f32), p.y)
     }
 
-    /// [`Self::add`] at the taps `(ix, wx)`, `(iy, wy)` of the clamped `p`.
+    /// Adds a particle at node coordinates `p` (clamped, [`Self::clamped`])
+    /// carrying `value` (and the affine term `a · (x_face − x_p)` in cells
+    /// for APIC), at its taps `(ix, wx)`, `(iy, wy)`.
     #[inline(always)]
     fn add_at<const QUAD: bool, const APIC: bool>(
         &mut self,

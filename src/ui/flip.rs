@@ -97,5 +97,6 @@ pub(super) fn controls(ui: &mut egui::Ui, p: &mut FlipParams) {
         ui.checkbox(&mut p.reseed, "reseed");
         ui.checkbox(&mut p.ghost_fluid, "ghost-fluid surface");
     });
+    ui.add(egui::Slider::new(&mut p.band_sweeps, 0..=20).text("air band sweeps"));
     ui.add(egui::Slider::new(&mut p.max_substeps, 1..=64).text("max substeps"));
 }

@@ -1,6 +1,7 @@
 //! The `advection` stage: particles move through the grid velocity (Euler,
 //! RK2, RK3) plus the volume correction's displacement and the separation's
-//! push, then continuous collision with the walls and the round container.
+//! push (through the air band made divergence-free, `grid/band.rs`), then
+//! continuous collision with the walls and the round container.
 //! Forward Euler needs only the velocity `g2p` reads, so without a pending
 //! push it rides on `g2p`'s pass ([`EulerMove`], row `g2p`).
 
@@ -40,8 +41,11 @@ impl FlipSolver {
 
     /// Moves the particles through the grid velocity, plus the correction's
     /// displacement (at most half a cell) when it is on and the separation's
-    /// push on an update's first substep.
+    /// push on an update's first substep. The air band is made
+    /// divergence-free first: after `g2p` has read the velocities, so it
+    /// changes the particles' paths and not their velocities.
     pub(super) fn advection(&mut self, dt: f32) {
+        self.grid.air_band_divergence_free(self.params.band_sweeps);
         if self.params.density_correction {
             self.advect_k::<true>(dt);
         } else {

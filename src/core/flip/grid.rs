@@ -12,8 +12,10 @@ use crate::core::par;
 use glam::Vec2;
 use rayon::prelude::*;
 
+mod band;
 mod cells;
 mod surface;
+use band::AirBand;
 pub(super) use cells::{
     air_near_row, extrapolate_layer, face_cells, kind_at, masked_neighbours, rows_mut, zero_outside,
 };
@@ -63,6 +65,8 @@ pub(super) struct MacGrid {
     pub(super) surface_u: Vec<f64>,
     pub(super) surface_v: Vec<f64>,
     pub(super) surface_diag: Vec<f64>,
+    /// The extrapolated air band's cells, for the advection (see `band.rs`).
+    band: AirBand,
 }
 
 /// What a cache of solid-only data was made for: the solids' epoch and the
@@ -143,6 +147,7 @@ impl MacGrid {
             surface_u: Vec::new(),
             surface_v: Vec::new(),
             surface_diag: Vec::new(),
+            band: AirBand::default(),
         };
         // Solid cells of the container and of the box (cells past the
         // domain's edge when the grid overhangs it).
@@ -178,6 +183,7 @@ impl MacGrid {
             + self.solid_vel.capacity() * 8
             + self.solids.capacity()
             + (self.solid_faces.u.capacity() + self.solid_faces.v.capacity()) * 12
+            + self.band.memory_bytes()
     }
 
     /// Classifies the cells from the sorted particles (`start`: each cell's

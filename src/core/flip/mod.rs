@@ -18,7 +18,7 @@
 //! | `viscosity` | implicit diffusion (Jacobi), skipped when ν = 0 |
 //! | `projection` | pressure Poisson solve (Jacobi, red-black SOR, MIC(0)-PCG or multigrid-PCG), free surface `p = 0`, velocity update, divergence measured |
 //! | `g2p` | PIC/FLIP blend or APIC (velocity + affine matrix) |
-//! | `advection` | RK1/2/3 through the grid velocity plus the correction's displacement and the separation's push, then continuous collision with the walls and the container; forward Euler without a push to take rides on `g2p`'s pass (row `g2p`), each particle split on its own |
+//! | `advection` | the air band made divergence-free (`band_sweeps`), then RK1/2/3 through the grid velocity plus the correction's displacement and the separation's push, then continuous collision with the walls and the container; forward Euler without a push to take rides on `g2p`'s pass (row `g2p`), each particle split on its own |
 //!
 //! One sort serves a whole substep: nothing moves a particle across cells
 //! between the sort and the advection.

@@ -146,6 +146,11 @@ pub struct FlipParams {
     pub separation: f32,
     /// Rounds of the separation push per update.
     pub separation_iterations: u32,
+    /// Red-black Gauss–Seidel sweeps that make the velocities extrapolated
+    /// into the air divergence-free after each projection (0 = plain
+    /// extrapolation, whose band bunches the surface particles that a long
+    /// substep carries into it).
+    pub band_sweeps: u32,
     /// CFL number: a particle moves at most `cfl · h` per substep (up to
     /// 20; the default 10 takes the flowing 50k scenes in about one substep
     /// per 1/60 s update, see `docs/flip.md`).
@@ -187,6 +192,7 @@ impl Default for FlipParams {
             reseed: true,
             separation: 0.0,
             separation_iterations: 1,
+            band_sweeps: 5,
             cfl: 10.0,
             max_substeps: 16,
             container: Container::Box,
@@ -312,6 +318,7 @@ impl FlipParams {
         )?;
         check_range("separation", self.separation, 0.0, 1.5)?;
         check_count("separation_iterations", self.separation_iterations, 1, 64)?;
+        check_count("band_sweeps", self.band_sweeps, 0, MAX_ITERATIONS)?;
         check_range("cfl", self.cfl, 1e-3, 20.0)?;
         if self.max_substeps == 0 || self.max_substeps > 10_000 {
             return Err(ParamError::new(

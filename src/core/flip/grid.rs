@@ -17,7 +17,8 @@ mod cells;
 mod surface;
 use band::AirBand;
 pub(super) use cells::{
-    air_near_row, extrapolate_layer, face_cells, kind_at, masked_neighbours, rows_mut, zero_outside,
+    air_near_row, cell_faces, extrapolate_layer, face_cells, kind_at, masked_neighbours, rows_mut,
+    zero_outside,
 };
 
 /// Rows per rayon task in the row-parallel grid loops (a task per row costs
@@ -492,8 +493,8 @@ impl MacGrid {
             for (i, o) in row.iter_mut().enumerate() {
                 let c = j * nx + i;
                 *o = if kind[c] == FLUID {
-                    (u[j * (nx + 1) + i + 1] - u[j * (nx + 1) + i])
-                        + (v[(j + 1) * nx + i] - v[j * nx + i])
+                    let [l, r, d, t] = cell_faces(nx, i, j);
+                    (u[r] - u[l]) + (v[t] - v[d])
                 } else {
                     0.0
                 };

@@ -146,10 +146,11 @@ pub struct FlipParams {
     pub separation: f32,
     /// Rounds of the separation push per update.
     pub separation_iterations: u32,
-    /// Red-black Gauss–Seidel sweeps that make the velocities extrapolated
-    /// into the air divergence-free after each projection (0 = plain
-    /// extrapolation, whose band bunches the surface particles that a long
-    /// substep carries into it).
+    /// Gauss–Seidel sweeps that make the velocities extrapolated into the
+    /// air divergence-free before each advection (after `g2p` has read them;
+    /// 0 = plain extrapolation, whose band bunches the surface particles
+    /// that a long substep carries into it). Forward Euler riding on `g2p`
+    /// takes none.
     pub band_sweeps: u32,
     /// CFL number: a particle moves at most `cfl · h` per substep (up to
     /// 20; the default 10 takes the flowing 50k scenes in about one substep

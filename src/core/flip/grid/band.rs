@@ -8,7 +8,7 @@
 //! their values, so the projection's result is untouched.
 
 use super::super::AIR;
-use super::{MacGrid, kind_at};
+use super::{MacGrid, cell_faces, kind_at};
 
 /// Faces of a band cell that lead to another air cell (may move).
 const LEFT: u8 = 1;
@@ -50,13 +50,12 @@ impl MacGrid {
         }
         let mut band = std::mem::take(&mut self.band);
         self.list_air_band(&mut band);
-        let (nx, fx) = (self.nx, self.nx + 1);
+        let nx = self.nx;
         let (u, v) = (&mut self.u, &mut self.v);
         for _ in 0..sweeps {
             for b in &band.cells {
                 let c = b.c as usize;
-                let (i, j) = (c % nx, c / nx);
-                let (l, r, d, t) = (j * fx + i, j * fx + i + 1, c, c + nx);
+                let [l, r, d, t] = cell_faces(nx, c % nx, c / nx);
                 let k = (u[r] - u[l] + v[t] - v[d]) * SHARE[b.free.count_ones() as usize];
                 if b.free & LEFT != 0 {
                     u[l] += k;
@@ -82,18 +81,16 @@ impl MacGrid {
         let (nx, ny, out) = (self.nx, self.ny, self.outside);
         let (lo, hi) = self.rows;
         let (kind, uvalid, vvalid) = (&self.kind, &self.uvalid, &self.vvalid);
-        let fx = nx + 1;
         band.cells.clear();
         for j in lo..hi {
             let jj = j as isize;
             for i in 0..nx {
                 let c = j * nx + i;
-                if kind[c] != AIR
-                    || uvalid[j * fx + i] == 0
-                    || uvalid[j * fx + i + 1] == 0
-                    || vvalid[c] == 0
-                    || vvalid[c + nx] == 0
-                {
+                if kind[c] != AIR {
+                    continue;
+                }
+                let [l, r, d, t] = cell_faces(nx, i, j);
+                if uvalid[l] == 0 || uvalid[r] == 0 || vvalid[d] == 0 || vvalid[t] == 0 {
                     continue;
                 }
                 let ii = i as isize;
@@ -114,14 +111,13 @@ impl MacGrid {
 mod tests {
     use super::super::super::params::Container;
     use super::super::super::{AIR, FLUID};
-    use super::super::{MacGrid, face_cells};
+    use super::super::{MacGrid, cell_faces, face_cells};
     use crate::core::boundary::DomainBox;
     use glam::Vec2;
 
     fn divergence(g: &MacGrid, c: usize) -> f64 {
-        let (nx, fx) = (g.nx, g.nx + 1);
-        let (i, j) = (c % nx, c / nx);
-        g.u[j * fx + i + 1] - g.u[j * fx + i] + g.v[c + nx] - g.v[c]
+        let [l, r, d, t] = cell_faces(g.nx, c % g.nx, c / g.nx);
+        g.u[r] - g.u[l] + g.v[t] - g.v[d]
     }
 
     #[test]

@@ -27,6 +27,15 @@ pub(in crate::core::flip) fn zero_outside<T: Copy + Default>(
     buf[hi * width..].fill(T::default());
 }
 
+/// The faces of cell `(i, j)` in a grid `nx` cells wide: `u` left and
+/// right, `v` below and above.
+#[inline(always)]
+pub(in crate::core::flip) fn cell_faces(nx: usize, i: usize, j: usize) -> [usize; 4] {
+    let u = j * (nx + 1) + i;
+    let v = j * nx + i;
+    [u, u + 1, v, v + nx]
+}
+
 /// Kind of cell `(i, j)`; outside the grid, the edge's kind.
 #[inline]
 pub(in crate::core::flip) fn kind_at(
